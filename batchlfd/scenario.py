@@ -1,0 +1,293 @@
+"""Reading scenario files (TOML): cubes, table, robot, sides, start arrangements, goals.
+
+Every problem is reported as one line naming the file, the key and what is wrong, e.g.
+``thesis.toml: goals.goal2.blue.on: unknown cube 'purple' (known: red, green, blue, yellow)``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from batchlfd.errors import ScenarioError
+from batchlfd.scene import (
+    SIDES,
+    TABLE,
+    Arrangement,
+    Cube,
+    Placement,
+    Pose,
+    Robot,
+    Scenario,
+    SideFrame,
+    Table,
+    yaw_quat,
+)
+
+DEFAULT_SCENARIO = "thesis"
+# Cubes resting side by side closer than this (between faces) count as two cubes in one place.
+MIN_GAP_M = 0.005
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """A path as given, or the shipped scenario of that name (``thesis`` -> scenarios/thesis.toml)."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    shipped = resources.files("batchlfd.scenarios").joinpath(f"{name_or_path}.toml")
+    return Path(str(shipped))
+
+
+def shipped_scenarios() -> list[str]:
+    root = resources.files("batchlfd.scenarios")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
+    path = scenario_path(name_or_path)
+    label = path.name
+    if not path.exists():
+        raise ScenarioError(
+            f"{path}: no such scenario file (shipped: {', '.join(shipped_scenarios())})"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{label}: not valid TOML: {exc}") from None
+    return parse_scenario(data, label=label, source=str(path))
+
+
+class _Reader:
+    """Typed access to nested TOML tables that reports the dotted key on error."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+
+    def fail(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(f"{self.label}: {key}: {problem}")
+
+    def table(self, data: dict, key: str, full: str, required: bool = True) -> dict:
+        if key not in data:
+            if required:
+                raise self.fail(full, "missing")
+            return {}
+        value = data[key]
+        if not isinstance(value, dict):
+            raise self.fail(full, f"expected a table, got {type(value).__name__}")
+        return value
+
+    def number(self, data: dict, key: str, full: str, default: float | None = None) -> float:
+        if key not in data:
+            if default is None:
+                raise self.fail(full, "missing")
+            return default
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.fail(full, f"expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise self.fail(full, f"must be finite, got {value!r}")
+        return float(value)
+
+    def vector(self, data: dict, key: str, full: str, n: int, default=None) -> tuple[float, ...]:
+        if key not in data:
+            if default is None:
+                raise self.fail(full, "missing")
+            return tuple(default)
+        value = data[key]
+        ok = isinstance(value, list) and len(value) == n
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        if not ok:
+            raise self.fail(full, f"expected {n} numbers, got {value!r}")
+        if not all(math.isfinite(v) for v in value):
+            raise self.fail(full, f"must be finite, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def string(self, data: dict, key: str, full: str, default: str | None = None) -> str:
+        if key not in data:
+            if default is None:
+                raise self.fail(full, "missing")
+            return default
+        value = data[key]
+        if not isinstance(value, str):
+            raise self.fail(full, f"expected a string, got {value!r}")
+        return value
+
+
+def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str = "") -> Scenario:
+    r = _Reader(label)
+    meta = r.table(data, "scenario", "scenario", required=False)
+    name = r.string(meta, "name", "scenario.name", default=Path(label).stem)
+
+    tbl = r.table(data, "table", "table")
+    table = Table(
+        size_m=r.vector(tbl, "size_m", "table.size_m", 2),  # type: ignore[arg-type]
+        height_m=r.number(tbl, "height_m", "table.height_m", default=0.75),
+    )
+    rob = r.table(data, "robot", "robot")
+    robot = Robot(
+        model=r.string(rob, "model", "robot.model", default="Doosan A0509"),
+        base_m=r.vector(rob, "base_m", "robot.base_m", 3, default=(0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+        reach_m=r.number(rob, "reach_m", "robot.reach_m", default=0.9),
+    )
+    if robot.reach_m <= 0:
+        raise r.fail("robot.reach_m", f"must be positive, got {robot.reach_m}")
+
+    sides_t = r.table(data, "sides", "sides")
+    sides = {}
+    for side in SIDES:
+        s = r.table(sides_t, side, f"sides.{side}")
+        area = r.vector(s, "area_m", f"sides.{side}.area_m", 4, default=(0.2, 0.8, -0.45, 0.45))
+        if not (area[0] < area[1] and area[2] < area[3]):
+            raise r.fail(
+                f"sides.{side}.area_m", f"expected [xmin, xmax, ymin, ymax], got {list(area)}"
+            )
+        sides[side] = SideFrame(
+            name=side,
+            origin_m=r.vector(s, "origin_m", f"sides.{side}.origin_m", 3),  # type: ignore[arg-type]
+            yaw_rad=math.radians(r.number(s, "yaw_deg", f"sides.{side}.yaw_deg", default=0.0)),
+            area_m=area,  # type: ignore[arg-type]
+        )
+    unknown_sides = set(sides_t) - set(SIDES)
+    if unknown_sides:
+        raise r.fail(
+            f"sides.{sorted(unknown_sides)[0]}", f"unknown side (expected {', '.join(SIDES)})"
+        )
+
+    cubes_raw = data.get("cubes")
+    if not isinstance(cubes_raw, list) or not cubes_raw:
+        raise r.fail("cubes", "expected a non-empty array of [[cubes]] tables")
+    cubes: list[Cube] = []
+    for i, c in enumerate(cubes_raw):
+        key = f"cubes[{i}]"
+        if not isinstance(c, dict):
+            raise r.fail(key, "expected a table")
+        cname = r.string(c, "name", f"{key}.name")
+        if not cname.isidentifier() or cname in (TABLE, "gripper"):
+            raise r.fail(f"{key}.name", f"{cname!r} is not a usable cube name")
+        if any(x.name == cname for x in cubes):
+            raise r.fail(f"{key}.name", f"duplicate cube {cname!r}")
+        edge = r.number(c, "edge_m", f"{key}.edge_m")
+        if not 0.005 <= edge <= 0.5:
+            raise r.fail(f"{key}.edge_m", f"edge {edge} m is outside 0.005..0.5 m")
+        cubes.append(Cube(cname, edge, r.string(c, "color", f"{key}.color", default="#888888")))
+    cube_edges = {c.name: c.edge_m for c in cubes}
+
+    def arrangement(tbl: dict, key: str, side: str) -> Arrangement:
+        return parse_arrangement(tbl, key, cube_edges, sides[side], r)
+
+    robot_start = arrangement(r.table(data, "robot_start", "robot_start"), "robot_start", "robot")
+    human_start = arrangement(r.table(data, "human_start", "human_start"), "human_start", "human")
+    goals_t = r.table(data, "goals", "goals")
+    if not goals_t:
+        raise r.fail("goals", "no goals defined")
+    goals = {
+        g: arrangement(r.table(goals_t, g, f"goals.{g}"), f"goals.{g}", "human") for g in goals_t
+    }
+    presets_t = r.table(data, "perturbations", "perturbations", required=False)
+    presets = {k: r.string(presets_t, k, f"perturbations.{k}") for k in presets_t}
+
+    return Scenario(
+        name=name,
+        cubes=tuple(cubes),
+        table=table,
+        robot=robot,
+        sides=sides,
+        robot_start=robot_start,
+        human_start=human_start,
+        goals=goals,
+        perturbation_presets=presets,
+        description=r.string(meta, "description", "scenario.description", default=""),
+        source=source,
+    )
+
+
+def parse_arrangement(
+    data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: _Reader
+) -> Arrangement:
+    """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"}}`` to poses."""
+    known = ", ".join(cube_edges)
+    placements: dict[str, Placement] = {}
+    for cname, spec in data.items():
+        ck = f"{key}.{cname}"
+        if cname not in cube_edges:
+            raise r.fail(ck, f"unknown cube {cname!r} (known: {known})")
+        if not isinstance(spec, dict):
+            raise r.fail(ck, 'expected a table such as {on = "table", xy_m = [0.4, 0.1]}')
+        on = r.string(spec, "on", f"{ck}.on")
+        if on != TABLE and on not in cube_edges:
+            raise r.fail(f"{ck}.on", f"unknown cube {on!r} (known: {TABLE}, {known})")
+        if on == cname:
+            raise r.fail(f"{ck}.on", "a cube cannot rest on itself")
+        extra = set(spec) - {"on", "xy_m", "yaw_deg"}
+        if extra:
+            raise r.fail(f"{ck}.{sorted(extra)[0]}", "unknown key (expected on, xy_m, yaw_deg)")
+        xy = None
+        if on == TABLE:
+            xy = r.vector(spec, "xy_m", f"{ck}.xy_m", 2)
+        elif "xy_m" in spec:
+            raise r.fail(f"{ck}.xy_m", "a stacked cube takes its position from its support")
+        yaw = math.radians(r.number(spec, "yaw_deg", f"{ck}.yaw_deg", default=0.0))
+        placements[cname] = Placement(cname, on, xy, yaw)  # type: ignore[arg-type]
+
+    missing = [c for c in cube_edges if c not in placements]
+    if missing:
+        raise r.fail(f"{key}.{missing[0]}", "missing: every cube must be placed")
+    # Two cubes on one cube, or a cycle of supports, is impossible.
+    holders: dict[str, str] = {}
+    for p in placements.values():
+        if p.on != TABLE:
+            if p.on in holders:
+                raise r.fail(
+                    f"{key}.{p.cube}.on",
+                    f"{p.on!r} already carries {holders[p.on]!r}: two cubes in one place",
+                )
+            holders[p.on] = p.cube
+    poses: dict[str, Pose] = {}
+
+    def resolve(cname: str, chain: tuple[str, ...]) -> Pose:
+        if cname in poses:
+            return poses[cname]
+        if cname in chain:
+            raise r.fail(f"{key}.{cname}.on", f"support cycle {' -> '.join((*chain, cname))}")
+        p = placements[cname]
+        half = cube_edges[cname] / 2
+        if p.on == TABLE:
+            x, y = p.xy_m  # type: ignore[misc]
+            pos = (x, y, half)
+        else:
+            below = resolve(p.on, (*chain, cname))
+            bx, by, bz = below.position_m
+            pos = (bx, by, bz + cube_edges[p.on] / 2 + half)
+        pose = Pose(pos, tuple(float(v) for v in yaw_quat(p.yaw_rad)))  # type: ignore[arg-type]
+        poses[cname] = pose
+        return pose
+
+    for cname in placements:
+        resolve(cname, ())
+    # Cubes on the table must lie in the side's area and must not overlap.
+    on_table = [p for p in placements.values() if p.on == TABLE]
+    xmin, xmax, ymin, ymax = side.area_m
+    for p in on_table:
+        x, y = p.xy_m  # type: ignore[misc]
+        h = cube_edges[p.cube] / 2
+        if not (xmin <= x - h and x + h <= xmax and ymin <= y - h and y + h <= ymax):
+            raise r.fail(
+                f"{key}.{p.cube}.xy_m",
+                f"[{x}, {y}] lies outside the {side.name} side's area {list(side.area_m)}",
+            )
+    for i, a in enumerate(on_table):
+        for b in on_table[i + 1 :]:
+            reach = (cube_edges[a.cube] + cube_edges[b.cube]) / 2 * math.sqrt(2) + MIN_GAP_M
+            dx = a.xy_m[0] - b.xy_m[0]  # type: ignore[index]
+            dy = a.xy_m[1] - b.xy_m[1]  # type: ignore[index]
+            if math.hypot(dx, dy) < reach:
+                raise r.fail(
+                    f"{key}.{b.cube}.xy_m",
+                    f"{b.cube!r} and {a.cube!r} are {math.hypot(dx, dy):.3f} m apart: "
+                    f"two cubes in one place (need {reach:.3f} m)",
+                )
+    ordered = tuple(placements[c] for c in cube_edges)
+    return Arrangement(placements=ordered, poses=poses)

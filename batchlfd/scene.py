@@ -1,0 +1,184 @@
+"""The typed world model: cubes, poses, the table, the robot and the two workspace sides.
+
+Every length is in metres, every angle in radians unless a name says otherwise. Each side
+(human, robot) has its own workspace frame: origin on the table surface at the (real or
+virtual) robot base, z up. Predicates are evaluated in a side's own frame, so the same
+arrangement on either side yields the same symbols.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TABLE = "table"
+GRIPPER = "gripper"
+SIDES = ("human", "robot")
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose: position (m) and unit quaternion (x, y, z, w)."""
+
+    position_m: tuple[float, float, float]
+    quat_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class Cube:
+    """A coloured cube: its name is its colour and its symbol on both sides."""
+
+    name: str
+    edge_m: float
+    color: str = "#888888"
+
+
+@dataclass(frozen=True)
+class Table:
+    """The table top: z = 0 in each side frame; ``height_m`` is its height in the world."""
+
+    size_m: tuple[float, float]
+    height_m: float = 0.75
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A Doosan A0509-class arm mounted at ``base_m`` in the robot-side frame."""
+
+    model: str = "Doosan A0509"
+    base_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    reach_m: float = 0.9
+
+
+@dataclass(frozen=True)
+class SideFrame:
+    """Where a side's workspace frame sits in the world: origin (m) and yaw about z (rad)."""
+
+    name: str
+    origin_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+    # The area of the table that belongs to this side, in the side frame: (xmin, xmax, ymin, ymax).
+    area_m: tuple[float, float, float, float] = (0.2, 0.8, -0.45, 0.45)
+
+    def to_side(self, world_pos_m: np.ndarray) -> np.ndarray:
+        """World positions (..., 3) to this side's frame."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        d = np.asarray(world_pos_m, dtype=np.float64) - np.asarray(self.origin_m)
+        out = np.empty_like(d)
+        out[..., 0] = c * d[..., 0] + s * d[..., 1]
+        out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+        out[..., 2] = d[..., 2]
+        return out
+
+    def to_world(self, side_pos_m: np.ndarray) -> np.ndarray:
+        """Side-frame positions (..., 3) to the world."""
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        p = np.asarray(side_pos_m, dtype=np.float64)
+        out = np.empty_like(p)
+        out[..., 0] = c * p[..., 0] - s * p[..., 1] + self.origin_m[0]
+        out[..., 1] = s * p[..., 0] + c * p[..., 1] + self.origin_m[1]
+        out[..., 2] = p[..., 2] + self.origin_m[2]
+        return out
+
+    def quat_to_side(self, world_quat_xyzw: np.ndarray) -> np.ndarray:
+        """World orientations (..., 4) to this side's frame (rotate by -yaw about z)."""
+        return quat_mul(yaw_quat(-self.yaw_rad), np.asarray(world_quat_xyzw, dtype=np.float64))
+
+    def quat_to_world(self, side_quat_xyzw: np.ndarray) -> np.ndarray:
+        return quat_mul(yaw_quat(self.yaw_rad), np.asarray(side_quat_xyzw, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where an arrangement puts one cube: on the table at ``xy_m`` or on another cube."""
+
+    cube: str
+    on: str
+    xy_m: tuple[float, float] | None = None
+    yaw_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class Arrangement:
+    """Cubes of one side, resolved to poses in that side's frame."""
+
+    placements: tuple[Placement, ...]
+    poses: Mapping[str, Pose] = field(default_factory=dict)
+
+    def support_of(self, cube: str) -> str:
+        for p in self.placements:
+            if p.cube == cube:
+                return p.on
+        raise KeyError(cube)
+
+    def stacks(self) -> list[list[str]]:
+        """Towers bottom-up, e.g. [['red', 'blue'], ['green']]."""
+        above = {p.on: p.cube for p in self.placements if p.on != TABLE}
+        towers = []
+        for p in self.placements:
+            if p.on == TABLE:
+                tower = [p.cube]
+                while tower[-1] in above:
+                    tower.append(above[tower[-1]])
+                towers.append(tower)
+        return towers
+
+    def positions(self, cube_names: tuple[str, ...]) -> np.ndarray:
+        """(cube_count, 3) positions in the order of ``cube_names``."""
+        return np.array([self.poses[n].position_m for n in cube_names], dtype=np.float64)
+
+    def quats(self, cube_names: tuple[str, ...]) -> np.ndarray:
+        return np.array([self.poses[n].quat_xyzw for n in cube_names], dtype=np.float64)
+
+
+def yaw_quat(yaw_rad: float) -> np.ndarray:
+    return np.array([0.0, 0.0, math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)])
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) quaternions in (x, y, z, w) order."""
+    ax, ay, az, aw = np.moveaxis(np.broadcast_to(a, np.broadcast_shapes(a.shape, b.shape)), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.broadcast_to(b, np.broadcast_shapes(a.shape, b.shape)), -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete set-up: cubes, table, robot, the two sides, start arrangements and goals."""
+
+    name: str
+    cubes: tuple[Cube, ...]
+    table: Table
+    robot: Robot
+    sides: Mapping[str, SideFrame]
+    robot_start: Arrangement
+    human_start: Arrangement
+    goals: Mapping[str, Arrangement]
+    perturbation_presets: Mapping[str, str] = field(default_factory=dict)
+    description: str = ""
+    source: str = ""
+
+    @property
+    def cube_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.cubes)
+
+    @property
+    def edges_m(self) -> np.ndarray:
+        return np.array([c.edge_m for c in self.cubes], dtype=np.float64)
+
+    def cube(self, name: str) -> Cube:
+        for c in self.cubes:
+            if c.name == name:
+                return c
+        raise KeyError(name)

@@ -1,0 +1,147 @@
+"""The symbolic vocabulary: Table 1 predicates as ground atoms, and symbolic states.
+
+An atom is ``(predicate, args)``, e.g. ``("is_above", ("blue", "red"))``. A state is the
+frozenset of the atoms that hold (closed world: every other atom is false). Objects are the
+cubes (by colour), the ``table`` and the ``gripper``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from batchlfd.scene import GRIPPER, TABLE
+
+Atom = tuple[str, tuple[str, ...]]
+State = frozenset[Atom]
+
+# Predicate name -> parameter types. ``is_on_table`` is IsInTouch(cube, table): the support
+# relation that DESIGN.md's soundness note needs (Table 1 has no way to say a cube rests on
+# the table).
+PREDICATES: dict[str, tuple[str, ...]] = {
+    "is_interactable": ("cube",),
+    "is_grasped": ("cube",),
+    "is_reachable": ("cube",),
+    "is_on_table": ("cube", "table"),
+    "is_above": ("cube", "cube"),
+    "is_in_touch": ("cube", "cube"),
+    "is_gripper_empty": ("gripper",),
+}
+
+# The thesis's names (Table 1), for plain-language output.
+THESIS_NAMES = {
+    "is_interactable": "IsObjectInteractable",
+    "is_grasped": "IsGrasped",
+    "is_reachable": "IsReachable",
+    "is_on_table": "IsInTouch(·, table)",
+    "is_above": "IsAbove",
+    "is_in_touch": "IsInTouch",
+    "is_gripper_empty": "IsGripperEmpty",
+}
+
+PLAIN_WORDS = {
+    "is_interactable": "nothing rests on {0}",
+    "is_grasped": "{0} is in the gripper",
+    "is_reachable": "{0} is within the robot's reach",
+    "is_on_table": "{0} rests on the {1}",
+    "is_above": "{0} is above {1}",
+    "is_in_touch": "{0} touches {1}",
+    "is_gripper_empty": "the {0} is empty",
+}
+
+
+def atom_text(atom: Atom) -> str:
+    name, args = atom
+    return f"{name}({', '.join(args)})"
+
+
+def plain_text(atom: Atom, value: bool = True) -> str:
+    name, args = atom
+    text = PLAIN_WORDS[name].format(*args)
+    return text if value else f"not: {text}"
+
+
+def format_state(state: Iterable[Atom]) -> list[str]:
+    return sorted(atom_text(a) for a in state)
+
+
+@dataclass(frozen=True)
+class PredicateTables:
+    """Boolean predicate tables for a batch of configurations.
+
+    Shapes: unary tables ``(batch, cube_count)``, pair tables ``(batch, cube_count,
+    cube_count)`` with ``[b, i, j]`` = P(cube_i, cube_j), ``gripper_empty`` ``(batch,)``.
+    """
+
+    interactable: np.ndarray
+    grasped: np.ndarray
+    reachable: np.ndarray
+    on_table: np.ndarray
+    above: np.ndarray
+    in_touch: np.ndarray
+    gripper_empty: np.ndarray
+
+    @property
+    def batch(self) -> int:
+        return int(self.gripper_empty.shape[0])
+
+    def row(self, b: int) -> PredicateTables:
+        """The tables of one configuration, keeping the batch axis (length 1)."""
+        return PredicateTables(*(getattr(self, f)[b : b + 1] for f in TABLE_FIELDS))
+
+    def equal(self, other: PredicateTables) -> bool:
+        return all(np.array_equal(getattr(self, f), getattr(other, f)) for f in TABLE_FIELDS)
+
+
+TABLE_FIELDS = (
+    "interactable",
+    "grasped",
+    "reachable",
+    "on_table",
+    "above",
+    "in_touch",
+    "gripper_empty",
+)
+
+
+def state_of(tables: PredicateTables, b: int, cube_names: Sequence[str]) -> State:
+    """The symbolic state (true atoms) of configuration ``b``."""
+    atoms: set[Atom] = set()
+    for i, c in enumerate(cube_names):
+        if tables.interactable[b, i]:
+            atoms.add(("is_interactable", (c,)))
+        if tables.grasped[b, i]:
+            atoms.add(("is_grasped", (c,)))
+        if tables.reachable[b, i]:
+            atoms.add(("is_reachable", (c,)))
+        if tables.on_table[b, i]:
+            atoms.add(("is_on_table", (c, TABLE)))
+    ii, jj = np.nonzero(tables.above[b])
+    atoms.update(("is_above", (cube_names[i], cube_names[j])) for i, j in zip(ii, jj, strict=True))
+    ii, jj = np.nonzero(tables.in_touch[b])
+    atoms.update(
+        ("is_in_touch", (cube_names[i], cube_names[j])) for i, j in zip(ii, jj, strict=True)
+    )
+    if tables.gripper_empty[b]:
+        atoms.add(("is_gripper_empty", (GRIPPER,)))
+    return frozenset(atoms)
+
+
+def states_of(tables: PredicateTables, cube_names: Sequence[str]) -> list[State]:
+    return [state_of(tables, b, cube_names) for b in range(tables.batch)]
+
+
+def all_atoms(cube_names: Sequence[str]) -> list[Atom]:
+    """Every ground atom over these cubes (the closed-world universe)."""
+    out: list[Atom] = []
+    for c in cube_names:
+        out += [("is_interactable", (c,)), ("is_grasped", (c,)), ("is_reachable", (c,))]
+        out.append(("is_on_table", (c, TABLE)))
+    for a in cube_names:
+        for b in cube_names:
+            if a != b:
+                out += [("is_above", (a, b)), ("is_in_touch", (a, b))]
+    out.append(("is_gripper_empty", (GRIPPER,)))
+    return out

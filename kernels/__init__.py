@@ -1,0 +1,1 @@
+"""Warp kernels of batchlfd (installed as ``batchlfd.kernels``)."""

@@ -1,0 +1,150 @@
+"""Host side of the predicate kernel: buffers, one launch per batch, results as NumPy tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
+from batchlfd.kernels.predicates import HELD_NONE, HELD_UNKNOWN, evaluate_predicates
+from batchlfd.symbols import TABLE_FIELDS, PredicateTables
+
+__all__ = ["HELD_NONE", "HELD_UNKNOWN", "PredicateEvaluator", "evaluate", "resolve_device"]
+
+
+def resolve_device(device: str | None) -> str:
+    """``None``/"auto" -> cuda:0 when present, else cpu; raises DeviceError when absent."""
+    from batchlfd.errors import DeviceError
+
+    wp.config.quiet = True
+    wp.init()
+    if device in (None, "auto"):
+        return "cuda:0" if wp.is_cuda_available() else "cpu"
+    try:
+        return str(wp.get_device(device))
+    except (RuntimeError, ValueError) as exc:
+        available = ", ".join(str(d) for d in wp.get_devices())
+        raise DeviceError(
+            f"device {device!r} is not available ({exc}); available: {available}"
+        ) from None
+
+
+class PredicateEvaluator:
+    """Evaluates predicates for batches of ``cube_count`` cubes on one Warp device.
+
+    Args:
+        edges_m: (cube_count,) cube edge lengths.
+        robot_base_m: (3,) robot base in the side frame.
+        thresholds: the tolerances of :class:`batchlfd.config.Thresholds`.
+        device: a Warp device name.
+    """
+
+    def __init__(
+        self,
+        edges_m: np.ndarray,
+        robot_base_m=(0.0, 0.0, 0.0),
+        thresholds: Thresholds = DEFAULT_THRESHOLDS,
+        device: str | None = "cpu",
+    ) -> None:
+        self.device = resolve_device(device)
+        self.cube_count = len(edges_m)
+        self.thresholds = thresholds
+        t = thresholds
+        self._half = wp.array(np.asarray(edges_m, np.float32) / 2, dtype=float, device=self.device)
+        self._params = (
+            wp.vec3(*(float(v) for v in robot_base_m)),
+            float(np.float32(t.reach_m) ** 2),
+            float(np.float32(t.min_reach_m) ** 2),
+            float(t.contact_tol_m),
+            float(t.overlap_min_m),
+            float(np.float32(t.grasp_radius_m) ** 2),
+        )
+        self._batch = -1
+
+    def _allocate(self, batch: int) -> None:
+        n, dev = self.cube_count, self.device
+        self.out_unary = {
+            f: wp.zeros((batch, n), dtype=wp.uint8, device=dev)
+            for f in ("interactable", "grasped", "reachable", "on_table")
+        }
+        self.out_pair = {
+            f: wp.zeros((batch, n, n), dtype=wp.uint8, device=dev) for f in ("above", "in_touch")
+        }
+        self.out_empty = wp.zeros(batch, dtype=wp.uint8, device=dev)
+        self._batch = batch
+
+    def launch(self, cube_pos, cube_quat, hand_pos, hand_closed, held) -> None:
+        """Launch on Warp arrays already on the device (no copies): shapes (batch, cube_count)
+        of vec3/quat, and (batch,) of vec3/int32/int32. Results stay in ``out_*``."""
+        batch = cube_pos.shape[0]
+        if batch != self._batch:
+            self._allocate(batch)
+        wp.launch(
+            evaluate_predicates,
+            dim=(batch, self.cube_count),
+            inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
+            outputs=[
+                self.out_unary["interactable"],
+                self.out_unary["grasped"],
+                self.out_unary["reachable"],
+                self.out_unary["on_table"],
+                self.out_pair["above"],
+                self.out_pair["in_touch"],
+                self.out_empty,
+            ],
+            device=self.device,
+        )
+
+    def evaluate(
+        self,
+        cube_pos_m: np.ndarray,
+        cube_quat_xyzw: np.ndarray,
+        hand_pos_m: np.ndarray | None = None,
+        hand_closed: np.ndarray | None = None,
+        held: np.ndarray | None = None,
+    ) -> PredicateTables:
+        """NumPy in, NumPy out: (batch, cube_count, 3/4) poses, (batch, 3) hand, (batch,) flags.
+
+        ``held`` is the index of the held cube, ``HELD_NONE`` or ``HELD_UNKNOWN``; without a
+        hand the gripper is taken as open.
+        """
+        pos = np.ascontiguousarray(cube_pos_m, dtype=np.float32)
+        batch = pos.shape[0]
+        if pos.ndim != 3 or pos.shape[1:] != (self.cube_count, 3):
+            raise ValueError(f"cube_pos_m must be (batch, {self.cube_count}, 3), got {pos.shape}")
+        quat = np.ascontiguousarray(cube_quat_xyzw, dtype=np.float32)
+        if hand_pos_m is None:
+            hand_pos_m = np.zeros((batch, 3), np.float32)
+        if hand_closed is None:
+            hand_closed = np.zeros(batch, np.int32)
+        if held is None:
+            held = np.full(batch, HELD_NONE, np.int32)
+        dev = self.device
+        self.launch(
+            wp.array(pos, dtype=wp.vec3, device=dev),
+            wp.array(quat, dtype=wp.quat, device=dev),
+            wp.array(np.ascontiguousarray(hand_pos_m, np.float32), dtype=wp.vec3, device=dev),
+            wp.array(np.asarray(hand_closed, np.int32), dtype=wp.int32, device=dev),
+            wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev),
+        )
+        return self.tables()
+
+    def tables(self) -> PredicateTables:
+        arrays = {**self.out_unary, **self.out_pair, "gripper_empty": self.out_empty}
+        return PredicateTables(**{f: arrays[f].numpy().astype(bool) for f in TABLE_FIELDS})
+
+
+def evaluate(
+    edges_m,
+    cube_pos_m,
+    cube_quat_xyzw,
+    hand_pos_m=None,
+    hand_closed=None,
+    held=None,
+    robot_base_m=(0.0, 0.0, 0.0),
+    thresholds: Thresholds = DEFAULT_THRESHOLDS,
+    device: str | None = "cpu",
+) -> PredicateTables:
+    """One-shot convenience wrapper around :class:`PredicateEvaluator`."""
+    ev = PredicateEvaluator(edges_m, robot_base_m, thresholds, device)
+    return ev.evaluate(cube_pos_m, cube_quat_xyzw, hand_pos_m, hand_closed, held)

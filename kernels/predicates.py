@@ -1,0 +1,152 @@
+"""One fused Warp launch that evaluates the Table 1 predicates for a batch of configurations.
+
+Launch ``dim=(batch, cube_count)``: thread ``(b, i)`` computes the unary predicates of cube
+``i`` in configuration ``b`` and row ``i`` of the pair tables. Geometry is that of each
+cube's world-axis-aligned bounding box (AABB), exact for upright cubes and conservative for
+tilted ones; the NumPy reference in :mod:`batchlfd.reference` implements the same formulas.
+
+Definitions (``tol`` = contact tolerance, AABB bottom/top along z, side frame with the table
+top at z = 0):
+
+* in_touch(i, j): the AABB gap along every axis is at most ``tol``.
+* above(i, j): xy footprints overlap by at least ``overlap_min`` on both axes, bottom_i >=
+  top_j - tol, z_i > z_j, and no third cube k lies between them (overlapping both in xy with
+  bottom_i >= top_k - tol and bottom_k >= top_j - tol): i is *directly* above j.
+* interactable(i): no cube j rests on i (j touches i, overlaps it in xy, bottom_j >= top_i - tol
+  and z_j > z_i).
+* on_table(i): |bottom_i| <= tol.
+* reachable(i): min_reach <= |p_i - base| <= reach.
+* grasped(i): the hand is closed and holds i: ``held`` names it (>= 0), or ``held`` is
+  ``HELD_UNKNOWN`` and i is the nearest cube whose centre is within ``grasp_radius``.
+* gripper_empty: no cube is grasped.
+
+Distances are compared squared, so no square root enters a decision.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+HELD_NONE = wp.constant(-1)  # the hand holds nothing (the recorder or the simulator knows)
+HELD_UNKNOWN = wp.constant(-2)  # the recorder does not know: infer from geometry
+
+
+@wp.func
+def aabb_half_extent(q: wp.quat, half_edge: float) -> wp.vec3:
+    """Half extents (m) along the frame axes of a cube of half edge ``half_edge`` rotated by q."""
+    x = q[0]
+    y = q[1]
+    z = q[2]
+    w = q[3]
+    r00 = 1.0 - 2.0 * (y * y + z * z)
+    r01 = 2.0 * (x * y - z * w)
+    r02 = 2.0 * (x * z + y * w)
+    r10 = 2.0 * (x * y + z * w)
+    r11 = 1.0 - 2.0 * (x * x + z * z)
+    r12 = 2.0 * (y * z - x * w)
+    r20 = 2.0 * (x * z - y * w)
+    r21 = 2.0 * (y * z + x * w)
+    r22 = 1.0 - 2.0 * (x * x + y * y)
+    return wp.vec3(
+        (wp.abs(r00) + wp.abs(r01) + wp.abs(r02)) * half_edge,
+        (wp.abs(r10) + wp.abs(r11) + wp.abs(r12)) * half_edge,
+        (wp.abs(r20) + wp.abs(r21) + wp.abs(r22)) * half_edge,
+    )
+
+
+@wp.func
+def xy_overlap(pa: wp.vec3, ha: wp.vec3, pb: wp.vec3, hb: wp.vec3, overlap_min: float) -> bool:
+    ox = (ha[0] + hb[0]) - wp.abs(pa[0] - pb[0])
+    oy = (ha[1] + hb[1]) - wp.abs(pa[1] - pb[1])
+    return ox >= overlap_min and oy >= overlap_min
+
+
+@wp.kernel
+def evaluate_predicates(
+    # Model:
+    cube_half_edge: wp.array(dtype=float),
+    robot_base: wp.vec3,
+    reach_sq: float,
+    min_reach_sq: float,
+    contact_tol: float,
+    overlap_min: float,
+    grasp_radius_sq: float,
+    # Data in:
+    cube_pos_in: wp.array2d(dtype=wp.vec3),
+    cube_quat_in: wp.array2d(dtype=wp.quat),
+    hand_pos_in: wp.array(dtype=wp.vec3),
+    hand_closed_in: wp.array(dtype=wp.int32),
+    held_in: wp.array(dtype=wp.int32),
+    # Data out:
+    interactable_out: wp.array2d(dtype=wp.uint8),
+    grasped_out: wp.array2d(dtype=wp.uint8),
+    reachable_out: wp.array2d(dtype=wp.uint8),
+    on_table_out: wp.array2d(dtype=wp.uint8),
+    above_out: wp.array3d(dtype=wp.uint8),
+    in_touch_out: wp.array3d(dtype=wp.uint8),
+    gripper_empty_out: wp.array(dtype=wp.uint8),
+):
+    b, i = wp.tid()
+    cube_count = cube_pos_in.shape[1]
+    pi = cube_pos_in[b, i]
+    hi = aabb_half_extent(cube_quat_in[b, i], cube_half_edge[i])
+    bottom_i = pi[2] - hi[2]
+    top_i = pi[2] + hi[2]
+
+    # Which cube the hand holds (every thread of the configuration agrees).
+    grasp = int(-1)
+    if hand_closed_in[b] != 0:
+        held = held_in[b]
+        if held >= 0:
+            grasp = held
+        elif held == HELD_UNKNOWN:
+            hand = hand_pos_in[b]
+            best = float(3.0e38)
+            for j in range(cube_count):
+                d = cube_pos_in[b, j] - hand
+                dsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+                if dsq <= grasp_radius_sq and dsq < best:
+                    best = dsq
+                    grasp = j
+    if i == 0:
+        gripper_empty_out[b] = wp.uint8(grasp < 0)
+    grasped_out[b, i] = wp.uint8(grasp == i)
+
+    r = pi - robot_base
+    rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    reachable_out[b, i] = wp.uint8(rsq <= reach_sq and rsq >= min_reach_sq)
+    on_table_out[b, i] = wp.uint8(wp.abs(bottom_i) <= contact_tol)
+
+    interactable = bool(True)
+    for j in range(cube_count):
+        touch = bool(False)
+        above = bool(False)
+        if j != i:
+            pj = cube_pos_in[b, j]
+            hj = aabb_half_extent(cube_quat_in[b, j], cube_half_edge[j])
+            gx = wp.abs(pi[0] - pj[0]) - (hi[0] + hj[0])
+            gy = wp.abs(pi[1] - pj[1]) - (hi[1] + hj[1])
+            gz = wp.abs(pi[2] - pj[2]) - (hi[2] + hj[2])
+            touch = gx <= contact_tol and gy <= contact_tol and gz <= contact_tol
+            overlap = xy_overlap(pi, hi, pj, hj, overlap_min)
+            top_j = pj[2] + hj[2]
+            bottom_j = pj[2] - hj[2]
+            # j rests on i: i is not interactable.
+            if touch and overlap and bottom_j >= top_i - contact_tol and pj[2] > pi[2]:
+                interactable = False
+            above = overlap and bottom_i >= top_j - contact_tol and pi[2] > pj[2]
+            if above:
+                for k in range(cube_count):
+                    if k != i and k != j:
+                        pk = cube_pos_in[b, k]
+                        hk = aabb_half_extent(cube_quat_in[b, k], cube_half_edge[k])
+                        if (
+                            xy_overlap(pi, hi, pk, hk, overlap_min)
+                            and xy_overlap(pk, hk, pj, hj, overlap_min)
+                            and bottom_i >= (pk[2] + hk[2]) - contact_tol
+                            and (pk[2] - hk[2]) >= top_j - contact_tol
+                        ):
+                            above = False
+        above_out[b, i, j] = wp.uint8(above)
+        in_touch_out[b, i, j] = wp.uint8(touch)
+    interactable_out[b, i] = wp.uint8(interactable)

@@ -1,0 +1,1 @@
+"""Scenario files and recorded demonstrations shipped with batchlfd (data, not code)."""

@@ -1,0 +1,1 @@
+"""Textual terminal UI of batchlfd (installed as ``batchlfd.tui``)."""
