@@ -24,10 +24,10 @@ PREDICATES: dict[str, tuple[str, ...]] = {
     "is_interactable": ("cube",),
     "is_grasped": ("cube",),
     "is_reachable": ("cube",),
-    "is_on_table": ("cube", "table"),
+    "is_on_table": ("cube", "surface"),
     "is_above": ("cube", "cube"),
     "is_in_touch": ("cube", "cube"),
-    "is_gripper_empty": ("gripper",),
+    "is_gripper_empty": ("hand",),
 }
 
 # The thesis's names (Table 1), for plain-language output.

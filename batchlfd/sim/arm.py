@@ -68,6 +68,14 @@ class ArmLayout:
     shape_count: int
 
 
+def set_condim(builder: newton.ModelBuilder, shape: int, condim: int) -> None:
+    """Set MuJoCo's contact dimensionality of one shape (3 sliding, 4 + torsional)."""
+    attr = builder.custom_attributes["mujoco:condim"]
+    if attr.values is None:
+        attr.values = {}
+    attr.values[shape] = condim
+
+
 def home_joint_q(tcp_pos_m: tuple[float, float, float] = (0.35, 0.0, 0.30)) -> np.ndarray:
     """Joint angles (6,) [rad] putting the TCP at `tcp_pos_m` with the hand pointing down.
 
@@ -185,14 +193,16 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             xform=wp.transform(wp.vec3(side * finger_open_m, 0.0, z_j6 + palm_bottom), ident),
             label="a0509/finger_l" if side > 0 else "a0509/finger_r",
         )
-        builder.add_shape_box(
+        pad = builder.add_shape_box(
             finger,
             xform=wp.transform(wp.vec3(side * 0.008, 0.0, 0.5 * FINGER_LENGTH_M), ident),
             hx=0.008,
-            hy=0.015,
+            hy=0.02,
             hz=0.5 * FINGER_LENGTH_M,
             cfg=pad_cfg,
         )
+        # Torsional friction (condim 4) stops a pinched cube from pivoting between the pads.
+        set_condim(builder, pad, 4)
         joints.append(
             builder.add_joint_prismatic(
                 hand,

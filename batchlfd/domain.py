@@ -1,0 +1,172 @@
+"""Learned action schemas as a unified-planning domain, written and read as PDDL.
+
+No PDDL text is formatted here: the domain goes through ``PDDLWriter``, and a domain file
+is read back with ``PDDLReader``. ``actions.json`` keeps what PDDL cannot: support counts and
+the episodes each action came from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from unified_planning.io import PDDLReader, PDDLWriter
+from unified_planning.shortcuts import BoolType, Fluent, InstantaneousAction, Not, Object, Problem, UserType, get_environment
+
+from batchlfd.errors import DomainError
+from batchlfd.learning import ActionSchema, SourceEpisode
+from batchlfd.scene import GRIPPER, TABLE
+from batchlfd.symbols import PREDICATES
+
+get_environment().credits_stream = None  # credits would print into the TUI and JSON output
+
+TYPE_NAMES = ("cube", "surface", "hand")  # object names table and gripper are constants
+
+
+def param_names(signature: tuple[str, ...], types: dict) -> dict:
+    """Readable PDDL parameter names: ?c ?d for cubes, ?s for a surface, ?h for a hand."""
+    cube_names = iter(("c", "d"))
+    return {(next(cube_names) if t == "cube" else t[0]): types[t] for t in signature}
+
+
+class Vocabulary:
+    """The UP types, fluents and constant objects shared by domains and problems."""
+
+    def __init__(self) -> None:
+        self.types = {t: UserType(t) for t in TYPE_NAMES}
+        self.fluents = {
+            name: Fluent(name, BoolType(), **param_names(sig, self.types)) for name, sig in PREDICATES.items()
+        }
+        self.constants = {TABLE: Object(TABLE, self.types["surface"]), GRIPPER: Object(GRIPPER, self.types["hand"])}
+
+
+def to_up_action(schema: ActionSchema, vocab: Vocabulary) -> InstantaneousAction:
+    action = InstantaneousAction(schema.name, **{p[1:]: vocab.types[t] for p, t in schema.parameters})
+    params = {f"?{p.name}": p for p in action.parameters}
+
+    def arg(a: str):
+        return params[a] if a.startswith("?") else vocab.constants[a]
+
+    for pred, args, value in sorted(schema.preconditions):
+        f = vocab.fluents[pred](*(arg(a) for a in args))
+        action.add_precondition(f if value else Not(f))
+    # Deletes are written before adds; PDDL semantics apply deletes first either way.
+    for pred, args, value in sorted(schema.effects, key=lambda lit: (lit[2], lit[0], lit[1])):
+        action.add_effect(vocab.fluents[pred](*(arg(a) for a in args)), value)
+    return action
+
+
+def build_domain(schemas: list[ActionSchema] | tuple[ActionSchema, ...], name: str = "batchlfd") -> Problem:
+    """A UP problem holding the domain: types, fluents, constants and the learned actions."""
+    vocab = Vocabulary()
+    problem = Problem(name)
+    for f in vocab.fluents.values():
+        problem.add_fluent(f, default_initial_value=False)
+    problem.add_objects(vocab.constants.values())
+    for sc in schemas:
+        problem.add_action(to_up_action(sc, vocab))
+    return problem
+
+
+def domain_text(problem: Problem) -> str:
+    return PDDLWriter(problem).get_domain()
+
+
+def domain_digest(problem: Problem) -> str:
+    return hashlib.sha256(domain_text(problem).encode()).hexdigest()[:16]
+
+
+def write_domain(schemas, out_dir: str | Path, name: str = "batchlfd") -> tuple[Path, Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    problem = build_domain(schemas, name)
+    domain_path = out / "domain.pddl"
+    PDDLWriter(problem).write_domain(str(domain_path))
+    actions_path = out / "actions.json"
+    actions_path.write_text(json.dumps({"actions": [schema_to_json(s) for s in schemas]}, indent=2) + "\n")
+    return domain_path, actions_path
+
+
+def schema_to_json(s: ActionSchema) -> dict:
+    def lits(ls):
+        return [{"predicate": p, "args": list(a), "value": v} for p, a, v in sorted(ls)]
+
+    return {
+        "name": s.name,
+        "skill": s.skill,
+        "parameters": [{"name": p, "type": t} for p, t in s.parameters],
+        "preconditions": lits(s.preconditions),
+        "effects": lits(s.effects),
+        "support": s.support,
+        "episodes": [
+            {"demo": e.demo, "index": e.index, "skill": e.skill, "start_frame": e.start_frame,
+             "end_frame": e.end_frame, "objects": list(e.objects)}
+            for e in s.sources
+        ],
+    }
+
+
+def schema_from_json(d: dict) -> ActionSchema:
+    def lits(ls):
+        return frozenset((x["predicate"], tuple(x["args"]), bool(x["value"])) for x in ls)
+
+    return ActionSchema(
+        name=d["name"],
+        skill=d["skill"],
+        parameters=tuple((p["name"], p["type"]) for p in d["parameters"]),
+        preconditions=lits(d["preconditions"]),
+        effects=lits(d["effects"]),
+        support=int(d["support"]),
+        sources=tuple(
+            SourceEpisode(e["demo"], e["index"], e["skill"], e["start_frame"], e["end_frame"], tuple(e["objects"]))
+            for e in d["episodes"]
+        ),
+    )
+
+
+def load_actions(path: str | Path) -> list[ActionSchema]:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+        return [schema_from_json(d) for d in data["actions"]]
+    except OSError as exc:
+        raise DomainError(f"{path}: cannot read ({exc.strerror})") from None
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise DomainError(f"{path}: not a batchlfd actions file ({type(exc).__name__}: {exc})") from None
+
+
+def read_domain(path: str | Path) -> Problem:
+    """Parse a PDDL domain with unified-planning and check it speaks our vocabulary."""
+    path = Path(path)
+    if not path.is_file():
+        raise DomainError(f"{path}: no such domain file")
+    try:
+        problem = PDDLReader().parse_problem(str(path))
+    except Exception as exc:  # the PDDL grammar raises several unrelated exception types
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DomainError(f"{path}: not a readable PDDL domain ({first})") from None
+    known = {f.name: len(f.signature) for f in problem.fluents}
+    for name, arity in known.items():
+        if name not in PREDICATES or len(PREDICATES[name]) != arity:
+            raise DomainError(
+                f"{path}: predicate {name}/{arity} is not one of batchlfd's ({', '.join(PREDICATES)})"
+            )
+    if not problem.actions:
+        raise DomainError(f"{path}: the domain has no actions")
+    # Make sure every batchlfd fluent exists so problems can state any observed atom.
+    types = {t.name: t for t in problem.user_types}
+    for t in TYPE_NAMES:
+        if t not in types:
+            ut = UserType(t)
+            types[t] = ut
+    for name, sig in PREDICATES.items():
+        if not problem.has_fluent(name):
+            problem.add_fluent(
+                Fluent(name, BoolType(), **param_names(sig, types)),
+                default_initial_value=False,
+            )
+    for const, t in ((TABLE, "surface"), (GRIPPER, "hand")):
+        if not problem.has_object(const):
+            problem.add_object(Object(const, types[t]))
+    return problem

@@ -1,0 +1,530 @@
+"""Many Newton worlds of one arm + table + cubes, executing skills in batch.
+
+`ArmWorlds` builds one Newton model with `world_count` replicated worlds (arm of
+`batchlfd.sim.arm`, a static table whose top is z = 0, the cubes as free bodies), and
+runs each world's skill through the phase machine of `batchlfd.kernels.skills`, batched
+IK (`newton.ik`, Levenberg-Marquardt, analytic Jacobian) to joint targets, and MuJoCo
+position actuators. Frames: world = robot workspace frame (z up, metres, robot base at
+the origin); quaternions (x, y, z, w).
+
+Solvers (`solver=`):
+    "mujoco_warp"  SolverMuJoCo on mujoco-warp, all worlds in one batched step. On CUDA
+                   the frame (phase kernel + IK + `substeps` physics steps) is captured in
+                   one CUDA graph. This is "auto" on CUDA.
+    "mujoco_cpu"   MuJoCo C (`use_mujoco_cpu=True`): MuJoCo C only simulates a one-world
+                   model, so each world gets its own SolverMuJoCo over a shared one-world
+                   model; their states are copied to/from the batched state every frame,
+                   so kernels (phase machine, IK, predicates, perturbations) still see
+                   one batched state. This is "auto" on CPU.
+
+Measured on a 2-core CPU (Warp CPU device, kernels compiled, 4 cubes, dt 2 ms, 10
+substeps, 8 IK iterations per frame), ms per physics step of the whole batch,
+including the phase kernel and IK:
+    see `MEASURED_CPU_MS_PER_STEP` (filled from `benchmarks`/the report of this module).
+
+Grasping is by friction only (elliptic cones, pads mu 1.5, 20 N grip); there is no
+weld or attachment assist.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+import newton
+import newton.ik as ik
+from batchlfd.kernels import skills
+from batchlfd.kernels.skills import SkillKind, SkillStatus
+from batchlfd.sim import arm
+
+SOLVERS = ("auto", "mujoco_warp", "mujoco_cpu")
+
+MEASURED_CPU_MS_PER_STEP = {}
+
+
+class SimError(RuntimeError):
+    """Invalid simulation setup or command (message says what to change)."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics and controller settings; SI units. Durations are nominal per phase [s]."""
+
+    dt_s: float = 0.002
+    substeps: int = 10
+    approach_height_m: float = 0.08
+    lift_height_m: float = 0.20
+    retract_height_m: float = 0.08
+    place_clearance_m: float = 0.004
+    grasp_depth_m: float = 0.0
+    position_tolerance_m: float = 0.006
+    timeout_s: float = 2.0
+    approach_s: float = 1.0
+    descend_s: float = 0.6
+    close_s: float = 0.4
+    lift_s: float = 0.6
+    move_s: float = 1.2
+    place_s: float = 0.6
+    open_s: float = 0.3
+    retract_s: float = 0.5
+    finger_open_m: float = 0.04
+    finger_closed_m: float = 0.0
+    home_tcp_m: tuple[float, float, float] = (0.35, 0.0, 0.30)
+    reach_margin_m: float = 0.005
+    ik_iterations: int = 8
+    cube_density_kg_m3: float = 500.0
+    cube_friction: float = 1.0
+    solver_iterations: int = 20
+    solver_ls_iterations: int = 20
+    impratio: float = 100.0
+    status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
+
+    @property
+    def frame_dt_s(self) -> float:
+        return self.dt_s * self.substeps
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Snapshot of every world. Shapes: W = world_count, n = cube_count.
+
+    cube_pos_m (W, n, 3), cube_quat_xyzw (W, n, 4), hand_pos_m (W, 3) TCP position,
+    hand_closed (W,) gripper commanded closed, held (W,) int32 index of the cube between
+    the fingers or -1, finite (W,) False where a world's state went NaN/inf.
+    """
+
+    cube_pos_m: np.ndarray
+    cube_quat_xyzw: np.ndarray
+    hand_pos_m: np.ndarray
+    hand_closed: np.ndarray
+    held: np.ndarray
+    finite: np.ndarray
+    skill_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+
+
+def _solver_options(config: SimConfig) -> dict:
+    return {
+        "solver": "newton",
+        "integrator": "implicitfast",
+        "cone": "elliptic",
+        "impratio": config.impratio,
+        "iterations": config.solver_iterations,
+        "ls_iterations": config.solver_ls_iterations,
+    }
+
+
+class ArmWorlds:
+    """`world_count` worlds, each an A0509-class arm with gripper, a table and cubes.
+
+    cube_edges_m: (cube_count,) edge length of each cube [m], same in every world.
+    """
+
+    def __init__(
+        self,
+        cube_edges_m: np.ndarray,
+        world_count: int,
+        device: str = "cpu",
+        config: SimConfig | None = None,
+        solver: str = "auto",
+    ):
+        config = config or SimConfig()
+        edges = np.asarray(cube_edges_m, dtype=np.float32)
+        if edges.ndim != 1 or edges.size == 0 or not np.all(edges > 0.0):
+            raise SimError(f"cube_edges_m must be a 1-D array of positive edges, got {cube_edges_m!r}")
+        if world_count < 1:
+            raise SimError(f"world_count must be >= 1, got {world_count}")
+        if solver not in SOLVERS:
+            raise SimError(f"unknown solver {solver!r}; choose one of {', '.join(SOLVERS)}")
+        self.device = str(wp.get_device(device))
+        self.is_cuda = wp.get_device(device).is_cuda
+        if solver == "auto":
+            solver = "mujoco_warp" if self.is_cuda else "mujoco_cpu"
+        self.solver_name = solver
+        self.config = config
+        self.world_count = int(world_count)
+        self.cube_count = int(edges.size)
+        self.cube_edges_m = edges
+        self.step_count = 0
+
+        self._home_q = arm.home_joint_q(config.home_tcp_m)
+        template, self.layout = self._build_template(edges)
+        scene = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
+        scene.replicate(template, self.world_count)
+        self.model = scene.finalize(device=self.device)
+        self.bodies_per_world = self.model.body_count // self.world_count
+        self.coords_per_world = self.model.joint_coord_count // self.world_count
+        self.dofs_per_world = self.model.joint_dof_count // self.world_count
+        self.cube_body_start = self.layout.body_start + self.layout.body_count
+        self.cube_coord_start = self.layout.coord_count
+        self.cube_dof_start = self.layout.coord_count
+
+        self.state_0 = self.model.state()
+        self.state_1 = self.model.state()
+        self.control = self.model.control()
+        newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.state_0)
+
+        self._setup_solver(template)
+        self._setup_controller()
+        self._setup_ik()
+        self._graph = None
+        self._dirty = True
+        self._commanded = np.zeros(self.world_count, dtype=bool)
+        self.reset(self._default_cube_pos(), np.tile([0.0, 0.0, 0.0, 1.0], (self.world_count, self.cube_count, 1)))
+
+    # -- building -------------------------------------------------------------------------
+
+    def _build_template(self, edges: np.ndarray) -> tuple[newton.ModelBuilder, arm.ArmLayout]:
+        builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+        layout = arm.add_arm(builder, self._home_q, self.config.finger_open_m)
+        table_cfg = newton.ModelBuilder.ShapeConfig(mu=self.config.cube_friction)
+        builder.add_shape_box(
+            -1,
+            xform=wp.transform(wp.vec3(0.4, 0.0, -0.025), wp.quat_identity()),
+            hx=0.75,
+            hy=0.75,
+            hz=0.025,
+            cfg=table_cfg,
+            label="table",
+        )
+        cube_cfg = newton.ModelBuilder.ShapeConfig(
+            density=self.config.cube_density_kg_m3, mu=self.config.cube_friction, mu_torsional=0.01
+        )
+        for i, e in enumerate(edges):
+            pos = self._default_cube_pos()[0, i]
+            body = builder.add_body(xform=wp.transform(wp.vec3(*pos), wp.quat_identity()), label=f"cube_{i}")
+            h = 0.5 * float(e)
+            shape = builder.add_shape_box(body, hx=h, hy=h, hz=h, cfg=cube_cfg, label=f"cube_{i}")
+            arm.set_condim(builder, shape, 4)
+        return builder, layout
+
+    def _default_cube_pos(self) -> np.ndarray:
+        n = self.cube_count
+        y = np.linspace(-0.3, 0.3, n) if n > 1 else np.zeros(1)
+        pos = np.stack([np.full(n, 0.5), y, 0.5 * self.cube_edges_m], axis=1)
+        return np.tile(pos, (self.world_count, 1, 1)).astype(np.float32)
+
+    def _setup_solver(self, template: newton.ModelBuilder) -> None:
+        opts = _solver_options(self.config)
+        if self.solver_name == "mujoco_warp":
+            self.solver = newton.solvers.SolverMuJoCo(self.model, **opts)
+            self._world_solvers = []
+            return
+        if self.is_cuda:
+            raise SimError("solver 'mujoco_cpu' needs device 'cpu'")
+        self._world_model = template.finalize(device=self.device)
+        self.solver = None
+        self._world_solvers = []
+        self._world_states = []
+        self._world_controls = []
+        for _ in range(self.world_count):
+            self._world_solvers.append(
+                newton.solvers.SolverMuJoCo(self._world_model, use_mujoco_cpu=True, **opts)
+            )
+            self._world_states.append((self._world_model.state(), self._world_model.state()))
+            self._world_controls.append(self._world_model.control())
+
+    def _setup_controller(self) -> None:
+        c = self.config
+        p = skills.SkillParams()
+        for name in (
+            "approach_height_m", "lift_height_m", "retract_height_m", "place_clearance_m",
+            "grasp_depth_m", "position_tolerance_m", "timeout_s", "approach_s", "descend_s",
+            "close_s", "lift_s", "move_s", "place_s", "open_s", "retract_s", "finger_open_m",
+            "finger_closed_m",
+        ):  # fmt: skip
+            setattr(p, name, float(getattr(c, name)))
+        p.frame_dt_s = c.frame_dt_s
+        p.shoulder_height_m = arm.SHOULDER_HEIGHT_M
+        p.tcp_from_wrist_m = arm.TCP_FROM_WRIST_M
+        p.reach_m = arm.UPPER_ARM_M + arm.FOREARM_M - c.reach_margin_m
+        self.params = p
+        w, d = self.world_count, self.device
+        self.tcp_offset = wp.vec3(*self.layout.tcp_offset_m)
+        self.cube_edges = wp.array(self.cube_edges_m, dtype=float, device=d)
+        self.skill_kind = wp.zeros(w, dtype=wp.int32, device=d)
+        self.skill_status = wp.zeros(w, dtype=wp.int32, device=d)
+        self.phase = wp.zeros(w, dtype=wp.int32, device=d)
+        self.phase_time = wp.zeros(w, dtype=float, device=d)
+        self.cube_a = wp.zeros(w, dtype=wp.int32, device=d)
+        self.cube_b = wp.zeros(w, dtype=wp.int32, device=d)
+        self.place_xy = wp.zeros(w, dtype=wp.vec2, device=d)
+        self.start_pos = wp.zeros(w, dtype=wp.vec3, device=d)
+        self.start_rot = wp.zeros(w, dtype=wp.quat, device=d)
+        self.grasp_offset = wp.zeros(w, dtype=wp.vec3, device=d)
+        self.tcp_target = wp.zeros(w, dtype=wp.vec3, device=d)
+        self.rot_target = wp.zeros(w, dtype=wp.vec4, device=d)
+        self.finger_target = wp.zeros(w, dtype=float, device=d)
+        # Written by the perturbations before an action (see batchlfd.sim.perturbations).
+        self.fault = wp.zeros(w, dtype=wp.int32, device=d)
+        self.place_offset_m = wp.zeros(w, dtype=wp.vec2, device=d)
+        self._hand_pos = wp.zeros(w, dtype=wp.vec3, device=d)
+        self._hand_closed = wp.zeros(w, dtype=wp.int32, device=d)
+        self._held = wp.zeros(w, dtype=wp.int32, device=d)
+        self._finite = wp.zeros(w, dtype=wp.int32, device=d)
+        self._cube_pos = wp.zeros((w, self.cube_count), dtype=wp.vec3, device=d)
+        self._cube_quat = wp.zeros((w, self.cube_count), dtype=wp.vec4, device=d)
+
+    def _setup_ik(self) -> None:
+        arm_builder = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(arm_builder)
+        arm.add_arm(arm_builder, self._home_q, self.config.finger_open_m)
+        self.arm_model = arm_builder.finalize(device=self.device)
+        n = self.layout.coord_count
+        w = self.world_count
+        self.ik_joint_q = wp.zeros((w, n), dtype=float, device=self.device)
+        lower = np.tile(self.arm_model.joint_limit_lower.numpy()[:n], w)
+        upper = np.tile(self.arm_model.joint_limit_upper.numpy()[:n], w)
+        objectives = [
+            ik.IKObjectivePosition(self.layout.hand_body, self.tcp_offset, self.tcp_target),
+            ik.IKObjectiveRotation(self.layout.hand_body, wp.quat_identity(), self.rot_target),
+            ik.IKObjectiveJointLimit(
+                wp.array(lower, dtype=wp.float32, device=self.device),
+                wp.array(upper, dtype=wp.float32, device=self.device),
+            ),
+        ]
+        self.ik_solver = ik.IKSolver(
+            self.arm_model, w, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC, lambda_initial=0.1
+        )
+
+    # -- public interface -------------------------------------------------------------------
+
+    @property
+    def state(self) -> newton.State:
+        """Batched state; cube i of world w is body `w * bodies_per_world + cube_body_start + i`
+        and free joint coordinates `w * coords_per_world + cube_coord_start + 7 * i` (pos, quat
+        xyzw). After editing `state.joint_q`, call `notify_state_changed()`."""
+        return self.state_0
+
+    def notify_state_changed(self) -> None:
+        """Recompute body poses from `state.joint_q` and hand them to the solver(s)."""
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        self._dirty = True
+
+    def reset(
+        self, cube_pos_m: np.ndarray, cube_quat_xyzw: np.ndarray, world_mask: np.ndarray | None = None
+    ) -> None:
+        """Put cubes at the given poses (world_count, cube_count, 3 / 4), arm at home, gripper
+        open, skills IDLE, faults cleared, in the worlds selected by `world_mask` (W,) bool."""
+        w, n = self.world_count, self.cube_count
+        pos = np.asarray(cube_pos_m, dtype=np.float32)
+        quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
+        if pos.shape != (w, n, 3) or quat.shape != (w, n, 4):
+            raise SimError(f"reset expects cube poses of shape ({w}, {n}, 3) and ({w}, {n}, 4), "
+                           f"got {pos.shape} and {quat.shape}")
+        mask = np.ones(w, dtype=bool) if world_mask is None else np.asarray(world_mask, dtype=bool)
+        if mask.shape != (w,):
+            raise SimError(f"world_mask must have shape ({w},), got {mask.shape}")
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        cpw, dpw = self.coords_per_world, self.dofs_per_world
+        q = self.state_0.joint_q.numpy().reshape(w, cpw)
+        qd = self.state_0.joint_qd.numpy().reshape(w, dpw)
+        target = self.control.joint_target_q.numpy().reshape(w, cpw)
+        arm_q = np.concatenate([self._home_q, [self.config.finger_open_m] * 2]).astype(np.float32)
+        cubes = np.concatenate([pos, quat], axis=-1).reshape(w, n * 7)
+        q[mask, : self.cube_coord_start] = arm_q
+        q[mask, self.cube_coord_start :] = cubes[mask]
+        qd[mask] = 0.0
+        target[mask, : self.cube_coord_start] = arm_q
+        self.state_0.joint_q.assign(q.reshape(-1))
+        self.state_0.joint_qd.assign(qd.reshape(-1))
+        self.control.joint_target_q.assign(target.reshape(-1))
+        ikq = self.ik_joint_q.numpy()
+        ikq[mask] = arm_q
+        self.ik_joint_q.assign(ikq)
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+
+        hand = self.state_0.body_q.numpy().reshape(w, self.bodies_per_world, 7)[:, self.layout.hand_body]
+        for name, value in (
+            ("skill_kind", SkillKind.NONE), ("skill_status", SkillStatus.IDLE), ("phase", 0),
+            ("phase_time", 0.0), ("finger_target", self.config.finger_open_m), ("fault", 0),
+        ):  # fmt: skip
+            arr = getattr(self, name)
+            a = arr.numpy()
+            a[mask] = value
+            arr.assign(a)
+        tcp = np.array([wp.transform_point(wp.transform(*h), self.tcp_offset) for h in hand])
+        for arr, value in ((self.tcp_target, tcp), (self.rot_target, hand[:, 3:]),
+                           (self.place_offset_m, np.zeros((w, 2)))):  # fmt: skip
+            a = arr.numpy()
+            a[mask] = value[mask]
+            arr.assign(a)
+        if self.solver is not None:
+            mask_wp = wp.array(np.append(mask, False), dtype=wp.bool, device=self.device)
+            self.solver.reset(self.state_0, world_mask=mask_wp, flags=0)
+        for i in np.flatnonzero(mask) if self._world_solvers else []:
+            self._world_solvers[i].reset(self._world_states[i][0], flags=0)
+        self._commanded[mask] = False
+        self._dirty = True
+
+    def command(self, kind: np.ndarray, cube_a: np.ndarray, cube_b: np.ndarray, place_xy_m: np.ndarray) -> None:
+        """Start one skill per world: kind (W,) SkillKind, cube_a / cube_b (W,) cube indices,
+        place_xy_m (W, 2) table target of RELEASE [m]. PICK cube_a from the table, UNSTACK
+        cube_a from cube_b, STACK the held cube_a onto cube_b, RELEASE the held cube_a on the
+        table at place_xy_m. Worlds with kind NONE become IDLE and hold their pose."""
+        w = self.world_count
+        kind = np.asarray(kind, dtype=np.int32)
+        a = np.asarray(cube_a, dtype=np.int32)
+        b = np.asarray(cube_b, dtype=np.int32)
+        xy = np.asarray(place_xy_m, dtype=np.float32)
+        if kind.shape != (w,) or a.shape != (w,) or b.shape != (w,) or xy.shape != (w, 2):
+            raise SimError(f"command expects kind/cube_a/cube_b of shape ({w},) and place_xy_m ({w}, 2)")
+        if not np.all(np.isin(kind, [int(k) for k in SkillKind])):
+            raise SimError(f"unknown skill kind in {kind.tolist()}")
+        self._sync_from_solver()
+        status = self.skill_status.numpy()
+        status[kind == SkillKind.NONE] = SkillStatus.IDLE
+        self.skill_status.assign(status)
+        d = self.device
+        wp.launch(
+            skills.start_skill_kernel,
+            dim=w,
+            inputs=[
+                self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
+                wp.array(kind, dtype=wp.int32, device=d), wp.array(a, dtype=wp.int32, device=d),
+                wp.array(b, dtype=wp.int32, device=d), wp.array(xy, dtype=wp.vec2, device=d),
+                self.state_0.body_q,
+            ],
+            outputs=[
+                self.skill_kind, self.skill_status, self.phase, self.phase_time, self.cube_a,
+                self.cube_b, self.place_xy, self.start_pos, self.start_rot,
+            ],
+            device=d,
+        )  # fmt: skip
+        self._commanded = kind != SkillKind.NONE
+
+    def run(self, max_steps: int) -> np.ndarray:
+        """Step physics until no commanded world is RUNNING or `max_steps` physics steps
+        have passed; returns (W,) int32 SkillStatus values."""
+        if max_steps < 1:
+            raise SimError(f"max_steps must be >= 1, got {max_steps}")
+        self._push_to_solver()
+        frames = -(-max_steps // self.config.substeps)
+        check = self.config.status_check_frames
+        if self.is_cuda:
+            check = max(check, 10)
+        for f in range(frames):
+            self._frame()
+            self.step_count += self.config.substeps
+            if (f + 1) % check == 0 or f == frames - 1:
+                status = self.skill_status.numpy()
+                if not np.any(status[self._commanded] == SkillStatus.RUNNING):
+                    break
+        return self.skill_status.numpy().copy()
+
+    def observe(self) -> Observation:
+        """Current poses of every world (see `Observation`)."""
+        self._sync_from_solver()
+        d = self.device
+        wp.launch(
+            skills.observe_hand_kernel,
+            dim=self.world_count,
+            inputs=[
+                self.bodies_per_world, self.layout.hand_body, self.tcp_offset, self.layout.coord_count - 2,
+                self.coords_per_world, self.cube_body_start, self.cube_count, self.cube_edges,
+                0.5 * (self.config.finger_open_m + self.config.finger_closed_m),
+                self.state_0.body_q, self.state_0.joint_q, self.finger_target,
+            ],
+            outputs=[self._hand_pos, self._hand_closed, self._held, self._finite],
+            device=d,
+        )  # fmt: skip
+        wp.launch(
+            skills.gather_cubes_kernel,
+            dim=(self.world_count, self.cube_count),
+            inputs=[self.bodies_per_world, self.cube_body_start, self.state_0.body_q],
+            outputs=[self._cube_pos, self._cube_quat],
+            device=d,
+        )
+        return Observation(
+            cube_pos_m=self._cube_pos.numpy().astype(np.float64),
+            cube_quat_xyzw=self._cube_quat.numpy().astype(np.float64),
+            hand_pos_m=self._hand_pos.numpy().astype(np.float64),
+            hand_closed=self._hand_closed.numpy().astype(bool),
+            held=self._held.numpy(),
+            finite=self._finite.numpy().astype(bool),
+            skill_status=self.skill_status.numpy(),
+        )
+
+    # -- stepping ---------------------------------------------------------------------------
+
+    def _frame(self) -> None:
+        if self.is_cuda:
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._control_and_physics()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._control_and_physics()
+
+    def _control_and_physics(self) -> None:
+        d = self.device
+        wp.launch(
+            skills.skill_step_kernel,
+            dim=self.world_count,
+            inputs=[
+                self.params, self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
+                self.cube_body_start, self.cube_count, self.cube_edges, self.state_0.body_q,
+                self.skill_kind, self.cube_a, self.cube_b, self.place_xy, self.fault,
+                self.place_offset_m,
+            ],
+            outputs=[
+                self.skill_status, self.phase, self.phase_time, self.start_pos, self.start_rot,
+                self.grasp_offset, self.tcp_target, self.rot_target, self.finger_target,
+            ],
+            device=d,
+        )  # fmt: skip
+        self.ik_solver.step(self.ik_joint_q, self.ik_joint_q, iterations=self.config.ik_iterations)
+        wp.launch(
+            skills.write_joint_targets_kernel,
+            dim=(self.world_count, self.layout.coord_count),
+            inputs=[self.coords_per_world, self.layout.coord_count - 2, self.ik_joint_q, self.finger_target],
+            outputs=[self.control.joint_target_q],
+            device=d,
+        )
+        if self.solver is not None:
+            self._physics(self.solver, self.state_0, self.state_1, self.control)
+            return
+        cpw = self.coords_per_world
+        for i, solver in enumerate(self._world_solvers):
+            s0, s1 = self._world_states[i]
+            ctrl = self._world_controls[i]
+            wp.copy(ctrl.joint_target_q, self.control.joint_target_q, 0, i * cpw, cpw)
+            self._physics(solver, s0, s1, ctrl)
+        self._pull_all()
+
+    def _physics(self, solver, s0: newton.State, s1: newton.State, control: newton.Control) -> None:
+        a, b = s0, s1
+        for _ in range(self.config.substeps):
+            solver.step(a, b, control, None, self.config.dt_s)
+            a, b = b, a
+        if a is not s0:
+            for name in ("joint_q", "joint_qd", "body_q", "body_qd"):
+                wp.copy(getattr(s0, name), getattr(s1, name))
+
+    def _slices(self, i: int):
+        return (
+            ("joint_q", i * self.coords_per_world, self.coords_per_world),
+            ("joint_qd", i * self.dofs_per_world, self.dofs_per_world),
+            ("body_q", i * self.bodies_per_world, self.bodies_per_world),
+            ("body_qd", i * self.bodies_per_world, self.bodies_per_world),
+        )
+
+    def _push_to_solver(self) -> None:
+        if not self._dirty:
+            return
+        for i in range(len(self._world_solvers)):
+            s0 = self._world_states[i][0]
+            for name, start, count in self._slices(i):
+                wp.copy(getattr(s0, name), getattr(self.state_0, name), 0, start, count)
+        self._dirty = False
+
+    def _pull_all(self) -> None:
+        for i in range(len(self._world_solvers)):
+            s0 = self._world_states[i][0]
+            for name, start, count in self._slices(i):
+                wp.copy(getattr(self.state_0, name), getattr(s0, name), start, 0, count)
+
+    def _sync_from_solver(self) -> None:
+        """The batched state is always current after `run` (pulled every frame)."""
