@@ -1,0 +1,5 @@
+import sys
+
+from batchlfd.cli import main
+
+sys.exit(main())

@@ -1,0 +1,588 @@
+"""The predicate kernel against its NumPy reference, and the meaning of each predicate.
+
+Exactness. The kernel must equal :func:`batchlfd.reference.evaluate_reference` *exactly*
+(``np.array_equal`` on every table), boundaries included. Both compute in float32, but the
+Warp compilers (LLVM on CPU, NVRTC on CUDA) may fuse a multiply and an add into one FMA,
+which rounds once where NumPy rounds twice; a comparison such as ``gap <= tol`` could then
+flip on a boundary. So the inputs are drawn on dyadic grids on which every intermediate
+value is exactly representable in float32, and fused or not, every operation is exact:
+
+* positions (cubes, hand, robot base) are multiples of ``U = 2**-10`` m, within about 1 m,
+  so coordinate differences need at most 12 significant bits and squared distances
+  (integers times ``2**-20``, below ``2**24`` of them) are exact;
+* quaternion components are multiples of ``2**-6`` (not normalised: the AABB formulas do
+  not need unit norm; drawn near the unit sphere), so rotation entries are multiples of
+  ``2**-12`` below 8 in magnitude;
+* edges are multiples of ``2**-10`` m in [0.02, 0.1], so AABB half extents are multiples
+  of ``2**-23`` of at most 22 bits, and ``p +- h`` and the gaps stay below 2 m;
+* the thresholds are dyadic too (:data:`THRESHOLDS`).
+
+A 45 degree tilt is then the quantised quaternion ``(24, 0, 0, 59) / 64``. On these grids
+the float64 Python loop (:func:`batchlfd.reference.evaluate_python_loop`) is exact as well,
+so it is compared on them too, plus on realistic, well-separated scenes with the default
+thresholds, where float32 and float64 cannot disagree.
+
+The hand-written tests below do not consult the reference: they pin what each predicate
+means (a tower, a bridge, touching faces, grasping, reach).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from batchlfd.config import Thresholds
+from batchlfd.kernels import evaluator
+from batchlfd.kernels.evaluator import evaluate
+from batchlfd.reference import (
+    HELD_NONE,
+    HELD_UNKNOWN,
+    aabb_half_extent,
+    evaluate_python_loop,
+    evaluate_reference,
+)
+from batchlfd.symbols import TABLE_FIELDS, PredicateTables
+
+U = 2.0**-10  # position grid step (m)
+QUAT_STEP = 64  # quaternion components are integers / 64
+TOL_U = 4  # contact tolerance in grid units (2**-8 m)
+OVERLAP_U = 8  # minimum xy overlap in grid units (2**-7 m)
+GRASP_U = 64  # grasp radius in grid units (2**-4 m)
+REACH_U = 896  # 0.875 m
+MIN_REACH_U = 128  # 0.125 m
+
+THRESHOLDS = Thresholds(
+    contact_tol_m=TOL_U * U,
+    overlap_min_m=OVERLAP_U * U,
+    grasp_radius_m=GRASP_U * U,
+    reach_m=REACH_U * U,
+    min_reach_m=MIN_REACH_U * U,
+)
+
+IDENTITY = (0, 0, 0, 64)
+TILT_X45 = (24, 0, 0, 59)  # 45 degrees about x, quantised: sin(22.5 deg) ~ 24/64
+TILT_Y45 = (0, 24, 0, 59)
+TILT_Z45 = (0, 0, 24, 59)
+TILT_X90 = (45, 0, 0, 45)
+TILTS = (TILT_X45, TILT_Y45, TILT_Z45, TILT_X90, (-24, 0, 0, 59), (12, 12, 0, 62))
+
+EXAMPLES = settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+
+
+@dataclass(frozen=True)
+class Configs:
+    """A batch of configurations in grid units: edges (n,), cube positions (B, n, 3),
+    quaternions (B, n, 4) in 1/64, hand (B, 3), closed (B,), held (B,), base (3,)."""
+
+    edges_u: np.ndarray
+    pos_u: np.ndarray
+    quat_q: np.ndarray
+    hand_u: np.ndarray
+    closed: np.ndarray
+    held: np.ndarray
+    base_u: tuple[int, int, int] = (0, 0, 0)
+
+    def args(self) -> dict:
+        return {
+            "edges_m": self.edges_u.astype(np.float64) * U,
+            "cube_pos_m": self.pos_u.astype(np.float64) * U,
+            "cube_quat_xyzw": self.quat_q.astype(np.float64) / QUAT_STEP,
+            "hand_pos_m": self.hand_u.astype(np.float64) * U,
+            "hand_closed": self.closed.astype(np.int32),
+            "held": self.held.astype(np.int32),
+            "robot_base_m": tuple(float(v * U) for v in self.base_u),
+            "thresholds": THRESHOLDS,
+        }
+
+    def describe(self, b: int) -> str:
+        """Configuration ``b`` in grid units, for a failure message."""
+        lines = [f"edges_u={self.edges_u.tolist()} base_u={list(self.base_u)}"]
+        lines += [
+            f"  cube {i}: pos_u={self.pos_u[b, i].tolist()} quat/64={self.quat_q[b, i].tolist()}"
+            for i in range(len(self.edges_u))
+        ]
+        lines.append(
+            f"  hand_u={self.hand_u[b].tolist()} closed={int(self.closed[b])} "
+            f"held={int(self.held[b])}"
+        )
+        return "\n".join(lines)
+
+
+def single(cubes, edges_u, hand_u=(0, 0, 0), closed=0, held=HELD_NONE, base_u=(0, 0, 0)):
+    """One configuration from ``[(x_u, y_u, z_u), ...]`` or ``[(x_u, y_u, z_u, quat), ...]``."""
+    pos = [c[:3] for c in cubes]
+    quat = [c[3] if len(c) > 3 else IDENTITY for c in cubes]
+    return Configs(
+        edges_u=np.asarray(edges_u, np.int64),
+        pos_u=np.asarray([pos], np.int64),
+        quat_q=np.asarray([quat], np.int64),
+        hand_u=np.asarray([hand_u], np.int64),
+        closed=np.asarray([closed]),
+        held=np.asarray([held]),
+        base_u=tuple(base_u),
+    )
+
+
+def kernel(c: Configs, device: str) -> PredicateTables:
+    return evaluate(**c.args(), device=device)
+
+
+def assert_tables_equal(actual: PredicateTables, expected: PredicateTables, c: Configs) -> None:
+    """Exact equality of every table; on failure, name the first differing configuration."""
+    for field in TABLE_FIELDS:
+        a, e = getattr(actual, field), getattr(expected, field)
+        assert a.shape == e.shape, f"{field}: shape {a.shape} != {e.shape}"
+        if not np.array_equal(a, e):
+            where = np.argwhere(a != e)
+            b = int(where[0][0])
+            diffs = [tuple(int(v) for v in w[1:]) for w in where if w[0] == b]
+            raise AssertionError(
+                f"{field} differs in configuration {b} at {diffs} "
+                f"(kernel {a[b].astype(int).tolist()} vs expected {e[b].astype(int).tolist()})\n"
+                + c.describe(b)
+            )
+
+
+def assert_matches_reference(c: Configs, device: str) -> PredicateTables:
+    tables = kernel(c, device)
+    assert_tables_equal(tables, evaluate_reference(**c.args()), c)
+    return tables
+
+
+def true_pairs(table: np.ndarray) -> set[tuple[int, int]]:
+    return {(int(i), int(j)) for i, j in np.argwhere(table)}
+
+
+# --- strategies ---------------------------------------------------------------------------
+
+
+@st.composite
+def quantised_quats(draw) -> tuple[int, int, int, int]:
+    """A random rotation quantised to the 1/64 grid (|q| within about 2% of 1)."""
+    v = np.array(draw(st.tuples(*[st.floats(-1.0, 1.0)] * 4)))
+    norm = np.linalg.norm(v)
+    if norm < 0.25:
+        return IDENTITY
+    return tuple(int(x) for x in np.rint(v / norm * QUAT_STEP))
+
+
+QUATS = st.one_of(st.just(IDENTITY), st.sampled_from(TILTS), quantised_quats())
+
+
+@st.composite
+def grid_configs(draw, max_batch: int = 4, max_cubes: int = 16) -> Configs:
+    """Clutter drawn value by value (shrinks well): dense, so contacts and stacks are common."""
+    n = draw(st.integers(4, max_cubes))
+    batch = draw(st.integers(1, max_batch))
+    edges = draw(st.lists(st.integers(21, 102), min_size=n, max_size=n))
+    spread = draw(st.sampled_from([48, 96, 192, 1024]))
+    xy = st.integers(-spread, spread)
+    z = st.integers(-1024, 1024) if spread == 1024 else st.integers(-16, 6 * spread)
+    pos, quat, hand, closed, held = [], [], [], [], []
+    for _ in range(batch):
+        p = [(draw(xy), draw(xy), draw(z)) for _ in range(n)]
+        pos.append(p)
+        quat.append([draw(QUATS) for _ in range(n)])
+        k = draw(st.integers(0, n - 1))
+        off = st.integers(-80, 80)
+        hand.append(tuple(int(np.clip(p[k][a] + draw(off), -1024, 1024)) for a in range(3)))
+        closed.append(draw(st.booleans()))
+        held.append(draw(st.one_of(st.sampled_from([HELD_NONE, HELD_UNKNOWN]), st.integers(0, n - 1))))
+    base = draw(st.one_of(st.just((0, 0, 0)), st.tuples(*[st.integers(-256, 256)] * 3)))
+    return Configs(
+        edges_u=np.asarray(edges),
+        pos_u=np.asarray(pos),
+        quat_q=np.asarray(quat),
+        hand_u=np.asarray(hand),
+        closed=np.asarray(closed),
+        held=np.asarray(held),
+        base_u=base,
+    )
+
+
+def half_extent_u(quat_q: np.ndarray, edges_u: np.ndarray) -> np.ndarray:
+    """AABB half extents in grid units, float64 (exact on the grids)."""
+    return aabb_half_extent(quat_q.astype(np.float64) / QUAT_STEP, edges_u / 2.0)
+
+
+def seeded_clutter(seed: int, batch: int, n: int) -> Configs:
+    """Clutter of up to 64 configurations from a seed: cubes on a table, about 40% stacked on
+    an earlier cube at the tolerance boundaries (gap -tol, 0, tol, tol + 1 grid step)."""
+    rng = np.random.default_rng(seed)
+    edges = rng.integers(21, 103, n)
+    kind = rng.random((batch, n))
+    quat = np.tile(np.asarray(IDENTITY), (batch, n, 1))
+    tilts = np.asarray(TILTS)
+    quat[kind > 0.6] = tilts[rng.integers(0, len(tilts), int((kind > 0.6).sum()))]
+    rand = rng.normal(size=(batch, n, 4))
+    rand = np.rint(rand / np.linalg.norm(rand, axis=-1, keepdims=True) * QUAT_STEP)
+    quat[kind > 0.85] = rand[kind > 0.85]
+    h = half_extent_u(quat, edges[None, :])  # (B, n, 3)
+    spread = rng.choice([64, 128, 256], size=(batch, 1))
+    pos = np.zeros((batch, n, 3), np.int64)
+    pos[..., :2] = rng.integers(-1000, 1001, (batch, n, 2)) * spread // 1000
+    boundary = np.array([-TOL_U, 0, 0, TOL_U, TOL_U + 1, 1, -1])
+    dz = boundary[rng.integers(0, len(boundary), (batch, n))]
+    pos[..., 2] = np.rint(h[..., 2]).astype(np.int64) + dz  # resting on the table
+    rows = np.arange(batch)
+    for i in range(1, n):
+        stack = rng.random(batch) < 0.4
+        j = rng.integers(0, i, batch)
+        below = pos[rows, j]
+        jitter = rng.integers(-12, 13, (batch, 2))
+        top_j = below[:, 2] + h[rows, j, 2]
+        z = np.rint(top_j + h[:, i, 2]).astype(np.int64) + dz[:, i]
+        pos[stack, i, :2] = below[stack, :2] + jitter[stack]
+        pos[stack, i, 2] = z[stack]
+    pos = np.clip(pos, -1024, 1024)
+    k = rng.integers(0, n, batch)
+    hand = np.clip(pos[rows, k] + rng.integers(-80, 81, (batch, 3)), -1024, 1024)
+    held = np.where(rng.random(batch) < 0.5, HELD_UNKNOWN, rng.integers(-1, n, batch))
+    return Configs(
+        edges_u=edges,
+        pos_u=pos,
+        quat_q=quat,
+        hand_u=hand,
+        closed=rng.random(batch) < 0.7,
+        held=held,
+    )
+
+
+# --- kernel == reference ------------------------------------------------------------------
+
+
+def test_held_constants_agree():
+    assert int(evaluator.HELD_NONE) == HELD_NONE
+    assert int(evaluator.HELD_UNKNOWN) == HELD_UNKNOWN
+
+
+@EXAMPLES
+@given(c=grid_configs())
+def test_kernel_equals_reference_on_drawn_clutter(device, c):
+    assert_matches_reference(c, device)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), batch=st.integers(1, 64), n=st.integers(4, 16))
+def test_kernel_equals_reference_on_stacked_clutter(device, seed, batch, n):
+    assert_matches_reference(seeded_clutter(seed, batch, n), device)
+
+
+@EXAMPLES
+@given(c=grid_configs())
+def test_pair_tables_are_consistent(device, c):
+    """in_touch is symmetric and irreflexive; above is irreflexive and antisymmetric."""
+    t = kernel(c, device)
+    assert np.array_equal(t.in_touch, t.in_touch.transpose(0, 2, 1))
+    diag = np.eye(len(c.edges_u), dtype=bool)[None]
+    assert not (t.in_touch & diag).any()
+    assert not (t.above & diag).any()
+    assert not (t.above & t.above.transpose(0, 2, 1)).any()
+    assert np.array_equal(t.gripper_empty, ~t.grasped.any(axis=1) & ~(
+        (c.closed != 0) & (c.held >= len(c.edges_u))
+    ))
+
+
+# --- touching faces -----------------------------------------------------------------------
+
+
+@st.composite
+def face_pairs(draw):
+    """Two upright cubes with faces ``gap`` apart along ``axis``, overlapping on the others."""
+    axis = draw(st.integers(0, 2))
+    e1 = draw(st.integers(21, 102))
+    e2 = 2 * draw(st.integers(11, 51)) - (e1 % 2)  # same parity: (e1 + e2) / 2 is on the grid
+    gap = draw(st.sampled_from([TOL_U, TOL_U + 1, 0, -TOL_U, TOL_U - 1, TOL_U + 2]))
+    a = [draw(st.integers(-512, 512)) for _ in range(3)]
+    b = list(a)
+    b[axis] += (e1 + e2) // 2 + gap
+    limit = min(e1, e2) // 2 - OVERLAP_U
+    for other in {0, 1, 2} - {axis}:
+        b[other] += draw(st.integers(-limit, limit))
+    flip = draw(st.booleans())  # which cube carries the lower index
+    cubes, edges = ([b, a], [e2, e1]) if flip else ([a, b], [e1, e2])
+    return axis, gap, single([tuple(p) for p in cubes], edges)
+
+
+@EXAMPLES
+@given(case=face_pairs())
+def test_faces_touch_up_to_the_tolerance(device, case):
+    axis, gap, c = case
+    t = assert_matches_reference(c, device)
+    touching = gap <= TOL_U
+    assert t.in_touch[0, 0, 1] == t.in_touch[0, 1, 0] == touching
+    if axis == 2:
+        # Stacked: the upper one is above whatever the gap (bottom >= top - tol holds for
+        # gap >= -tol), but it blocks the lower one only while touching.
+        upper = int(np.argmax(c.pos_u[0, :, 2]))
+        lower = 1 - upper
+        assert t.above[0, upper, lower]
+        assert not t.above[0, lower, upper]
+        assert t.interactable[0, lower] == (not touching)
+    else:
+        assert not t.above.any()
+        assert t.interactable[0].all()
+
+
+def test_touching_boundary_explicit(device):
+    """Edge 0.0625 m side by side: a face gap of exactly tol touches, tol + 2**-10 does not."""
+    for gap, touching in [(0, True), (TOL_U, True), (TOL_U + 1, False)]:
+        c = single([(0, 0, 32), (64 + gap, 0, 32)], [64, 64])
+        t = assert_matches_reference(c, device)
+        assert t.in_touch[0].tolist() == [[False, touching], [touching, False]]
+        assert t.on_table[0].all()
+        assert t.interactable[0].all()
+        assert not t.above.any()
+
+
+# --- towers and bridges -------------------------------------------------------------------
+
+
+@st.composite
+def towers(draw):
+    height = draw(st.integers(2, 5))
+    edges = [2 * draw(st.integers(11, 51)) for _ in range(height)]
+    x0, y0 = draw(st.integers(-400, 400)), draw(st.integers(-400, 400))
+    cubes, z = [], 0
+    for e in edges:
+        dz = draw(st.integers(0, TOL_U))  # each level rests within the tolerance
+        z += dz
+        dx, dy = draw(st.integers(-4, 4)), draw(st.integers(-4, 4))
+        cubes.append((x0 + dx, y0 + dy, z + e // 2))
+        z += e
+    order = draw(st.permutations(range(height)))  # cube indices need not follow the levels
+    placed = [None] * height
+    placed_edges = [0] * height
+    for level, index in enumerate(order):
+        placed[index], placed_edges[index] = cubes[level], edges[level]
+    return list(order), single(placed, placed_edges)
+
+
+@EXAMPLES
+@given(case=towers())
+def test_tower_above_is_direct_only(device, case):
+    order, c = case  # order[level] = cube index
+    t = assert_matches_reference(c, device)
+    directly = {(order[k + 1], order[k]) for k in range(len(order) - 1)}
+    assert true_pairs(t.above[0]) == directly
+    adjacent = directly | {(j, i) for i, j in directly}
+    assert true_pairs(t.in_touch[0]) == adjacent
+    assert [i for i in range(len(order)) if t.interactable[0, i]] == [order[-1]]
+    assert [i for i in range(len(order)) if t.on_table[0, i]] == [order[0]]
+
+
+def test_three_tower_semantics(device):
+    """bottom (0) on the table, mid (1) on it, top (2) on mid; edge 0.0625 m, exactly stacked."""
+    c = single([(100, 50, 32), (100, 50, 96), (100, 50, 160)], [64, 64, 64])
+    t = kernel(c, device)
+    bottom, mid, top = 0, 1, 2
+    assert t.above[0, top, mid]
+    assert t.above[0, mid, bottom]
+    assert not t.above[0, top, bottom]  # not transitive: mid lies between
+    assert not t.above[0, mid, top]
+    assert t.interactable[0].tolist() == [False, False, True]
+    assert t.on_table[0].tolist() == [True, False, False]
+    assert t.in_touch[0, top, mid] and t.in_touch[0, mid, top]
+    assert t.in_touch[0, mid, bottom] and t.in_touch[0, bottom, mid]
+    assert not t.in_touch[0, top, bottom]
+    assert t.gripper_empty[0]
+    assert not t.grasped.any()
+    assert_tables_equal(t, evaluate_reference(**c.args()), c)
+
+
+@st.composite
+def bridges(draw):
+    """A cube of edge e on two cubes A, B of edge e whose footprints do not overlap."""
+    e = 2 * draw(st.integers(12, 51))
+    s = draw(st.integers((e - OVERLAP_U) // 2 + 1, e - OVERLAP_U))  # half the A-B spacing
+    x0, y0 = draw(st.integers(-400, 400)), draw(st.integers(-400, 400))
+    dx = draw(st.integers(-(e - OVERLAP_U - s), e - OVERLAP_U - s))
+    dy = draw(st.integers(-4, 4))
+    dz = draw(st.integers(0, TOL_U))
+    a = (x0 - s, y0, e // 2)
+    b = (x0 + s, y0, e // 2)
+    top = (x0 + dx, y0 + dy, e + e // 2 + dz)
+    return single([a, b, top], [e, e, e])
+
+
+@EXAMPLES
+@given(c=bridges())
+def test_bridge_is_above_both_supports(device, c):
+    a, b, top = 0, 1, 2
+    t = assert_matches_reference(c, device)
+    assert true_pairs(t.above[0]) == {(top, a), (top, b)}
+    assert t.interactable[0].tolist() == [False, False, True]
+    assert t.on_table[0].tolist() == [True, True, False]
+    assert {(top, a), (a, top), (top, b), (b, top)} <= true_pairs(t.in_touch[0])
+
+
+# --- tilted cubes -------------------------------------------------------------------------
+
+
+def test_quantised_tilt_half_extent():
+    """The quantised 45 degree tilt about x widens the AABB in y and z by 1.41015625."""
+    h = aabb_half_extent(np.asarray(TILT_X45, np.float32) / 64, np.float32(0.5))
+    assert h.tolist() == [0.5, 0.5 * 1.41015625, 0.5 * 1.41015625]
+    h = aabb_half_extent(np.asarray(IDENTITY, np.float32) / 64, np.float32(0.5))
+    assert h.tolist() == [0.5, 0.5, 0.5]
+
+
+@st.composite
+def tilted_on_upright(draw):
+    """A tilted cube resting (AABB bottom within [0, tol) of the top) on an upright one."""
+    e_below, e_top = 2 * draw(st.integers(16, 51)), draw(st.integers(21, 102))
+    q = draw(st.one_of(st.sampled_from(TILTS), quantised_quats()))
+    hz = float(half_extent_u(np.asarray(q), np.asarray(e_top))[2])
+    x0, y0 = draw(st.integers(-400, 400)), draw(st.integers(-400, 400))
+    z_top = int(np.ceil(e_below + hz)) + draw(st.integers(0, TOL_U - 1))
+    return single([(x0, y0, e_below // 2), (x0 + 2, y0 - 3, z_top, q)], [e_below, e_top])
+
+
+@EXAMPLES
+@given(c=tilted_on_upright())
+def test_tilted_cube_resting_on_upright(device, c):
+    t = assert_matches_reference(c, device)
+    assert t.above[0].tolist() == [[False, False], [True, False]]
+    assert t.interactable[0].tolist() == [False, True]
+    assert t.on_table[0].tolist() == [True, False]
+    assert t.in_touch[0, 0, 1] and t.in_touch[0, 1, 0]
+
+
+# --- grasping -----------------------------------------------------------------------------
+
+
+def test_grasp_modes_explicit(device):
+    cubes = [(0, 0, 32), (200, 0, 32), (0, 200, 32)]
+    hand = (200, 0, 40)  # 8 grid units above cube 1's centre
+    cases = [
+        (1, 2, [False, False, True]),  # the recorder names cube 2, wherever the hand is
+        (1, HELD_UNKNOWN, [False, True, False]),  # nearest within the radius
+        (1, HELD_NONE, [False, False, False]),
+        (0, 2, [False, False, False]),  # an open hand holds nothing, whatever held says
+        (0, HELD_UNKNOWN, [False, False, False]),
+    ]
+    for closed, held, grasped in cases:
+        c = single(cubes, [64, 64, 64], hand_u=hand, closed=closed, held=held)
+        t = assert_matches_reference(c, device)
+        assert t.grasped[0].tolist() == grasped, (closed, held)
+        assert bool(t.gripper_empty[0]) == (not any(grasped))
+
+
+def test_grasp_unknown_outside_radius(device):
+    for offset, held in [(GRASP_U, True), (GRASP_U + 1, False)]:
+        c = single([(0, 0, 32), (300, 0, 32)], [64, 64], (offset, 0, 32), 1, HELD_UNKNOWN)
+        t = assert_matches_reference(c, device)
+        assert t.grasped[0].tolist() == [held, False]
+        assert bool(t.gripper_empty[0]) == (not held)
+
+
+@st.composite
+def unknown_grasps(draw):
+    """A closed hand with HELD_UNKNOWN among cubes, some at exactly equal distances."""
+    n = draw(st.integers(2, 8))
+    hand = [draw(st.integers(-500, 500)) for _ in range(3)]
+    base_off = [draw(st.integers(-70, 70)) for _ in range(3)]
+    cubes = []
+    for _ in range(n):
+        if draw(st.booleans()):  # same distance as base_off: a tie
+            perm = draw(st.permutations(base_off))
+            off = [v * draw(st.sampled_from([-1, 1])) for v in perm]
+        else:
+            off = [draw(st.integers(-90, 90)) for _ in range(3)]
+        cubes.append(tuple(h + o for h, o in zip(hand, off, strict=True)))
+    return single(cubes, [40] * n, hand, 1, HELD_UNKNOWN)
+
+
+@EXAMPLES
+@given(c=unknown_grasps())
+def test_grasp_unknown_is_nearest_lowest_index(device, c):
+    t = assert_matches_reference(c, device)
+    dsq = ((c.pos_u[0] - c.hand_u[0]) ** 2).sum(axis=1)  # exact integers
+    within = [i for i in range(len(dsq)) if dsq[i] <= GRASP_U**2]
+    expected = min(within, key=lambda i: (dsq[i], i)) if within else -1
+    assert t.grasped[0].tolist() == [i == expected for i in range(len(dsq))]
+    assert bool(t.gripper_empty[0]) == (expected < 0)
+
+
+# --- reachability -------------------------------------------------------------------------
+
+
+@EXAMPLES
+@given(
+    base=st.tuples(*[st.integers(-128, 128)] * 3),
+    offsets=st.lists(
+        st.one_of(
+            st.tuples(*[st.integers(-900, 900)] * 3),
+            st.sampled_from(
+                [(REACH_U, 0, 0), (0, -REACH_U - 1, 0), (0, 0, MIN_REACH_U), (MIN_REACH_U - 1, 0, 0)]
+            ),
+        ),
+        min_size=1,
+        max_size=8,
+    ),
+)
+def test_reachable_is_a_closed_shell(device, base, offsets):
+    cubes = [tuple(b + o for b, o in zip(base, off, strict=True)) for off in offsets]
+    c = single(cubes, [40] * len(cubes), base_u=base)
+    t = assert_matches_reference(c, device)
+    rsq = [sum(o * o for o in off) for off in offsets]
+    assert t.reachable[0].tolist() == [MIN_REACH_U**2 <= r <= REACH_U**2 for r in rsq]
+
+
+def test_reach_boundary_explicit(device):
+    c = single(
+        [(REACH_U, 0, 0), (REACH_U + 1, 0, 0), (0, MIN_REACH_U, 0), (0, MIN_REACH_U - 1, 0)],
+        [40] * 4,
+    )
+    t = assert_matches_reference(c, device)
+    assert t.reachable[0].tolist() == [True, False, True, False]
+
+
+# --- the Python-loop baseline -------------------------------------------------------------
+
+
+@settings(max_examples=25, deadline=None)
+@given(c=grid_configs(max_batch=3, max_cubes=10))
+def test_python_loop_equals_kernel_on_grid(device, c):
+    """On the grids the float64 loop is exact too, so it agrees even on boundaries."""
+    assert_tables_equal(evaluate_python_loop(**c.args()), kernel(c, device), c)
+
+
+def test_python_loop_equals_kernel_on_separated_scenes(device):
+    """Realistic 5 cm cubes, default thresholds, every margin at least 3 mm from a threshold."""
+    e = 0.05
+    scenes = [
+        # tower of three, a neighbour 1 mm away (tol 4 mm), a far cube
+        [(0.4, 0.0, 0.025), (0.4, 0.0, 0.075), (0.401, 0.001, 0.125), (0.451, 0.0, 0.025),
+         (0.3, -0.3, 0.025)],
+        # bridge, a cube held in the air, a cube beyond reach
+        [(0.35, 0.1, 0.025), (0.41, 0.1, 0.025), (0.38, 0.1, 0.075), (0.5, 0.2, 0.3),
+         (1.2, 0.0, 0.025)],
+    ]
+    pos = np.asarray(scenes)
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (2, 5, 1))
+    quat[1, 3] = [0.0, 0.0, np.sin(0.3), np.cos(0.3)]  # yaw only: the AABB stays clear
+    hand = np.asarray([[0.3, -0.3, 0.06], [0.5, 0.2, 0.31]])
+    args = {
+        "edges_m": np.full(5, e),
+        "cube_pos_m": pos,
+        "cube_quat_xyzw": quat,
+        "hand_pos_m": hand,
+        "hand_closed": np.asarray([1, 1]),
+        "held": np.asarray([HELD_UNKNOWN, HELD_UNKNOWN]),
+    }
+    loop = evaluate_python_loop(**args)
+    fast = evaluate(**args, device=device)
+    for field in TABLE_FIELDS:
+        assert np.array_equal(getattr(loop, field), getattr(fast, field)), field
+    assert fast.grasped.tolist() == [[False] * 4 + [True], [False] * 3 + [True, False]]
+    assert true_pairs(fast.above[0]) == {(1, 0), (2, 1)}
+    assert true_pairs(fast.above[1]) == {(2, 0), (2, 1)}
+    assert fast.in_touch[0, 0, 3] and not fast.in_touch[0, 3, 4]
+    assert fast.reachable[1].tolist() == [True, True, True, True, False]
