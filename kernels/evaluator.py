@@ -16,7 +16,6 @@ def resolve_device(device: str | None) -> str:
     """``None``/"auto" -> cuda:0 when present, else cpu; raises DeviceError when absent."""
     from batchlfd.errors import DeviceError
 
-    wp.config.quiet = True
     wp.init()
     if device in (None, "auto"):
         return "cuda:0" if wp.is_cuda_available() else "cpu"

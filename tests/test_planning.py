@@ -1,0 +1,135 @@
+"""Domain and problem files, planners, validation, the plan cache, unsolvable goals."""
+
+import time
+
+import numpy as np
+import pytest
+from unified_planning.io import PDDLReader
+
+from batchlfd.domain import build_domain, read_domain, write_domain
+from batchlfd.errors import DomainError
+from batchlfd.pipeline import learn_from_files, robot_init_state
+from batchlfd.planning import PlanCache, Planner, solve
+from batchlfd.problem import arrangement_state, scenario_goal
+from batchlfd.scenario import load_scenario
+from batchlfd.soundness import atoms_of, random_state, successors
+
+from .test_learning import DEMOS
+
+
+@pytest.fixture(scope="module")
+def schemas():
+    return learn_from_files(DEMOS)[0].schemas
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("thesis")
+
+
+def run_plan(start, plan):
+    """Execute a plan on the reference blocksworld; None if a step is not applicable."""
+    state = start
+    for step in plan:
+        nxt = successors(state).get((step.action, step.args))
+        if nxt is None:
+            return None
+        state = nxt
+    return state
+
+
+def test_domain_round_trips_through_pddl(tmp_path, schemas, scenario):
+    domain_path, actions_path = write_domain(schemas, tmp_path)
+    text = domain_path.read_text()
+    assert "(:action pick" in text and ":negative-preconditions" in text
+    parsed = PDDLReader().parse_problem(str(domain_path))
+    assert sorted(a.name for a in parsed.actions) == ["pick", "release", "stack", "unstack"]
+    domain = read_domain(domain_path)
+    init = robot_init_state(scenario)
+    out = solve(domain, scenario.cube_names, init, scenario_goal(scenario, "goal3"), planner="pyperplan")
+    assert out.status == "solved"
+
+
+@pytest.mark.parametrize("planner", ["enhsp", "pyperplan", "fast-downward"])
+def test_thesis_goals_are_solved_and_plans_execute(schemas, scenario, planner):
+    domain = build_domain(schemas)
+    init = robot_init_state(scenario)
+    start = tuple(sorted((p.cube, p.on) for p in scenario.robot_start.placements))
+    for goal in ("goal1", "goal2", "goal3"):
+        out = solve(domain, scenario.cube_names, init, scenario_goal(scenario, goal), planner=planner)
+        assert out.status == "solved", (goal, out.reason)
+        end = run_plan(start, out.plan)
+        assert end is not None, f"{goal}: plan not executable in blocksworld"
+        want = tuple(sorted((p.cube, p.on) for p in scenario.goals[goal].placements))
+        assert end == want
+    plan1 = solve(domain, scenario.cube_names, init, scenario_goal(scenario, "goal1"), planner=planner).plan
+    assert plan1[0].action == "unstack"
+
+
+def test_random_arrangements_plan_and_execute(schemas):
+    domain = build_domain(schemas)
+    rng = np.random.default_rng(7)
+    for n in (3, 5, 7, 10):
+        cubes = [f"c{i}" for i in range(n)]
+        start, goal = random_state(rng, cubes, False), random_state(rng, cubes, False)
+        init, goal_atoms = atoms_of([start, goal], cubes)
+        goal_atoms = frozenset(a for a in goal_atoms if a[0] != "is_reachable")
+        out = solve(domain, cubes, init, goal_atoms, planner="fast-downward", timeout_s=120)
+        assert out.status in ("solved", "already-satisfied"), out.reason
+        assert run_plan(start, out.plan) == goal
+
+
+def test_already_satisfied_and_cache(schemas, scenario):
+    domain = build_domain(schemas)
+    goal_state = arrangement_state(scenario, scenario.goals["goal3"], "human")
+    goal = scenario_goal(scenario, "goal3")
+    planner = Planner(domain, scenario.cube_names, "pyperplan")
+    assert planner.plan(goal_state, goal).status == "already-satisfied"
+    init = robot_init_state(scenario)
+    first = planner.plan(init, goal)
+    t0 = time.perf_counter()
+    second = planner.plan(init, goal)
+    assert time.perf_counter() - t0 < 0.05  # a dictionary look-up, not a planner call
+    assert second.cached and second.plan == first.plan
+    assert planner.cache.hits == 1 and planner.calls == 1
+
+
+def test_unsolvable_goal_names_the_missing_skill(schemas, scenario):
+    no_release = [s for s in schemas if s.name != "release"]
+    domain = build_domain(no_release)
+    init = robot_init_state(scenario)
+    # goal: blue (now on red) on the table needs a Release.
+    goal = frozenset({("is_on_table", ("blue", "table"))})
+    out = solve(domain, scenario.cube_names, init, goal, planner="enhsp")
+    assert out.status == "unsolvable"
+    assert "release" in out.reason
+
+
+def test_unreachable_cube_is_named(schemas, scenario):
+    domain = build_domain(schemas)
+    init = frozenset(a for a in robot_init_state(scenario) if a != ("is_reachable", ("green",)))
+    goal = scenario_goal(scenario, "goal2")
+    out = solve(domain, scenario.cube_names, init, goal, planner="enhsp")
+    assert out.status == "unsolvable"
+    assert "green out of the robot's reach" in out.reason
+
+
+def test_timeout_is_reported(schemas):
+    domain = build_domain(schemas)
+    cubes = [f"c{i}" for i in range(14)]
+    rng = np.random.default_rng(3)
+    start, goal = random_state(rng, cubes, False), random_state(rng, cubes, False)
+    init, goal_atoms = atoms_of([start, goal], cubes)
+    out = solve(domain, cubes, init, frozenset(a for a in goal_atoms if a[0] != "is_reachable"),
+                planner="enhsp", timeout_s=0.01)
+    assert out.status == "timeout"  # 10 ms cannot even start ENHSP's JVM
+    assert "within 0.01 s" in out.reason
+
+
+def test_domain_file_that_is_not_pddl(tmp_path):
+    bad = tmp_path / "domain.pddl"
+    bad.write_text("this is not (pddl")
+    with pytest.raises(DomainError, match=r"domain\.pddl: not a readable PDDL domain"):
+        read_domain(bad)
+    with pytest.raises(DomainError, match="no such domain file"):
+        read_domain(tmp_path / "missing.pddl")
