@@ -1,0 +1,248 @@
+"""Did it work? Executing plans in many simulated worlds with the Fig. 3 error handling.
+
+Per world, with error handling: goal already achieved? -> plan (through the cached
+:class:`~batchlfd.planning.Planner`) -> before each action check its preconditions on the
+observed state -> execute -> check its postconditions -> on a failed check re-observe, rebuild
+the problem from the observed state and replan; stop when the goal holds, when no plan
+exists, or when the replan budget is spent. Without error handling the first plan runs
+open-loop and success is judged at its end.
+
+All worlds' predicates are evaluated in one kernel launch per check, and planning groups
+worlds by observed symbolic state: one planner call per distinct state (and the cache
+remembers states across rounds and runs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from batchlfd.learning import ActionSchema
+from batchlfd.planning import Planner, PlanStep
+from batchlfd.symbolic import GroundLiteral, effects, failed, preconditions
+from batchlfd.symbols import Atom, State, state_of
+
+OUTCOMES = ("success", "unsolvable", "replan-budget", "physics", "planner", "goal-not-reached", "action-limit")
+
+
+@dataclass
+class WorldLog:
+    """What happened in one world: events (dicts, JSON-ready) and the outcome."""
+
+    world: int
+    events: list[dict] = field(default_factory=list)
+    outcome: str = ""
+    replans: int = 0
+    actions: int = 0
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+    def add(self, kind: str, **data) -> None:
+        self.events.append({"kind": kind, **data})
+
+    def to_json(self) -> dict:
+        return {"world": self.world, "outcome": self.outcome, "replans": self.replans,
+                "actions": self.actions, "events": self.events}
+
+
+def literal_failure(lit: GroundLiteral) -> str:
+    pred, args = lit.atom
+    return f"{pred}({', '.join(args)}) expected {'true' if lit.value else 'false'}"
+
+
+class Observer:
+    """Observed symbolic states of every world, from one predicate launch; identical
+    predicate rows share one State object (so grouping by state is cheap)."""
+
+    def __init__(self, evaluator, cube_names: Sequence[str]) -> None:
+        self.evaluator = evaluator
+        self.cube_names = tuple(cube_names)
+        self._memo: dict[bytes, State] = {}
+
+    def states(self, obs) -> list[State]:
+        held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
+        t = self.evaluator.evaluate(obs.cube_pos_m, obs.cube_quat_xyzw, obs.hand_pos_m,
+                                    np.asarray(obs.hand_closed, np.int32), held)
+        w = t.batch
+        rows = np.concatenate(
+            [t.interactable, t.grasped, t.reachable, t.on_table, t.above.reshape(w, -1),
+             t.in_touch.reshape(w, -1), t.gripper_empty[:, None]], axis=1
+        )
+        packed = np.packbits(rows, axis=1)
+        out = []
+        for b in range(w):
+            key = packed[b].tobytes()
+            st = self._memo.get(key)
+            if st is None:
+                st = state_of(t, b, self.cube_names)
+                self._memo[key] = st
+            out.append(st)
+        return out
+
+
+def release_spots(cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1) -> np.ndarray:
+    xs = np.arange(area_m[0], area_m[1] + 1e-9, spacing_m)
+    ys = np.arange(area_m[2], area_m[3] + 1e-9, spacing_m)
+    return np.array([(x, y) for x in xs for y in ys])
+
+
+def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.ndarray:
+    """The first spot at least ``clearance_m`` from every cube's xy (a clean table place)."""
+    d = np.linalg.norm(spots[:, None, :] - cube_xy[None, :, :], axis=2).min(axis=1)
+    ok = np.flatnonzero(d >= clearance_m)
+    return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
+
+
+class BatchExecutor:
+    """Runs one goal in every world of an :class:`batchlfd.sim.worlds.ArmWorlds`."""
+
+    def __init__(
+        self,
+        worlds,
+        planner: Planner,
+        schemas: Sequence[ActionSchema],
+        evaluator,
+        perturber=None,
+        error_handling: bool = True,
+        max_replans: int = 5,
+        max_actions: int = 30,
+        steps_per_action: int = 4000,
+    ) -> None:
+        from batchlfd.kernels.skills import SkillKind
+
+        self.worlds = worlds
+        self.planner = planner
+        self.schemas = {s.name: s for s in schemas}
+        self.kind_of = {s.name: int(SkillKind[s.skill.upper()]) for s in schemas}
+        self.observer = Observer(evaluator, planner.cube_names)
+        self.perturber = perturber
+        self.error_handling = error_handling
+        self.max_replans = max_replans
+        self.max_actions = max_actions
+        self.steps_per_action = steps_per_action
+        self.index = {c: i for i, c in enumerate(planner.cube_names)}
+        self.spots = release_spots(len(planner.cube_names))
+        self.planner_calls = 0
+
+    def _observe(self):
+        obs_true = self.worlds.observe()
+        obs = self.perturber.observe() if self.perturber is not None else obs_true
+        return obs_true, obs, self.observer.states(obs)
+
+    def run(self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None) -> list[WorldLog]:
+        w_count = self.worlds.world_count
+        logs = [WorldLog(w) for w in range(w_count)]
+        active = np.ones(w_count, bool)
+        plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
+        step = np.zeros(w_count, int)
+        need_plan = np.ones(w_count, bool)
+        calls_before = self.planner.calls
+
+        def finish(w: int, outcome: str, **data) -> None:
+            active[w] = False
+            logs[w].outcome = outcome
+            logs[w].add("stop", outcome=outcome, **data)
+
+        obs_true, obs, states = self._observe()
+        while active.any():
+            for w in np.flatnonzero(active & ~obs_true.finite):
+                finish(int(w), "physics", reason="simulation state is not finite")
+            # Goal check: every round with error handling; open-loop only before the first plan
+            # and once the plan is used up.
+            for w in np.flatnonzero(active):
+                plan_done = plans[w] is not None and step[w] >= len(plans[w])
+                if self.error_handling or plans[w] is None or plan_done:
+                    if goal <= states[w]:
+                        finish(int(w), "success")
+                    elif plan_done and not self.error_handling:
+                        finish(int(w), "goal-not-reached")
+                    elif plan_done:
+                        need_plan[w] = True
+            # Plan, one planner call per distinct observed state.
+            for w in np.flatnonzero(active & need_plan):
+                if plans[w] is not None:
+                    logs[w].replans += 1
+                    if logs[w].replans > self.max_replans:
+                        finish(int(w), "replan-budget", replans=logs[w].replans - 1)
+                        continue
+                out = self.planner.plan(states[w], goal)
+                logs[w].add("plan", status=out.status, plan=[s.text() for s in out.plan], cached=out.cached,
+                            reason=out.reason)
+                if out.status == "solved":
+                    plans[w], step[w], need_plan[w] = out.plan, 0, False
+                elif out.status == "unsolvable":
+                    finish(int(w), "unsolvable", reason=out.reason)
+                elif out.status != "already-satisfied":
+                    finish(int(w), "planner", reason=out.reason)
+            # Precondition checks, then one action per ready world.
+            kind = np.zeros(w_count, np.int32)
+            cube_a = np.zeros(w_count, np.int32)
+            cube_b = np.zeros(w_count, np.int32)
+            place = np.zeros((w_count, 2), np.float32)
+            for w in np.flatnonzero(active & ~need_plan):
+                if logs[w].actions >= self.max_actions:
+                    finish(int(w), "action-limit")
+                    continue
+                s = plans[w][step[w]]
+                schema = self.schemas[s.action]
+                if self.error_handling:
+                    bad = failed(preconditions(schema, s.args), states[w])
+                    if bad:
+                        logs[w].add("check", check="pre", action=s.text(), ok=False,
+                                    failed=[literal_failure(b) for b in bad])
+                        need_plan[w] = True
+                        continue
+                    logs[w].add("check", check="pre", action=s.text(), ok=True)
+                kind[w] = self.kind_of[s.action]
+                cube_a[w] = self.index[s.args[0]]
+                cube_b[w] = self.index[s.args[1]] if len(s.args) > 1 else -1
+                if schema.skill == "release":
+                    place[w] = free_spot(self.spots, obs.cube_pos_m[w, :, :2], 0.1)
+            ran = kind != 0
+            if not ran.any():
+                if not (active & need_plan).any():
+                    break
+                obs_true, obs, states = self._observe()  # re-observe before replanning
+                continue
+            if self.perturber is not None:
+                self.perturber.before_action(kind)
+            self.worlds.command(kind, cube_a, cube_b, place)
+            status = self.worlds.run(self.steps_per_action)
+            obs_true, obs, states = self._observe()
+            for w in np.flatnonzero(ran):
+                s = plans[w][step[w]]
+                logs[w].actions += 1
+                logs[w].add("action", action=s.text(), status=int(status[w]))
+                if self.error_handling:
+                    bad = failed(effects(self.schemas[s.action], s.args), states[w])
+                    if bad:
+                        logs[w].add("check", check="post", action=s.text(), ok=False,
+                                    failed=[literal_failure(b) for b in bad])
+                        need_plan[w] = True
+                        continue
+                    logs[w].add("check", check="post", action=s.text(), ok=True)
+                step[w] += 1
+            if self.perturber is not None:
+                displaced, pushed = self.perturber.between_actions()
+                for w in np.flatnonzero(ran & ((displaced >= 0) | (pushed >= 0))):
+                    moved = displaced[w] if displaced[w] >= 0 else pushed[w]
+                    logs[w].add("perturbation", cube=self.planner.cube_names[moved],
+                                what="displaced" if displaced[w] >= 0 else "pushed out of reach")
+                if (displaced >= 0).any() or (pushed >= 0).any():
+                    obs_true, obs, states = self._observe()
+            if progress is not None:
+                progress(int((~active).sum()), w_count)
+        # Final verdict on the true (noise-free) state.
+        true_states = self.observer.states(self.worlds.observe())
+        for w in range(w_count):
+            if not logs[w].outcome:
+                logs[w].outcome = "success" if goal <= true_states[w] else "goal-not-reached"
+            elif logs[w].outcome == "success" and not goal <= true_states[w]:
+                logs[w].outcome = "goal-not-reached"
+                logs[w].add("stop", outcome="goal-not-reached", reason="observed goal, true state differs")
+        self.planner_calls += self.planner.calls - calls_before
+        return logs
