@@ -1,0 +1,137 @@
+"""How often do plans succeed? Batch statistics with and without error handling.
+
+For each goal, the same N worlds (same seed, same perturbations) run twice: the first plan
+open-loop, then with the Fig. 3 error handling. Success rates come with 95% Wilson score
+intervals.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from batchlfd.learning import ActionSchema
+from batchlfd.scene import Scenario
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class ModeResult:
+    mode: str  # "open-loop" or "error-handling"
+    worlds: int
+    successes: int
+    mean_replans: float
+    planner_calls: int
+    cache_hits: int
+    failures: dict
+    wall_s: float
+    world_steps: int
+    logs: list
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.worlds if self.worlds else 0.0
+
+    def to_json(self, with_worlds: bool = True) -> dict:
+        lo, hi = wilson_interval(self.successes, self.worlds)
+        out = {
+            "mode": self.mode, "worlds": self.worlds, "successes": self.successes,
+            "success_rate": self.rate, "wilson95": [lo, hi], "mean_replans": self.mean_replans,
+            "planner_calls": self.planner_calls, "cache_hits": self.cache_hits,
+            "failures": self.failures, "wall_s": self.wall_s, "world_steps": self.world_steps,
+            "world_steps_per_s": self.world_steps / self.wall_s if self.wall_s > 0 else 0.0,
+        }
+        if with_worlds:
+            out["per_world"] = [log.to_json() for log in self.logs]
+        return out
+
+
+def start_poses(scenario: Scenario, worlds: int, jitter_m: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-side start poses for every world, optionally with per-world xy jitter of the towers."""
+    names = scenario.cube_names
+    pos = np.repeat(scenario.robot_start.positions(names)[None], worlds, axis=0)
+    quat = np.repeat(scenario.robot_start.quats(names)[None], worlds, axis=0)
+    if jitter_m > 0:
+        rng = np.random.default_rng(seed)
+        for tower in scenario.robot_start.stacks():
+            idx = [names.index(c) for c in tower]
+            shift = rng.uniform(-jitter_m, jitter_m, size=(worlds, 1, 2))
+            pos[:, idx, :2] += shift
+    return pos, quat
+
+
+def run_goal(
+    scenario: Scenario, goal: str, schemas: Sequence[ActionSchema], worlds: int, spec, seed: int,
+    device: str, max_replans: int, planner, sim_worlds=None, progress: Callable | None = None,
+    jitter_m: float = 0.0,
+) -> dict:
+    """Both modes for one goal; returns {"open-loop": ModeResult, "error-handling": ModeResult}."""
+    from batchlfd.execution import BatchExecutor
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.problem import scenario_goal
+    from batchlfd.sim.perturbations import Perturber
+    from batchlfd.sim.worlds import ArmWorlds
+
+    goal_atoms = scenario_goal(scenario, goal)
+    sim = sim_worlds or ArmWorlds(scenario.edges_m, worlds, device=device)
+    evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
+    pos, quat = start_poses(scenario, worlds, jitter_m, seed)
+    results = {}
+    for mode, eh in (("open-loop", False), ("error-handling", True)):
+        sim.reset(pos, quat)
+        perturber = Perturber(sim, spec, seed=seed)
+        hits0, calls0 = planner.cache.hits, planner.calls
+        steps0 = sim.step_count
+        t0 = time.perf_counter()
+        ex = BatchExecutor(sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans)
+        logs = ex.run(goal_atoms, progress=(lambda done, total, m=mode: progress(goal, m, done, total)) if progress else None)
+        wall = time.perf_counter() - t0
+        results[mode] = ModeResult(
+            mode=mode, worlds=worlds, successes=sum(log.success for log in logs),
+            mean_replans=float(np.mean([log.replans for log in logs])) if logs else 0.0,
+            planner_calls=planner.calls - calls0, cache_hits=planner.cache.hits - hits0,
+            failures=dict(Counter(log.outcome for log in logs if not log.success)),
+            wall_s=wall, world_steps=(sim.step_count - steps0) * worlds, logs=logs,
+        )
+    return results
+
+
+def bar(rate: float, width: int = 30) -> str:
+    full = int(round(rate * width))
+    return "█" * full + "·" * (width - full)
+
+
+def print_stats(console, per_goal: dict, header: str) -> None:
+    from rich.table import Table
+
+    t = Table(title=header, title_justify="left")
+    for col in ("goal", "mode", "success", "95% CI", "replans", "planner calls", "cache hits",
+                "failures", "wall s", "world-steps/s"):
+        t.add_column(col)
+    for goal, modes in per_goal.items():
+        for m in modes.values():
+            lo, hi = wilson_interval(m.successes, m.worlds)
+            fails = ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items())) or "-"
+            t.add_row(goal, m.mode, f"{m.successes}/{m.worlds} ({m.rate:.0%})", f"{lo:.0%}-{hi:.0%}",
+                      f"{m.mean_replans:.2f}", str(m.planner_calls), str(m.cache_hits), fails,
+                      f"{m.wall_s:.1f}", f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-")
+    console.print(t)
+    console.print("success rate by goal (Fig. 6 style):")
+    for goal, modes in per_goal.items():
+        for m in modes.values():
+            console.print(f"  {goal:<8} {m.mode:<15} {bar(m.rate)} {m.rate:6.1%}")
