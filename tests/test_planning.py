@@ -1,6 +1,8 @@
 """Domain and problem files, planners, validation, the plan cache, unsolvable goals."""
 
 import time
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +16,8 @@ from batchlfd.problem import arrangement_state, scenario_goal
 from batchlfd.scenario import load_scenario
 from batchlfd.soundness import atoms_of, random_state, successors
 
-from .test_learning import DEMOS
+DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+
 
 
 @pytest.fixture(scope="module")
