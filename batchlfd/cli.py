@@ -42,22 +42,28 @@ def _nonneg_float(text: str) -> float:
 
 # --- synth -------------------------------------------------------------------------------
 
+
 def cmd_synth(args) -> int:
     from batchlfd.recording import save_demonstration
     from batchlfd.scenario import load_scenario
     from batchlfd.synth import synthesise
 
     scenario = load_scenario(args.scenario)
-    demo = synthesise(scenario, args.goal, seed=args.seed, rate_hz=args.rate, noise_mm=args.noise_mm)
+    demo = synthesise(
+        scenario, args.goal, seed=args.seed, rate_hz=args.rate, noise_mm=args.noise_mm
+    )
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_demonstration(demo, out)
     skills = ", ".join(demo.meta.get("skills", []))
-    console.print(f"wrote {out}: {demo.frame_count} frames, {demo.duration_s:.1f} s at {demo.rate_hz:g} Hz ({skills})")
+    console.print(
+        f"wrote {out}: {demo.frame_count} frames, {demo.duration_s:.1f} s at {demo.rate_hz:g} Hz ({skills})"
+    )
     return 0
 
 
 # --- learn -------------------------------------------------------------------------------
+
 
 def print_learning(learned, analyses) -> None:
     from rich.table import Table
@@ -71,14 +77,23 @@ def print_learning(learned, analyses) -> None:
             t.add_column(col)
         for ep in rec.episodes:
             t0, t1 = a.demo.t_s[ep.start_frame], a.demo.t_s[ep.end_frame]
-            t.add_row(str(ep.index), ep.name, ", ".join(o for _, o in ep.objects),
-                      f"{ep.start_frame}-{ep.end_frame}", f"{t0:.2f}-{t1:.2f}")
+            t.add_row(
+                str(ep.index),
+                ep.name,
+                ", ".join(o for _, o in ep.objects),
+                f"{ep.start_frame}-{ep.end_frame}",
+                f"{t0:.2f}-{t1:.2f}",
+            )
         console.print(t)
         for s in rec.unrecognised:
-            console.print(f"  [yellow]unrecognised frames {s.start_frame}-{s.end_frame}: {s.reason}[/]")
+            console.print(
+                f"  [yellow]unrecognised frames {s.start_frame}-{s.end_frame}: {s.reason}[/]"
+            )
         pt = rec.programming_time_s(a.demo)
         if pt is not None:
-            console.print(f"  programming time (first interaction to end of last skill): {pt:.1f} s")
+            console.print(
+                f"  programming time (first interaction to end of last skill): {pt:.1f} s"
+            )
     t = Table(title=f"learned actions ({learned.mode} mode)", title_justify="left", show_lines=True)
     for col in ("action", "parameters", "preconditions", "effects", "support"):
         t.add_column(col)
@@ -104,12 +119,18 @@ def cmd_learn(args) -> int:
     if args.format == "json":
         from batchlfd.domain import schema_to_json
 
-        print(json.dumps({
-            "domain": str(domain_path),
-            "actions": [schema_to_json(s) for s in learned.schemas],
-            "warnings": list(learned.warnings),
-            "programming_time_s": {a.demo.name: a.recognition.programming_time_s(a.demo) for a in analyses},
-        }))
+        print(
+            json.dumps(
+                {
+                    "domain": str(domain_path),
+                    "actions": [schema_to_json(s) for s in learned.schemas],
+                    "warnings": list(learned.warnings),
+                    "programming_time_s": {
+                        a.demo.name: a.recognition.programming_time_s(a.demo) for a in analyses
+                    },
+                }
+            )
+        )
     else:
         print_learning(learned, analyses)
         console.print(f"wrote {domain_path} and {actions_path} ({len(learned.schemas)} actions)")
@@ -117,6 +138,7 @@ def cmd_learn(args) -> int:
 
 
 # --- plan --------------------------------------------------------------------------------
+
 
 def cmd_plan(args) -> int:
     from unified_planning.io import PDDLWriter
@@ -133,10 +155,16 @@ def cmd_plan(args) -> int:
     init = robot_init_state(scenario)
     out_dir = Path(args.output) if args.output else Path(args.domain).parent
     out_dir.mkdir(parents=True, exist_ok=True)
-    problem = build_problem(domain, scenario.cube_names, init, goal, name=f"{scenario.name}-{args.goal}")
-    problem_path = out_dir / "problem.pddl" if not args.output else out_dir / f"problem-{args.goal}.pddl"
+    problem = build_problem(
+        domain, scenario.cube_names, init, goal, name=f"{scenario.name}-{args.goal}"
+    )
+    problem_path = (
+        out_dir / "problem.pddl" if not args.output else out_dir / f"problem-{args.goal}.pddl"
+    )
     PDDLWriter(problem).write_problem(str(problem_path))
-    outcome = solve(domain, scenario.cube_names, init, goal, planner=args.planner, timeout_s=args.timeout)
+    outcome = solve(
+        domain, scenario.cube_names, init, goal, planner=args.planner, timeout_s=args.timeout
+    )
     if args.format == "json":
         print(json.dumps(outcome.to_json()))
     else:
@@ -147,7 +175,9 @@ def cmd_plan(args) -> int:
 
 def print_plan(outcome, title: str) -> None:
     colour = "green" if outcome.ok else "red"
-    console.print(f"[bold]{title}[/]: [{colour}]{outcome.status}[/] by {outcome.planner} in {outcome.time_s:.3f} s")
+    console.print(
+        f"[bold]{title}[/]: [{colour}]{outcome.status}[/] by {outcome.planner} in {outcome.time_s:.3f} s"
+    )
     for k, step in enumerate(outcome.plan, 1):
         console.print(f"  {k}. {step.text()}")
     if outcome.reason and not outcome.ok:
@@ -155,6 +185,7 @@ def print_plan(outcome, title: str) -> None:
 
 
 # --- pipeline (make run) -----------------------------------------------------------------
+
 
 def cmd_pipeline(args) -> int:
     from importlib import resources
@@ -186,6 +217,229 @@ def cmd_pipeline(args) -> int:
     return 0
 
 
+# --- run / stats ------------------------------------------------------------------------
+
+
+def _schemas(args, scenario):
+    """Schemas from --domain (PDDL or actions.json) or learned from the shipped demos."""
+    from importlib import resources
+
+    from batchlfd.domain import build_domain, load_actions, read_domain, schemas_from_domain
+    from batchlfd.pipeline import learn_from_files
+
+    if args.domain:
+        path = Path(args.domain)
+        if path.suffix == ".json":
+            schemas = load_actions(path)
+        else:
+            schemas = schemas_from_domain(read_domain(path))
+    else:
+        demos_dir = Path(str(resources.files("batchlfd.scenarios").joinpath("demos")))
+        demos = sorted(demos_dir.glob(f"{scenario.name}-*.jsonl"))
+        if not demos:
+            raise BatchLfdError(
+                f"no --domain given and no shipped demonstrations for scenario {scenario.name}"
+            )
+        schemas = learn_from_files(demos)[0].schemas
+    return schemas, build_domain(schemas)
+
+
+def _perturbations(text: str, scenario):
+    from batchlfd.sim.perturbations import PerturbationSpec
+
+    preset = scenario.perturbation_presets.get(text)
+    spec_text = preset if preset is not None else text
+    if preset is None and "=" not in text:
+        known = ", ".join(scenario.perturbation_presets) or "none"
+        raise BatchLfdError(
+            f"--perturb: {text!r} is neither a preset of {scenario.name} ({known}) nor name=rate[:magnitude],..."
+        )
+    try:
+        return PerturbationSpec.parse(spec_text)
+    except ValueError as exc:
+        raise BatchLfdError(f"--perturb: {exc}") from None
+
+
+def _device(name: str) -> str:
+    from batchlfd.kernels.evaluator import resolve_device
+
+    return resolve_device(name)
+
+
+def _goals(text: str, scenario) -> list[str]:
+    goals = [g.strip() for g in text.split(",") if g.strip()]
+    for g in goals:
+        if g not in scenario.goals:
+            raise BatchLfdError(
+                f"--goal: unknown goal {g!r} in {scenario.name} (known: {', '.join(scenario.goals)})"
+            )
+    if not goals:
+        raise BatchLfdError("--goal: no goal given")
+    return goals
+
+
+def cmd_run(args) -> int:
+    from batchlfd.planning import Planner
+    from batchlfd.scenario import load_scenario
+    from batchlfd.stats import run_goal
+
+    scenario = load_scenario(args.scenario)
+    goal = _goals(args.goal, scenario)[0]
+    spec = _perturbations(args.perturb, scenario)
+    device = _device(args.device)
+    schemas, domain = _schemas(args, scenario)
+    planner = Planner(domain, scenario.cube_names, args.planner)
+    with console.status("building the simulation (the first run compiles kernels)..."):
+        result = run_goal(
+            scenario, goal, schemas, 1, spec, args.seed, device, args.max_replans, planner
+        )
+    for mode, m in result.items():
+        log = m.logs[0]
+        console.rule(f"{goal}: {mode}")
+        for ev in log.events:
+            console.print("  " + event_text(ev), markup=False)
+        console.print(
+            f"  outcome: {log.outcome} after {log.actions} actions, {log.replans} replans"
+        )
+    return 0 if result["error-handling"].logs[0].success else 5
+
+
+def event_text(ev: dict) -> str:
+    kind = ev["kind"]
+    if kind == "plan":
+        plan = " ".join(ev["plan"]) or "-"
+        return f"plan  {ev['status']}{' (cached)' if ev.get('cached') else ''}: {plan} {ev.get('reason') or ''}".rstrip()
+    if kind == "check":
+        mark = "ok" if ev["ok"] else "FAILED " + "; ".join(ev.get("failed", []))
+        return f"check {ev['check']:<4} {ev['action']}: {mark}"
+    if kind == "action":
+        return f"act   {ev['action']}"
+    if kind == "perturbation":
+        return f"!!    {ev['cube']} {ev['what']}"
+    if kind == "stop":
+        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip()
+    return str(ev)
+
+
+def cmd_stats(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from batchlfd.planning import Planner
+    from batchlfd.scenario import load_scenario
+    from batchlfd.stats import print_stats, run_goal
+
+    if args.worlds < 1:
+        raise BatchLfdError(f"--worlds must be at least 1, got {args.worlds}")
+    scenario = load_scenario(args.scenario)
+    goals = _goals(args.goal, scenario)
+    spec = _perturbations(args.perturb, scenario)
+    device = _device(args.device)
+    schemas, domain = _schemas(args, scenario)
+    planner = Planner(domain, scenario.cube_names, args.planner)
+    per_goal = {}
+    quiet = args.format == "json"
+    progress = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err_console if quiet else console,
+    )
+    tasks = {}
+
+    def report(goal, mode, done, total):
+        key = (goal, mode)
+        if key not in tasks:
+            tasks[key] = progress.add_task(f"{goal} {mode}", total=total)
+        progress.update(tasks[key], completed=done)
+
+    sim = None
+    with progress:
+        for goal in goals:
+            if sim is None:
+                from batchlfd.sim.worlds import ArmWorlds
+
+                sim = ArmWorlds(scenario.edges_m, args.worlds, device=device)
+            per_goal[goal] = run_goal(
+                scenario,
+                goal,
+                schemas,
+                args.worlds,
+                spec,
+                args.seed,
+                device,
+                args.max_replans,
+                planner,
+                sim_worlds=sim,
+                progress=report,
+            )
+            if args.out:
+                write_results(args, scenario, device, per_goal)
+    header = (
+        f"{scenario.name}: {args.worlds} worlds per goal, perturbations {args.perturb!r}, "
+        f"seed {args.seed}, device {device}"
+    )
+    if args.format == "json":
+        print(json.dumps(results_json(args, scenario, device, per_goal, with_worlds=False)))
+    else:
+        print_stats(console, per_goal, header)
+        if args.out:
+            console.print(f"wrote {args.out}")
+    return 0
+
+
+def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
+    return {
+        "scenario": scenario.name,
+        "worlds": args.worlds,
+        "perturb": args.perturb,
+        "seed": args.seed,
+        "device": device,
+        "max_replans": args.max_replans,
+        "goals": {
+            g: {m: r.to_json(with_worlds) for m, r in modes.items()}
+            for g, modes in per_goal.items()
+        },
+    }
+
+
+def write_results(args, scenario, device, per_goal) -> None:
+    """Written after every goal (to a temporary file, then renamed): an interrupted batch
+    keeps every goal already finished."""
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(out.suffix + ".part")
+    tmp.write_text(json.dumps(results_json(args, scenario, device, per_goal)) + "\n")
+    tmp.replace(out)
+
+
+def cmd_tui(args) -> int:
+    from batchlfd.tui.app import make_app
+
+    app = make_app(
+        scenario=args.scenario, demos=args.demo or None, domain=args.domain, results=args.results
+    )
+    app.run()
+    return 0
+
+
+def cmd_bench(args) -> int:
+    if args.what == "predicates":
+        from batchlfd import bench_predicates
+
+        device = _device(args.device)
+        rows = bench_predicates.run_predicate_bench(
+            device, args.batches, args.cubes, args.repeat, include_python=not args.no_python
+        )
+        machine = bench_predicates.machine_description(device)
+        if args.format == "json":
+            print(json.dumps({"machine": machine, "rows": rows}))
+        else:
+            bench_predicates.print_table(rows, machine)
+        return 0
+    raise BatchLfdError(f"unknown benchmark {args.what!r}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from batchlfd.learning import MODES
     from batchlfd.planning import DEFAULT_PLANNER, PLANNERS
@@ -204,7 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("learn", help="learn a PDDL domain from demonstrations")
     s.add_argument("demos", nargs="+", help="recordings (.jsonl)")
-    s.add_argument("-o", "--output", required=True, help="directory for domain.pddl and actions.json")
+    s.add_argument(
+        "-o", "--output", required=True, help="directory for domain.pddl and actions.json"
+    )
     s.add_argument("--mode", choices=MODES, default="default")
     s.add_argument("--device", default="cpu")
     s.add_argument("--format", choices=("human", "json"), default="human")
@@ -217,7 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
     s.add_argument("--timeout", type=_positive_float, default=60.0, help="planner timeout (s)")
     s.add_argument("--format", choices=("human", "json"), default="human")
-    s.add_argument("-o", "--output", help="directory for the problem file (default: beside the domain)")
+    s.add_argument(
+        "-o", "--output", help="directory for the problem file (default: beside the domain)"
+    )
     s.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("pipeline", help="learn from the shipped demonstrations and plan every goal")
@@ -228,6 +486,52 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--device", default="cpu")
     s.add_argument("-o", "--output", default="out", help="directory for the learned domain")
     s.set_defaults(func=cmd_pipeline)
+
+    for name, helptext in (
+        ("run", "execute one world with error handling, printing its event log"),
+        ("stats", "batch statistics: success with and without error handling"),
+    ):
+        s = sub.add_parser(name, help=helptext)
+        s.add_argument("--scenario", default="thesis")
+        s.add_argument(
+            "--goal",
+            required=True,
+            help="goal name" + ("s, comma-separated" if name == "stats" else ""),
+        )
+        s.add_argument(
+            "--domain", help="domain.pddl or actions.json (default: learn from the shipped demos)"
+        )
+        s.add_argument(
+            "--perturb", default="default", help="a scenario preset or name=rate[:magnitude],..."
+        )
+        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+        s.add_argument("--max-replans", type=int, default=5)
+        s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
+        if name == "stats":
+            s.add_argument("--worlds", type=int, required=True)
+            s.add_argument("--format", choices=("human", "json"), default="human")
+            s.add_argument("--out", help="write results (per-world outcomes included) as JSON")
+            s.set_defaults(func=cmd_stats)
+        else:
+            s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("tui", help="the terminal UI")
+    s.add_argument("--scenario", default="thesis")
+    s.add_argument("--demo", nargs="*", help="recordings to show (default: the shipped ones)")
+    s.add_argument("--domain")
+    s.add_argument("--results", help="a stats --out JSON file")
+    s.set_defaults(func=cmd_tui)
+
+    s = sub.add_parser("bench", help="benchmarks (print the machine they ran on)")
+    s.add_argument("what", choices=("predicates",))
+    s.add_argument("--device", default="cpu")
+    s.add_argument("--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    s.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16])
+    s.add_argument("--repeat", type=int, default=5)
+    s.add_argument("--no-python", action="store_true", help="skip the plain Python loop")
+    s.add_argument("--format", choices=("human", "json"), default="human")
+    s.set_defaults(func=cmd_bench)
     return p
 
 

@@ -12,7 +12,16 @@ import json
 from pathlib import Path
 
 from unified_planning.io import PDDLReader, PDDLWriter
-from unified_planning.shortcuts import BoolType, Fluent, InstantaneousAction, Not, Object, Problem, UserType, get_environment
+from unified_planning.shortcuts import (
+    BoolType,
+    Fluent,
+    InstantaneousAction,
+    Not,
+    Object,
+    Problem,
+    UserType,
+    get_environment,
+)
 
 from batchlfd.errors import DomainError
 from batchlfd.learning import ActionSchema, SourceEpisode
@@ -36,13 +45,19 @@ class Vocabulary:
     def __init__(self) -> None:
         self.types = {t: UserType(t) for t in TYPE_NAMES}
         self.fluents = {
-            name: Fluent(name, BoolType(), **param_names(sig, self.types)) for name, sig in PREDICATES.items()
+            name: Fluent(name, BoolType(), **param_names(sig, self.types))
+            for name, sig in PREDICATES.items()
         }
-        self.constants = {TABLE: Object(TABLE, self.types["surface"]), GRIPPER: Object(GRIPPER, self.types["hand"])}
+        self.constants = {
+            TABLE: Object(TABLE, self.types["surface"]),
+            GRIPPER: Object(GRIPPER, self.types["hand"]),
+        }
 
 
 def to_up_action(schema: ActionSchema, vocab: Vocabulary) -> InstantaneousAction:
-    action = InstantaneousAction(schema.name, **{p[1:]: vocab.types[t] for p, t in schema.parameters})
+    action = InstantaneousAction(
+        schema.name, **{p[1:]: vocab.types[t] for p, t in schema.parameters}
+    )
     params = {f"?{p.name}": p for p in action.parameters}
 
     def arg(a: str):
@@ -57,7 +72,9 @@ def to_up_action(schema: ActionSchema, vocab: Vocabulary) -> InstantaneousAction
     return action
 
 
-def build_domain(schemas: list[ActionSchema] | tuple[ActionSchema, ...], name: str = "batchlfd") -> Problem:
+def build_domain(
+    schemas: list[ActionSchema] | tuple[ActionSchema, ...], name: str = "batchlfd"
+) -> Problem:
     """A UP problem holding the domain: types, fluents, constants and the learned actions."""
     vocab = Vocabulary()
     problem = Problem(name)
@@ -84,7 +101,9 @@ def write_domain(schemas, out_dir: str | Path, name: str = "batchlfd") -> tuple[
     domain_path = out / "domain.pddl"
     PDDLWriter(problem).write_domain(str(domain_path))
     actions_path = out / "actions.json"
-    actions_path.write_text(json.dumps({"actions": [schema_to_json(s) for s in schemas]}, indent=2) + "\n")
+    actions_path.write_text(
+        json.dumps({"actions": [schema_to_json(s) for s in schemas]}, indent=2) + "\n"
+    )
     return domain_path, actions_path
 
 
@@ -100,8 +119,14 @@ def schema_to_json(s: ActionSchema) -> dict:
         "effects": lits(s.effects),
         "support": s.support,
         "episodes": [
-            {"demo": e.demo, "index": e.index, "skill": e.skill, "start_frame": e.start_frame,
-             "end_frame": e.end_frame, "objects": list(e.objects)}
+            {
+                "demo": e.demo,
+                "index": e.index,
+                "skill": e.skill,
+                "start_frame": e.start_frame,
+                "end_frame": e.end_frame,
+                "objects": list(e.objects),
+            }
             for e in s.sources
         ],
     }
@@ -119,7 +144,14 @@ def schema_from_json(d: dict) -> ActionSchema:
         effects=lits(d["effects"]),
         support=int(d["support"]),
         sources=tuple(
-            SourceEpisode(e["demo"], e["index"], e["skill"], e["start_frame"], e["end_frame"], tuple(e["objects"]))
+            SourceEpisode(
+                e["demo"],
+                e["index"],
+                e["skill"],
+                e["start_frame"],
+                e["end_frame"],
+                tuple(e["objects"]),
+            )
             for e in d["episodes"]
         ),
     )
@@ -133,7 +165,9 @@ def load_actions(path: str | Path) -> list[ActionSchema]:
     except OSError as exc:
         raise DomainError(f"{path}: cannot read ({exc.strerror})") from None
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise DomainError(f"{path}: not a batchlfd actions file ({type(exc).__name__}: {exc})") from None
+        raise DomainError(
+            f"{path}: not a batchlfd actions file ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def read_domain(path: str | Path) -> Problem:
@@ -170,3 +204,41 @@ def read_domain(path: str | Path) -> Problem:
         if not problem.has_object(const):
             problem.add_object(Object(const, types[t]))
     return problem
+
+
+def schemas_from_domain(problem: Problem) -> list[ActionSchema]:
+    """Action schemas (for the monitor's checks) from a UP domain, e.g. one read from PDDL.
+
+    Only conjunctions of (possibly negated) atoms and unconditional effects are supported,
+    which is what batchlfd writes."""
+    out = []
+    for action in problem.actions:
+        params = tuple((f"?{p.name}", p.type.name) for p in action.parameters)
+
+        def lit(node, positive: bool = True):
+            if node.is_not():
+                return lit(node.arg(0), not positive)
+            if not node.is_fluent_exp():
+                raise DomainError(f"action {action.name}: unsupported condition {node}")
+            args = tuple(
+                f"?{a.parameter().name}" if a.is_parameter_exp() else str(a.object())
+                for a in node.args
+            )
+            return (node.fluent().name, args, positive)
+
+        pre = []
+        for cond in action.preconditions:
+            parts = cond.args if cond.is_and() else [cond]
+            pre += [lit(c) for c in parts]
+        effs = []
+        for e in action.effects:
+            if e.is_conditional():
+                raise DomainError(f"action {action.name}: conditional effects are not supported")
+            name, args, _ = lit(e.fluent)
+            effs.append((name, args, e.value.is_true()))
+        skill = next(
+            (s for s in ("unstack", "release", "stack", "pick") if action.name.startswith(s)),
+            action.name,
+        )
+        out.append(ActionSchema(action.name, skill, params, frozenset(pre), frozenset(effs), 0, ()))
+    return out

@@ -24,7 +24,15 @@ from batchlfd.planning import Planner, PlanStep
 from batchlfd.symbolic import GroundLiteral, effects, failed, preconditions
 from batchlfd.symbols import Atom, State, state_of
 
-OUTCOMES = ("success", "unsolvable", "replan-budget", "physics", "planner", "goal-not-reached", "action-limit")
+OUTCOMES = (
+    "success",
+    "unsolvable",
+    "replan-budget",
+    "physics",
+    "planner",
+    "goal-not-reached",
+    "action-limit",
+)
 
 
 @dataclass
@@ -45,8 +53,13 @@ class WorldLog:
         self.events.append({"kind": kind, **data})
 
     def to_json(self) -> dict:
-        return {"world": self.world, "outcome": self.outcome, "replans": self.replans,
-                "actions": self.actions, "events": self.events}
+        return {
+            "world": self.world,
+            "outcome": self.outcome,
+            "replans": self.replans,
+            "actions": self.actions,
+            "events": self.events,
+        }
 
 
 def literal_failure(lit: GroundLiteral) -> str:
@@ -65,12 +78,25 @@ class Observer:
 
     def states(self, obs) -> list[State]:
         held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
-        t = self.evaluator.evaluate(obs.cube_pos_m, obs.cube_quat_xyzw, obs.hand_pos_m,
-                                    np.asarray(obs.hand_closed, np.int32), held)
+        t = self.evaluator.evaluate(
+            obs.cube_pos_m,
+            obs.cube_quat_xyzw,
+            obs.hand_pos_m,
+            np.asarray(obs.hand_closed, np.int32),
+            held,
+        )
         w = t.batch
         rows = np.concatenate(
-            [t.interactable, t.grasped, t.reachable, t.on_table, t.above.reshape(w, -1),
-             t.in_touch.reshape(w, -1), t.gripper_empty[:, None]], axis=1
+            [
+                t.interactable,
+                t.grasped,
+                t.reachable,
+                t.on_table,
+                t.above.reshape(w, -1),
+                t.in_touch.reshape(w, -1),
+                t.gripper_empty[:, None],
+            ],
+            axis=1,
         )
         packed = np.packbits(rows, axis=1)
         out = []
@@ -84,7 +110,9 @@ class Observer:
         return out
 
 
-def release_spots(cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1) -> np.ndarray:
+def release_spots(
+    cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1
+) -> np.ndarray:
     xs = np.arange(area_m[0], area_m[1] + 1e-9, spacing_m)
     ys = np.arange(area_m[2], area_m[3] + 1e-9, spacing_m)
     return np.array([(x, y) for x in xs for y in ys])
@@ -133,7 +161,9 @@ class BatchExecutor:
         obs = self.perturber.observe() if self.perturber is not None else obs_true
         return obs_true, obs, self.observer.states(obs)
 
-    def run(self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None) -> list[WorldLog]:
+    def run(
+        self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None
+    ) -> list[WorldLog]:
         w_count = self.worlds.world_count
         logs = [WorldLog(w) for w in range(w_count)]
         active = np.ones(w_count, bool)
@@ -170,8 +200,13 @@ class BatchExecutor:
                         finish(int(w), "replan-budget", replans=logs[w].replans - 1)
                         continue
                 out = self.planner.plan(states[w], goal)
-                logs[w].add("plan", status=out.status, plan=[s.text() for s in out.plan], cached=out.cached,
-                            reason=out.reason)
+                logs[w].add(
+                    "plan",
+                    status=out.status,
+                    plan=[s.text() for s in out.plan],
+                    cached=out.cached,
+                    reason=out.reason,
+                )
                 if out.status == "solved":
                     plans[w], step[w], need_plan[w] = out.plan, 0, False
                 elif out.status == "unsolvable":
@@ -192,8 +227,13 @@ class BatchExecutor:
                 if self.error_handling:
                     bad = failed(preconditions(schema, s.args), states[w])
                     if bad:
-                        logs[w].add("check", check="pre", action=s.text(), ok=False,
-                                    failed=[literal_failure(b) for b in bad])
+                        logs[w].add(
+                            "check",
+                            check="pre",
+                            action=s.text(),
+                            ok=False,
+                            failed=[literal_failure(b) for b in bad],
+                        )
                         need_plan[w] = True
                         continue
                     logs[w].add("check", check="pre", action=s.text(), ok=True)
@@ -220,8 +260,13 @@ class BatchExecutor:
                 if self.error_handling:
                     bad = failed(effects(self.schemas[s.action], s.args), states[w])
                     if bad:
-                        logs[w].add("check", check="post", action=s.text(), ok=False,
-                                    failed=[literal_failure(b) for b in bad])
+                        logs[w].add(
+                            "check",
+                            check="post",
+                            action=s.text(),
+                            ok=False,
+                            failed=[literal_failure(b) for b in bad],
+                        )
                         need_plan[w] = True
                         continue
                     logs[w].add("check", check="post", action=s.text(), ok=True)
@@ -230,8 +275,11 @@ class BatchExecutor:
                 displaced, pushed = self.perturber.between_actions()
                 for w in np.flatnonzero(ran & ((displaced >= 0) | (pushed >= 0))):
                     moved = displaced[w] if displaced[w] >= 0 else pushed[w]
-                    logs[w].add("perturbation", cube=self.planner.cube_names[moved],
-                                what="displaced" if displaced[w] >= 0 else "pushed out of reach")
+                    logs[w].add(
+                        "perturbation",
+                        cube=self.planner.cube_names[moved],
+                        what="displaced" if displaced[w] >= 0 else "pushed out of reach",
+                    )
                 if (displaced >= 0).any() or (pushed >= 0).any():
                     obs_true, obs, states = self._observe()
             if progress is not None:
@@ -243,6 +291,8 @@ class BatchExecutor:
                 logs[w].outcome = "success" if goal <= true_states[w] else "goal-not-reached"
             elif logs[w].outcome == "success" and not goal <= true_states[w]:
                 logs[w].outcome = "goal-not-reached"
-                logs[w].add("stop", outcome="goal-not-reached", reason="observed goal, true state differs")
+                logs[w].add(
+                    "stop", outcome="goal-not-reached", reason="observed goal, true state differs"
+                )
         self.planner_calls += self.planner.calls - calls_before
         return logs

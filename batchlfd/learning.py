@@ -97,7 +97,9 @@ class ActionSchema:
             types = tuple(self.parameters[i][1] for i in perm)
 
             def r(lits: Iterable[Literal], ren=ren) -> tuple:
-                return tuple(sorted((p, tuple(ren.get(a, a) for a in args), v) for p, args, v in lits))
+                return tuple(
+                    sorted((p, tuple(ren.get(a, a) for a in args), v) for p, args, v in lits)
+                )
 
             key = (types, r(self.preconditions), r(self.effects))
             best = key if best is None or key < best else best
@@ -172,7 +174,9 @@ def learn_episode(
             pre.add((pred, args, v0))
         if v0 != v1:
             (eff if all_active else side).add((pred, args, v1))
-    return GroundAction(episode, active_cubes, interacting, frozenset(pre), frozenset(eff), frozenset(side))
+    return GroundAction(
+        episode, active_cubes, interacting, frozenset(pre), frozenset(eff), frozenset(side)
+    )
 
 
 def lift(action: GroundAction) -> ActionSchema:
@@ -202,7 +206,9 @@ def merge(schemas: Sequence[ActionSchema]) -> tuple[list[ActionSchema], list[str
     warnings: list[str] = []
     by_skill: dict[str, dict[tuple, list[ActionSchema]]] = {}
     for sc in schemas:
-        eff_key = ActionSchema(sc.name, sc.skill, sc.parameters, frozenset(), sc.effects, 1, ()).canonical()
+        eff_key = ActionSchema(
+            sc.name, sc.skill, sc.parameters, frozenset(), sc.effects, 1, ()
+        ).canonical()
         by_skill.setdefault(sc.skill, {}).setdefault(eff_key, []).append(sc)
     out: list[ActionSchema] = []
     for skill in sorted(by_skill, key=lambda s: ["pick", "release", "stack", "unstack"].index(s)):
@@ -235,8 +241,15 @@ def merge(schemas: Sequence[ActionSchema]) -> tuple[list[ActionSchema], list[str
         if key in seen:
             i = seen[key]
             old = unique[i]
-            unique[i] = ActionSchema(old.name, old.skill, old.parameters, old.preconditions,
-                                     old.effects, old.support + sc.support, old.sources + sc.sources)
+            unique[i] = ActionSchema(
+                old.name,
+                old.skill,
+                old.parameters,
+                old.preconditions,
+                old.effects,
+                old.support + sc.support,
+                old.sources + sc.sources,
+            )
             warnings.append(f"{sc.name} is identical to {old.name} up to renaming; merged")
         else:
             seen[key] = len(unique)
@@ -265,7 +278,9 @@ def learn(
             g = learn_episode(demo, tables, ep, mode, thresholds)
             if g.side_effects:
                 shown = ", ".join(f"{p}({', '.join(a)})={v}" for p, a, v in sorted(g.side_effects))
-                warnings.append(f"{demo.name} episode {ep.index} {ep.label()}: side effects ignored: {shown}")
+                warnings.append(
+                    f"{demo.name} episode {ep.index} {ep.label()}: side effects ignored: {shown}"
+                )
             ground.append(g)
     schemas, merge_warnings = merge([lift(g) for g in ground])
     return LearnedDomain(tuple(schemas), tuple(ground), tuple(warnings + merge_warnings), mode)

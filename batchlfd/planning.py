@@ -14,9 +14,15 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
-from unified_planning.engines import PlanGenerationResultStatus as Status
 from unified_planning.engines import CompilationKind, ValidationResultStatus
-from unified_planning.shortcuts import Compiler, OneshotPlanner, PlanValidator, Problem, get_environment
+from unified_planning.engines import PlanGenerationResultStatus as Status
+from unified_planning.shortcuts import (
+    Compiler,
+    OneshotPlanner,
+    PlanValidator,
+    Problem,
+    get_environment,
+)
 
 from batchlfd.domain import domain_digest
 from batchlfd.errors import PlanningError
@@ -156,7 +162,9 @@ def solve(
         hit = cache.entries.get(key)
         if hit is not None:
             cache.hits += 1
-            return PlanOutcome(hit.status, hit.plan, hit.planner, hit.time_s, hit.reason, cached=True)
+            return PlanOutcome(
+                hit.status, hit.plan, hit.planner, hit.time_s, hit.reason, cached=True
+            )
         cache.misses += 1
     if planner == "enhsp":
         ensure_java()
@@ -169,31 +177,56 @@ def solve(
             else:
                 # e.g. pyperplan has no negative preconditions: compile them away and map back.
                 with Compiler(
-                    problem_kind=problem.kind, compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING
+                    problem_kind=problem.kind,
+                    compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING,
                 ) as compiler:
-                    compiled = compiler.compile(problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
+                    compiled = compiler.compile(
+                        problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING
+                    )
                 result = engine.solve(compiled.problem, timeout=timeout_s)
                 if result.plan is not None:
-                    result = replace(result, plan=result.plan.replace_action_instances(compiled.map_back_action_instance))
+                    result = replace(
+                        result,
+                        plan=result.plan.replace_action_instances(
+                            compiled.map_back_action_instance
+                        ),
+                    )
     except Exception as exc:  # engines raise assorted errors (missing binaries, bad kinds)
-        raise PlanningError(f"{planner} failed to run: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+        raise PlanningError(
+            f"{planner} failed to run: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        ) from None
     elapsed = time.perf_counter() - t0
     status = result.status
     if status in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
         with PlanValidator(problem_kind=problem.kind, plan_kind=result.plan.kind) as validator:
             check = validator.validate(problem, result.plan)
         if check.status != ValidationResultStatus.VALID:
-            outcome = PlanOutcome("error", _plan_steps(result.plan), planner, elapsed,
-                                  f"{planner} returned a plan the validator rejects: {check.reason}")
+            outcome = PlanOutcome(
+                "error",
+                _plan_steps(result.plan),
+                planner,
+                elapsed,
+                f"{planner} returned a plan the validator rejects: {check.reason}",
+            )
         else:
             outcome = PlanOutcome("solved", _plan_steps(result.plan), planner, elapsed)
     elif status in (Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETELY):
-        outcome = PlanOutcome("unsolvable", (), planner, elapsed, explain_unsolvable(domain, init, goal))
+        outcome = PlanOutcome(
+            "unsolvable", (), planner, elapsed, explain_unsolvable(domain, init, goal)
+        )
     elif status == Status.TIMEOUT:
-        outcome = PlanOutcome("timeout", (), planner, elapsed, f"{planner} found no plan within {timeout_s:g} s")
+        outcome = PlanOutcome(
+            "timeout", (), planner, elapsed, f"{planner} found no plan within {timeout_s:g} s"
+        )
     else:
-        logs = " ".join(str(m.message).strip().splitlines()[0] for m in result.log_messages if str(m.message).strip())
-        outcome = PlanOutcome("error", (), planner, elapsed, f"{planner} ended with {status.name}: {logs[:200]}")
+        logs = " ".join(
+            str(m.message).strip().splitlines()[0]
+            for m in result.log_messages
+            if str(m.message).strip()
+        )
+        outcome = PlanOutcome(
+            "error", (), planner, elapsed, f"{planner} ended with {status.name}: {logs[:200]}"
+        )
     if cache is not None and outcome.status != "timeout":
         cache.entries[key] = outcome
     return outcome
@@ -203,8 +236,14 @@ class Planner:
     """A learned domain bound to a planner, with its digest computed once and a plan cache:
     a repeated (init, goal) costs a dictionary look-up."""
 
-    def __init__(self, domain: Problem, cube_names: Sequence[str], planner: str = DEFAULT_PLANNER,
-                 timeout_s: float = 60.0, cache: PlanCache | None = None) -> None:
+    def __init__(
+        self,
+        domain: Problem,
+        cube_names: Sequence[str],
+        planner: str = DEFAULT_PLANNER,
+        timeout_s: float = 60.0,
+        cache: PlanCache | None = None,
+    ) -> None:
         if planner not in PLANNERS:
             raise PlanningError(f"unknown planner {planner!r} (choose from {', '.join(PLANNERS)})")
         self.domain = domain
@@ -217,7 +256,15 @@ class Planner:
 
     def plan(self, init: State, goal: Iterable[Atom]) -> PlanOutcome:
         misses = self.cache.misses
-        out = solve(self.domain, self.cube_names, init, goal, self.planner, self.timeout_s,
-                    self.cache, self.digest)
+        out = solve(
+            self.domain,
+            self.cube_names,
+            init,
+            goal,
+            self.planner,
+            self.timeout_s,
+            self.cache,
+            self.digest,
+        )
         self.calls += self.cache.misses - misses
         return out

@@ -19,7 +19,9 @@ from batchlfd.symbols import Atom, State
 GOAL_PREDICATES = ("is_on_table", "is_above", "is_in_touch", "is_interactable", "is_gripper_empty")
 
 
-def arrangement_state(scenario: Scenario, arrangement: Arrangement, side: str, device: str = "cpu") -> State:
+def arrangement_state(
+    scenario: Scenario, arrangement: Arrangement, side: str, device: str = "cpu"
+) -> State:
     """The symbolic state of an arrangement (hand open), evaluated by the predicate kernel."""
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.symbols import state_of
@@ -44,7 +46,11 @@ def scenario_goal(scenario: Scenario, goal: str, device: str = "cpu") -> frozens
 
 
 def build_problem(
-    domain: Problem, cube_names: Iterable[str], init: State, goal: frozenset[Atom], name: str = "task"
+    domain: Problem,
+    cube_names: Iterable[str],
+    init: State,
+    goal: frozenset[Atom],
+    name: str = "task",
 ) -> Problem:
     """A copy of the domain problem with the cubes as objects, ``init`` true (closed world:
     every other atom false) and ``goal`` as a conjunction of positive atoms."""

@@ -41,7 +41,12 @@ class Skill(IntEnum):
     UNSTACK = 4
 
 
-SKILL_NAMES = {Skill.PICK: "pick", Skill.RELEASE: "release", Skill.STACK: "stack", Skill.UNSTACK: "unstack"}
+SKILL_NAMES = {
+    Skill.PICK: "pick",
+    Skill.RELEASE: "release",
+    Skill.STACK: "stack",
+    Skill.UNSTACK: "unstack",
+}
 
 
 class Phase(IntEnum):
@@ -191,7 +196,9 @@ def recognise(
                 state = Phase.TAKING
         elif state == Phase.TAKING:
             if h != cube:
-                stretches.append(Stretch(start, f, f"{names[cube]} was let go before it was lifted clear"))
+                stretches.append(
+                    Stretch(start, f, f"{names[cube]} was let go before it was lifted clear")
+                )
                 state, start = Phase.IDLE, f
             else:
                 run = run + 1 if clear[f, cube] else 0
@@ -207,7 +214,11 @@ def recognise(
             elif surface == TABLE:
                 pending, state = (Skill.RELEASE, (("released", names[cube]),), TABLE), Phase.PLACING
             else:
-                pending = (Skill.STACK, (("in_hand", names[cube]), ("under_hand", surface)), surface)
+                pending = (
+                    Skill.STACK,
+                    (("in_hand", names[cube]), ("under_hand", surface)),
+                    surface,
+                )
                 state = Phase.PLACING
         phase[f] = state
     if state in (Phase.TAKING, Phase.PLACING):

@@ -50,10 +50,17 @@ class ModeResult:
     def to_json(self, with_worlds: bool = True) -> dict:
         lo, hi = wilson_interval(self.successes, self.worlds)
         out = {
-            "mode": self.mode, "worlds": self.worlds, "successes": self.successes,
-            "success_rate": self.rate, "wilson95": [lo, hi], "mean_replans": self.mean_replans,
-            "planner_calls": self.planner_calls, "cache_hits": self.cache_hits,
-            "failures": self.failures, "wall_s": self.wall_s, "world_steps": self.world_steps,
+            "mode": self.mode,
+            "worlds": self.worlds,
+            "successes": self.successes,
+            "success_rate": self.rate,
+            "wilson95": [lo, hi],
+            "mean_replans": self.mean_replans,
+            "planner_calls": self.planner_calls,
+            "cache_hits": self.cache_hits,
+            "failures": self.failures,
+            "wall_s": self.wall_s,
+            "world_steps": self.world_steps,
             "world_steps_per_s": self.world_steps / self.wall_s if self.wall_s > 0 else 0.0,
         }
         if with_worlds:
@@ -61,7 +68,9 @@ class ModeResult:
         return out
 
 
-def start_poses(scenario: Scenario, worlds: int, jitter_m: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def start_poses(
+    scenario: Scenario, worlds: int, jitter_m: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Robot-side start poses for every world, optionally with per-world xy jitter of the towers."""
     names = scenario.cube_names
     pos = np.repeat(scenario.robot_start.positions(names)[None], worlds, axis=0)
@@ -76,8 +85,17 @@ def start_poses(scenario: Scenario, worlds: int, jitter_m: float, seed: int) -> 
 
 
 def run_goal(
-    scenario: Scenario, goal: str, schemas: Sequence[ActionSchema], worlds: int, spec, seed: int,
-    device: str, max_replans: int, planner, sim_worlds=None, progress: Callable | None = None,
+    scenario: Scenario,
+    goal: str,
+    schemas: Sequence[ActionSchema],
+    worlds: int,
+    spec,
+    seed: int,
+    device: str,
+    max_replans: int,
+    planner,
+    sim_worlds=None,
+    progress: Callable | None = None,
     jitter_m: float = 0.0,
 ) -> dict:
     """Both modes for one goal; returns {"open-loop": ModeResult, "error-handling": ModeResult}."""
@@ -98,15 +116,27 @@ def run_goal(
         hits0, calls0 = planner.cache.hits, planner.calls
         steps0 = sim.step_count
         t0 = time.perf_counter()
-        ex = BatchExecutor(sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans)
-        logs = ex.run(goal_atoms, progress=(lambda done, total, m=mode: progress(goal, m, done, total)) if progress else None)
+        ex = BatchExecutor(
+            sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans
+        )
+        logs = ex.run(
+            goal_atoms,
+            progress=(lambda done, total, m=mode: progress(goal, m, done, total))
+            if progress
+            else None,
+        )
         wall = time.perf_counter() - t0
         results[mode] = ModeResult(
-            mode=mode, worlds=worlds, successes=sum(log.success for log in logs),
+            mode=mode,
+            worlds=worlds,
+            successes=sum(log.success for log in logs),
             mean_replans=float(np.mean([log.replans for log in logs])) if logs else 0.0,
-            planner_calls=planner.calls - calls0, cache_hits=planner.cache.hits - hits0,
+            planner_calls=planner.calls - calls0,
+            cache_hits=planner.cache.hits - hits0,
             failures=dict(Counter(log.outcome for log in logs if not log.success)),
-            wall_s=wall, world_steps=(sim.step_count - steps0) * worlds, logs=logs,
+            wall_s=wall,
+            world_steps=(sim.step_count - steps0) * worlds,
+            logs=logs,
         )
     return results
 
@@ -120,16 +150,35 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
     t = Table(title=header, title_justify="left")
-    for col in ("goal", "mode", "success", "95% CI", "replans", "planner calls", "cache hits",
-                "failures", "wall s", "world-steps/s"):
+    for col in (
+        "goal",
+        "mode",
+        "success",
+        "95% CI",
+        "replans",
+        "planner calls",
+        "cache hits",
+        "failures",
+        "wall s",
+        "world-steps/s",
+    ):
         t.add_column(col)
     for goal, modes in per_goal.items():
         for m in modes.values():
             lo, hi = wilson_interval(m.successes, m.worlds)
             fails = ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items())) or "-"
-            t.add_row(goal, m.mode, f"{m.successes}/{m.worlds} ({m.rate:.0%})", f"{lo:.0%}-{hi:.0%}",
-                      f"{m.mean_replans:.2f}", str(m.planner_calls), str(m.cache_hits), fails,
-                      f"{m.wall_s:.1f}", f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-")
+            t.add_row(
+                goal,
+                m.mode,
+                f"{m.successes}/{m.worlds} ({m.rate:.0%})",
+                f"{lo:.0%}-{hi:.0%}",
+                f"{m.mean_replans:.2f}",
+                str(m.planner_calls),
+                str(m.cache_hits),
+                fails,
+                f"{m.wall_s:.1f}",
+                f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-",
+            )
     console.print(t)
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
