@@ -236,6 +236,9 @@ def skill_step_kernel(
 
     cube_a = body_q_in[base + cube_body_start + a]
     pos_a = wp.transform_get_translation(cube_a)
+    if not wp.isfinite(pos_a):
+        skill_status_out[world] = SkillStatus.FAILED
+        return
     edge_a = cube_edge_m[a]
     yaw_a = yaw_of(wp.transform_get_rotation(cube_a))
 
@@ -399,17 +402,20 @@ def observe_hand_kernel(
     if closed:
         hand_closed_out[world] = 1
 
-    finite = int(1)
+    finite = int(1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
     for i in range(bodies_per_world):
         x = body_q_in[base + i]
-        if not (wp.isfinite(wp.transform_get_translation(x)) and wp.isfinite(wp.transform_get_rotation(x))):
+        if not (
+            wp.isfinite(wp.transform_get_translation(x))
+            and wp.isfinite(wp.transform_get_rotation(x))
+        ):
             finite = 0
     finite_out[world] = finite
 
     q0 = joint_q_in[world * coords_per_world + finger_coord]
     q1 = joint_q_in[world * coords_per_world + finger_coord + 1]
     opening = q0 + q1
-    held = int(-1)
+    held = int(-1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
     if closed and finite == 1:
         rot_inv = wp.quat_inverse(wp.transform_get_rotation(hand))
         for c in range(cube_count):

@@ -27,10 +27,9 @@ targets are tracked without a steady-state sag.
 
 from dataclasses import dataclass
 
+import newton
 import numpy as np
 import warp as wp
-
-import newton
 
 SHOULDER_HEIGHT_M = 0.1555
 UPPER_ARM_M = 0.409

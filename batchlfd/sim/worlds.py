@@ -18,28 +18,32 @@ Solvers (`solver=`):
                    one batched state. This is "auto" on CPU.
 
 Measured on a 2-core CPU (Warp CPU device, kernels compiled, 4 cubes, dt 2 ms, 10
-substeps, 8 IK iterations per frame), ms per physics step of the whole batch,
-including the phase kernel and IK:
-    see `MEASURED_CPU_MS_PER_STEP` (filled from `benchmarks`/the report of this module).
+substeps, 8 IK iterations per frame, during a PICK), ms per physics step of the whole
+batch including phase kernel and IK:
+    worlds          1      4      16
+    mujoco_cpu     1.9    5.2    20.5   (~530-780 world-steps/s)
+    mujoco_warp   17.1   22.4    29.8   (~60-540 world-steps/s)
+so "auto" on CPU is mujoco_cpu; past ~16 worlds the two converge and the GPU is the
+place for large batches. One skill takes ~1400-1450 physics steps (2.8-2.9 s simulated).
 
-Grasping is by friction only (elliptic cones, pads mu 1.5, 20 N grip); there is no
-weld or attachment assist.
+Grasping is by friction only (MuJoCo elliptic cones, condim 4 on pads and cubes, pad
+friction 1.5, ~20 N grip from the finger position drives); there is no weld or
+attachment assist. `impratio` stays 1: at 100 the pinched cube was squeezed upward
+out of the pads.
 """
 
 from dataclasses import dataclass, field
 
+import newton
+import newton.ik as ik
 import numpy as np
 import warp as wp
 
-import newton
-import newton.ik as ik
 from batchlfd.kernels import skills
 from batchlfd.kernels.skills import SkillKind, SkillStatus
 from batchlfd.sim import arm
 
 SOLVERS = ("auto", "mujoco_warp", "mujoco_cpu")
-
-MEASURED_CPU_MS_PER_STEP = {}
 
 
 class SimError(RuntimeError):
@@ -76,7 +80,9 @@ class SimConfig:
     cube_friction: float = 1.0
     solver_iterations: int = 20
     solver_ls_iterations: int = 20
-    impratio: float = 100.0
+    impratio: float = 1.0
+    contact_count_max: int = 128  # per world (mujoco-warp nconmax)
+    constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
 
     @property
@@ -130,7 +136,9 @@ class ArmWorlds:
         config = config or SimConfig()
         edges = np.asarray(cube_edges_m, dtype=np.float32)
         if edges.ndim != 1 or edges.size == 0 or not np.all(edges > 0.0):
-            raise SimError(f"cube_edges_m must be a 1-D array of positive edges, got {cube_edges_m!r}")
+            raise SimError(
+                f"cube_edges_m must be a 1-D array of positive edges, got {cube_edges_m!r}"
+            )
         if world_count < 1:
             raise SimError(f"world_count must be >= 1, got {world_count}")
         if solver not in SOLVERS:
@@ -170,7 +178,10 @@ class ArmWorlds:
         self._graph = None
         self._dirty = True
         self._commanded = np.zeros(self.world_count, dtype=bool)
-        self.reset(self._default_cube_pos(), np.tile([0.0, 0.0, 0.0, 1.0], (self.world_count, self.cube_count, 1)))
+        self.reset(
+            self._default_cube_pos(),
+            np.tile([0.0, 0.0, 0.0, 1.0], (self.world_count, self.cube_count, 1)),
+        )
 
     # -- building -------------------------------------------------------------------------
 
@@ -181,9 +192,9 @@ class ArmWorlds:
         table_cfg = newton.ModelBuilder.ShapeConfig(mu=self.config.cube_friction)
         builder.add_shape_box(
             -1,
-            xform=wp.transform(wp.vec3(0.4, 0.0, -0.025), wp.quat_identity()),
-            hx=0.75,
-            hy=0.75,
+            xform=wp.transform(wp.vec3(0.3, 0.0, -0.025), wp.quat_identity()),
+            hx=0.9,
+            hy=1.1,
             hz=0.025,
             cfg=table_cfg,
             label="table",
@@ -193,7 +204,9 @@ class ArmWorlds:
         )
         for i, e in enumerate(edges):
             pos = self._default_cube_pos()[0, i]
-            body = builder.add_body(xform=wp.transform(wp.vec3(*pos), wp.quat_identity()), label=f"cube_{i}")
+            body = builder.add_body(
+                xform=wp.transform(wp.vec3(*pos), wp.quat_identity()), label=f"cube_{i}"
+            )
             h = 0.5 * float(e)
             shape = builder.add_shape_box(body, hx=h, hy=h, hz=h, cfg=cube_cfg, label=f"cube_{i}")
             arm.set_condim(builder, shape, 4)
@@ -208,7 +221,12 @@ class ArmWorlds:
     def _setup_solver(self, template: newton.ModelBuilder) -> None:
         opts = _solver_options(self.config)
         if self.solver_name == "mujoco_warp":
-            self.solver = newton.solvers.SolverMuJoCo(self.model, **opts)
+            self.solver = newton.solvers.SolverMuJoCo(
+                self.model,
+                nconmax=self.config.contact_count_max,
+                njmax=self.config.constraint_count_max,
+                **opts,
+            )
             self._world_solvers = []
             return
         if self.is_cuda:
@@ -285,7 +303,11 @@ class ArmWorlds:
             ),
         ]
         self.ik_solver = ik.IKSolver(
-            self.arm_model, w, objectives, jacobian_mode=ik.IKJacobianType.ANALYTIC, lambda_initial=0.1
+            self.arm_model,
+            w,
+            objectives,
+            jacobian_mode=ik.IKJacobianType.ANALYTIC,
+            lambda_initial=0.1,
         )
 
     # -- public interface -------------------------------------------------------------------
@@ -303,7 +325,10 @@ class ArmWorlds:
         self._dirty = True
 
     def reset(
-        self, cube_pos_m: np.ndarray, cube_quat_xyzw: np.ndarray, world_mask: np.ndarray | None = None
+        self,
+        cube_pos_m: np.ndarray,
+        cube_quat_xyzw: np.ndarray,
+        world_mask: np.ndarray | None = None,
     ) -> None:
         """Put cubes at the given poses (world_count, cube_count, 3 / 4), arm at home, gripper
         open, skills IDLE, faults cleared, in the worlds selected by `world_mask` (W,) bool."""
@@ -311,8 +336,10 @@ class ArmWorlds:
         pos = np.asarray(cube_pos_m, dtype=np.float32)
         quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
         if pos.shape != (w, n, 3) or quat.shape != (w, n, 4):
-            raise SimError(f"reset expects cube poses of shape ({w}, {n}, 3) and ({w}, {n}, 4), "
-                           f"got {pos.shape} and {quat.shape}")
+            raise SimError(
+                f"reset expects cube poses of shape ({w}, {n}, 3) and ({w}, {n}, 4), "
+                f"got {pos.shape} and {quat.shape}"
+            )
         mask = np.ones(w, dtype=bool) if world_mask is None else np.asarray(world_mask, dtype=bool)
         if mask.shape != (w,):
             raise SimError(f"world_mask must have shape ({w},), got {mask.shape}")
@@ -335,7 +362,9 @@ class ArmWorlds:
         self.ik_joint_q.assign(ikq)
         newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
 
-        hand = self.state_0.body_q.numpy().reshape(w, self.bodies_per_world, 7)[:, self.layout.hand_body]
+        hand = self.state_0.body_q.numpy().reshape(w, self.bodies_per_world, 7)[
+            :, self.layout.hand_body
+        ]
         for name, value in (
             ("skill_kind", SkillKind.NONE), ("skill_status", SkillStatus.IDLE), ("phase", 0),
             ("phase_time", 0.0), ("finger_target", self.config.finger_open_m), ("fault", 0),
@@ -358,7 +387,9 @@ class ArmWorlds:
         self._commanded[mask] = False
         self._dirty = True
 
-    def command(self, kind: np.ndarray, cube_a: np.ndarray, cube_b: np.ndarray, place_xy_m: np.ndarray) -> None:
+    def command(
+        self, kind: np.ndarray, cube_a: np.ndarray, cube_b: np.ndarray, place_xy_m: np.ndarray
+    ) -> None:
         """Start one skill per world: kind (W,) SkillKind, cube_a / cube_b (W,) cube indices,
         place_xy_m (W, 2) table target of RELEASE [m]. PICK cube_a from the table, UNSTACK
         cube_a from cube_b, STACK the held cube_a onto cube_b, RELEASE the held cube_a on the
@@ -369,10 +400,21 @@ class ArmWorlds:
         b = np.asarray(cube_b, dtype=np.int32)
         xy = np.asarray(place_xy_m, dtype=np.float32)
         if kind.shape != (w,) or a.shape != (w,) or b.shape != (w,) or xy.shape != (w, 2):
-            raise SimError(f"command expects kind/cube_a/cube_b of shape ({w},) and place_xy_m ({w}, 2)")
+            raise SimError(
+                f"command expects kind/cube_a/cube_b of shape ({w},) and place_xy_m ({w}, 2)"
+            )
         if not np.all(np.isin(kind, [int(k) for k in SkillKind])):
             raise SimError(f"unknown skill kind in {kind.tolist()}")
-        self._sync_from_solver()
+        n = self.cube_count
+        active = kind != SkillKind.NONE
+        pair = (kind == SkillKind.STACK) | (kind == SkillKind.UNSTACK)
+        bad = active & ((a < 0) | (a >= n)) | pair & ((b < 0) | (b >= n) | (b == a))
+        if np.any(bad):
+            w_bad = int(np.flatnonzero(bad)[0])
+            raise SimError(
+                f"world {w_bad}: bad cube indices a={a[w_bad]}, b={b[w_bad]} for "
+                f"{SkillKind(kind[w_bad]).name} with {n} cubes"
+            )
         status = self.skill_status.numpy()
         status[kind == SkillKind.NONE] = SkillStatus.IDLE
         self.skill_status.assign(status)
@@ -415,7 +457,6 @@ class ArmWorlds:
 
     def observe(self) -> Observation:
         """Current poses of every world (see `Observation`)."""
-        self._sync_from_solver()
         d = self.device
         wp.launch(
             skills.observe_hand_kernel,
@@ -479,7 +520,12 @@ class ArmWorlds:
         wp.launch(
             skills.write_joint_targets_kernel,
             dim=(self.world_count, self.layout.coord_count),
-            inputs=[self.coords_per_world, self.layout.coord_count - 2, self.ik_joint_q, self.finger_target],
+            inputs=[
+                self.coords_per_world,
+                self.layout.coord_count - 2,
+                self.ik_joint_q,
+                self.finger_target,
+            ],
             outputs=[self.control.joint_target_q],
             device=d,
         )
@@ -488,6 +534,8 @@ class ArmWorlds:
             return
         cpw = self.coords_per_world
         for i, solver in enumerate(self._world_solvers):
+            if self._frozen[i]:
+                continue
             s0, s1 = self._world_states[i]
             ctrl = self._world_controls[i]
             wp.copy(ctrl.joint_target_q, self.control.joint_target_q, 0, i * cpw, cpw)
@@ -514,6 +562,9 @@ class ArmWorlds:
     def _push_to_solver(self) -> None:
         if not self._dirty:
             return
+        # MuJoCo C silently resets a world whose state is not finite, which would hide the
+        # fault from `observe().finite`; such worlds are not stepped until `reset`.
+        self._frozen = ~self.observe().finite if self._world_solvers else []
         for i in range(len(self._world_solvers)):
             s0 = self._world_states[i][0]
             for name, start, count in self._slices(i):
@@ -525,6 +576,3 @@ class ArmWorlds:
             s0 = self._world_states[i][0]
             for name, start, count in self._slices(i):
                 wp.copy(getattr(self.state_0, name), getattr(s0, name), start, 0, count)
-
-    def _sync_from_solver(self) -> None:
-        """The batched state is always current after `run` (pulled every frame)."""

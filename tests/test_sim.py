@@ -1,0 +1,213 @@
+"""Simulation layer: model building, skills executed by the phase machine, perturbations.
+
+Physics runs on the CPU (MuJoCo C, one solver per world) with 1-2 worlds and 4 cubes.
+"""
+
+import numpy as np
+import pytest
+
+from batchlfd.sim import ArmWorlds, SimError, SkillKind, SkillStatus
+from batchlfd.sim.arm import TCP_FROM_WRIST_M, home_joint_q
+from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+
+EDGE_M = 0.05
+RED, BLUE, GREEN, YELLOW = range(4)
+TABLE_POS_M = np.array(
+    [[0.45, -0.15, 0.025], [0.55, 0.10, 0.025], [0.40, 0.25, 0.025], [0.62, -0.30, 0.025]]
+)
+
+
+def yaw_quat(yaw_rad: float) -> np.ndarray:
+    return np.array([0.0, 0.0, np.sin(0.5 * yaw_rad), np.cos(0.5 * yaw_rad)])
+
+
+def scene(world_count: int, yaw_rad: tuple[float, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
+    pos = np.tile(TABLE_POS_M, (world_count, 1, 1))
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (world_count, 4, 1))
+    for w, yaw in enumerate(yaw_rad):
+        quat[w, :] = yaw_quat(yaw)
+    return pos, quat
+
+
+@pytest.fixture(scope="module")
+def worlds() -> ArmWorlds:
+    return ArmWorlds(np.full(4, EDGE_M), world_count=2, device="cpu")
+
+
+def run_skill(worlds: ArmWorlds, kind: SkillKind, a: int, b: int = -1, xy=(0.0, 0.0)) -> np.ndarray:
+    w = worlds.world_count
+    worlds.command(np.full(w, kind), np.full(w, a), np.full(w, b), np.tile(xy, (w, 1)))
+    return worlds.run(4000)
+
+
+# -- fast ---------------------------------------------------------------------------------
+
+
+def test_home_pose_is_reached_in_closed_form():
+    q = home_joint_q((0.35, 0.0, 0.30))
+    assert q.shape == (6,)
+    # the hand points down: pitch joints sum to pi
+    assert q[1] + q[2] + q[4] == pytest.approx(np.pi, abs=1e-5)
+    with pytest.raises(ValueError, match="reach"):
+        home_joint_q((0.95, 0.0, 0.0 - TCP_FROM_WRIST_M))
+
+
+def test_reset_and_observe_give_the_requested_scene(worlds: ArmWorlds):
+    pos, quat = scene(2, yaw_rad=(0.0, 0.3))
+    worlds.reset(pos, quat)
+    obs = worlds.observe()
+    assert obs.cube_pos_m.shape == (2, 4, 3)
+    assert obs.cube_quat_xyzw.shape == (2, 4, 4)
+    np.testing.assert_allclose(obs.cube_pos_m, pos, atol=1e-5)
+    np.testing.assert_allclose(np.abs(obs.cube_quat_xyzw[1, 0]), np.abs(yaw_quat(0.3)), atol=1e-5)
+    np.testing.assert_allclose(obs.hand_pos_m, [[0.35, 0.0, 0.30]] * 2, atol=1e-4)
+    assert not obs.hand_closed.any()
+    assert (obs.held == -1).all()
+    assert obs.finite.all()
+
+
+def test_reset_rejects_wrong_shapes(worlds: ArmWorlds):
+    with pytest.raises(SimError, match="shape"):
+        worlds.reset(np.zeros((2, 3, 3)), np.zeros((2, 3, 4)))
+
+
+def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    pos[0, RED, :2] = [0.85, 0.30]  # beyond a top-down grasp's reach
+    worlds.reset(pos, quat)
+    w = worlds.world_count
+    worlds.command(
+        np.array([SkillKind.PICK, SkillKind.NONE]), np.zeros(w), np.full(w, -1), np.zeros((w, 2))
+    )
+    status = worlds.run(50)
+    assert status[0] == SkillStatus.FAILED
+    assert status[1] == SkillStatus.IDLE
+
+
+def test_a_nan_world_is_flagged_and_leaves_the_other_alone(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    q = worlds.state.joint_q.numpy()
+    q[worlds.cube_coord_start] = np.nan  # world 0, cube 0, x
+    worlds.state.joint_q.assign(q)
+    worlds.notify_state_changed()
+    obs = worlds.observe()
+    assert obs.finite.tolist() == [False, True]
+    np.testing.assert_allclose(obs.cube_pos_m[1], pos[1], atol=1e-5)
+    w = worlds.world_count
+    worlds.command(np.full(w, SkillKind.PICK), np.zeros(w), np.full(w, -1), np.zeros((w, 2)))
+    assert worlds.run(10)[0] == SkillStatus.FAILED
+
+
+def test_perturbation_spec_parses_rates_and_magnitudes():
+    spec = PerturbationSpec.parse("drop=0.05, placement_error=0.1:0.02")
+    assert spec.drop == (0.05, 0.0)
+    assert spec.placement_error == (0.1, 0.02)
+    assert spec.grasp_failure == (0.0, 0.0)
+    assert PerturbationSpec.parse("") == PerturbationSpec()
+    assert set(spec.as_dict()) == {
+        "grasp_failure", "drop", "placement_error", "displace", "out_of_reach", "observation_noise",
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("slip=0.1", "unknown perturbation 'slip'"),
+        ("drop=1.5", "outside \\[0, 1\\]"),
+        ("drop=-0.1", "outside \\[0, 1\\]"),
+        ("drop", "name=rate"),
+        ("drop=x", "numbers"),
+        ("displace=0.1:-1", "magnitude"),
+        ("drop=0.1,drop=0.2", "twice"),
+    ],
+)
+def test_perturbation_spec_rejects_bad_text(text: str, message: str):
+    with pytest.raises(ValueError, match=message):
+        PerturbationSpec.parse(text)
+
+
+def test_displacement_is_seeded_and_has_the_given_magnitude(worlds: ArmWorlds):
+    spec = PerturbationSpec(displace=(1.0, 0.04))
+    moved = []
+    for _ in range(2):
+        pos, quat = scene(2)
+        worlds.reset(pos, quat)
+        displaced, pushed = Perturber(worlds, spec, seed=7).between_actions()
+        obs = worlds.observe()
+        assert (displaced >= 0).all()
+        assert (pushed == -1).all()
+        for w, c in enumerate(displaced):
+            np.testing.assert_allclose(
+                np.linalg.norm(obs.cube_pos_m[w, c, :2] - pos[w, c, :2]), 0.04, atol=1e-5
+            )
+        moved.append(obs.cube_pos_m)
+    np.testing.assert_array_equal(moved[0], moved[1])
+
+
+def test_out_of_reach_moves_a_cube_beyond_the_reach(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    _, pushed = Perturber(
+        worlds, PerturbationSpec(out_of_reach=(1.0, 0.05)), seed=1
+    ).between_actions()
+    obs = worlds.observe()
+    for w, c in enumerate(pushed):
+        assert np.linalg.norm(obs.cube_pos_m[w, c, :2]) == pytest.approx(0.95, abs=1e-5)
+
+
+def test_observation_noise_is_on_a_copy(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    noisy = Perturber(worlds, PerturbationSpec(observation_noise=(1.0, 0.01)), seed=3).observe()
+    assert np.abs(noisy.cube_pos_m - pos).max() > 1e-4
+    np.testing.assert_allclose(worlds.observe().cube_pos_m, pos, atol=1e-5)
+
+
+# -- physics ------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_pick_stack_unstack_release_round_trip(worlds: ArmWorlds):
+    pos, quat = scene(2, yaw_rad=(0.0, 0.35))
+    worlds.reset(pos, quat)
+    assert (run_skill(worlds, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert obs.held.tolist() == [RED, RED]
+    assert (obs.cube_pos_m[:, RED, 2] > 0.1).all()
+
+    assert (run_skill(worlds, SkillKind.STACK, RED, BLUE) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert (obs.held == -1).all()
+    red, blue = obs.cube_pos_m[:, RED], obs.cube_pos_m[:, BLUE]
+    np.testing.assert_allclose(red[:, 2] - blue[:, 2], EDGE_M, atol=0.005)
+    assert (np.linalg.norm(red[:, :2] - blue[:, :2], axis=1) < 0.01).all()
+
+    assert (run_skill(worlds, SkillKind.UNSTACK, RED, BLUE) == SkillStatus.DONE).all()
+    assert worlds.observe().held.tolist() == [RED, RED]
+
+    place = np.array([0.40, -0.05])
+    assert (run_skill(worlds, SkillKind.RELEASE, RED, -1, place) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    np.testing.assert_allclose(obs.cube_pos_m[:, RED, 2], 0.5 * EDGE_M, atol=0.004)
+    assert (np.linalg.norm(obs.cube_pos_m[:, RED, :2] - place, axis=1) < 0.01).all()
+    # the other cubes stayed where they were
+    np.testing.assert_allclose(
+        obs.cube_pos_m[:, [BLUE, GREEN, YELLOW]], pos[:, [BLUE, GREEN, YELLOW]], atol=0.005
+    )
+    assert obs.finite.all()
+
+
+@pytest.mark.slow
+def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    perturber = Perturber(worlds, PerturbationSpec(grasp_failure=(1.0, 0.0)), seed=0)
+    kind = np.full(2, SkillKind.PICK)
+    worlds.command(kind, np.zeros(2), np.full(2, -1), np.zeros((2, 2)))
+    perturber.before_action(kind)
+    # the controller did its job; the cube slipped out
+    assert (worlds.run(4000) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert (obs.held == -1).all()
+    assert (obs.cube_pos_m[:, RED, 2] < 0.03).all()
