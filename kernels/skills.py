@@ -50,6 +50,7 @@ class SkillPhase(IntEnum):
     OPEN = 7
     RETRACT = 8
     DONE = 9
+    CLEAR = 10  # after LIFT: carry the taken cube to a spot above no other cube
 
 
 class Fault(IntEnum):
@@ -85,6 +86,8 @@ class SkillParams:
     shoulder_height_m: float
     tcp_from_wrist_m: float
     reach_m: float
+    carry_x_m: float
+    carry_y_m: float
 
 
 @wp.func
@@ -126,7 +129,7 @@ def phase_duration(phase: int, p: SkillParams) -> float:
         d = p.close_s
     elif phase == SkillPhase.LIFT:
         d = p.lift_s
-    elif phase == SkillPhase.MOVE:
+    elif phase == SkillPhase.MOVE or phase == SkillPhase.CLEAR:
         d = p.move_s
     elif phase == SkillPhase.PLACE:
         d = p.place_s
@@ -295,6 +298,14 @@ def skill_step_kernel(
         finger = params.finger_closed_m
         if (fault_in[world] & Fault.GRASP) != 0:
             finger = params.finger_open_m
+    elif phase == SkillPhase.CLEAR:
+        # The learned Pick/Unstack end with the cube clear of everything (touching nothing,
+        # above nothing): carry it to a spot outside the cube area, at lift height.
+        target = wp.vec3(params.carry_x_m, params.carry_y_m, wp.max(params.lift_height_m, start_pos[2]))
+        finger = params.finger_closed_m
+        check_reach = True
+        if (fault_in[world] & Fault.GRASP) != 0:
+            finger = params.finger_open_m
     elif phase == SkillPhase.MOVE:
         if t <= params.frame_dt_s * 1.5:
             rel = pos_a - tcp
@@ -332,7 +343,9 @@ def skill_step_kernel(
     arrived = gripper_phase or wp.length(tcp - target) < params.position_tolerance_m
     if t >= duration and arrived:
         next_phase = phase + 1
-        if phase == SkillPhase.LIFT or phase == SkillPhase.RETRACT:
+        if phase == SkillPhase.LIFT:
+            next_phase = int(SkillPhase.CLEAR)
+        elif phase == SkillPhase.CLEAR or phase == SkillPhase.RETRACT:
             next_phase = int(SkillPhase.DONE)
         phase_out[world] = next_phase
         phase_time_out[world] = 0.0

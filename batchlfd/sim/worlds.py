@@ -74,6 +74,9 @@ class SimConfig:
     finger_open_m: float = 0.04
     finger_closed_m: float = 0.0
     home_tcp_m: tuple[float, float, float] = (0.35, 0.0, 0.30)
+    # Where Pick/Unstack leave the taken cube: outside the cube area (x >= 0.25 m), so the
+    # held cube is above nothing, as the learned postconditions expect.
+    carry_xy_m: tuple[float, float] = (0.17, 0.0)
     reach_margin_m: float = 0.005
     ik_iterations: int = 8
     cube_density_kg_m3: float = 500.0
@@ -257,6 +260,7 @@ class ArmWorlds:
         p.shoulder_height_m = arm.SHOULDER_HEIGHT_M
         p.tcp_from_wrist_m = arm.TCP_FROM_WRIST_M
         p.reach_m = arm.UPPER_ARM_M + arm.FOREARM_M - c.reach_margin_m
+        p.carry_x_m, p.carry_y_m = (float(v) for v in c.carry_xy_m)
         self.params = p
         w, d = self.world_count, self.device
         self.tcp_offset = wp.vec3(*self.layout.tcp_offset_m)
