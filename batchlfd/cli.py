@@ -537,15 +537,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module=r"unified_planning|up_pyperplan")
+    # Newton 1.8 declares mujoco ~=3.17; the 4.0 wheels this project pins are what it was tested with.
+    warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch")
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
     except BatchLfdError as exc:
-        err_console.print(f"batchlfd {args.command}: error: {exc}", markup=False)
+        # Plain print: one line whatever the terminal width.
+        print(f"batchlfd {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        err_console.print("batchlfd: interrupted", markup=False)
+        print("batchlfd: interrupted", file=sys.stderr)
         return 130
 
 

@@ -124,6 +124,21 @@ def explain_unsolvable(domain: Problem, init: State, goal: frozenset[Atom]) -> s
             f"no demonstrated action can make '{plain_text(example)}' true "
             f"(demonstrate {SKILL_HINT.get(pred, 'the skill that does it')})"
         )
+    deleters = set()
+    for action in domain.actions:
+        for eff in action.effects:
+            if eff.value.is_false():
+                deleters.add(eff.fluent.fluent().name)
+    # Init relations the goal contradicts must be undone by some action.
+    moved = {atom[1][0] for atom in goal if atom[0] in ("is_above", "is_on_table")}
+    for atom in sorted(init - goal):
+        pred, args = atom
+        if pred in ("is_above", "is_on_table") and args[0] in moved and pred not in deleters:
+            what = "lift a cube off another cube" if pred == "is_above" else "take a cube off the table"
+            hint = "unstack" if pred == "is_above" else "pick"
+            reasons.append(f"no demonstrated action can {what}, as '{plain_text(atom)}' must end "
+                           f"(demonstrate {hint})")
+            break
     involved = sorted({a for atom in missing for a in atom[1] if a not in ("table", "gripper")})
     unreachable = [c for c in involved if ("is_reachable", (c,)) not in init]
     if unreachable:

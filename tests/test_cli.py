@@ -1,0 +1,97 @@
+"""The command line as a user meets it: outputs, exit codes and one-line errors."""
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+from batchlfd.cli import main
+
+DEMOS = sorted(str(p) for p in Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+
+
+@pytest.fixture(scope="module")
+def domain_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("learned")
+    assert main(["learn", *DEMOS, "-o", str(out), "--format", "json"]) == 0
+    return out
+
+
+def one_line_error(capsys, code, argv, pattern):
+    assert main(argv) == code
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert pattern in err, err
+
+
+def test_learn_writes_domain_and_actions(domain_dir):
+    actions = json.loads((domain_dir / "actions.json").read_text())["actions"]
+    assert sorted(a["name"] for a in actions) == ["pick", "release", "stack", "unstack"]
+    assert all(a["support"] == len(a["episodes"]) for a in actions)
+    assert "(:action unstack" in (domain_dir / "domain.pddl").read_text()
+
+
+def test_plan_json_and_problem_file(domain_dir, capsys):
+    capsys.readouterr()
+    code = main(["plan", "--domain", str(domain_dir / "domain.pddl"), "--goal", "goal1",
+                 "--planner", "pyperplan", "--format", "json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert out["status"] == "solved" and out["planner"] == "pyperplan"
+    assert out["plan"][0] == {"action": "unstack", "args": ["blue", "red"]}
+    assert set(out) == {"status", "plan", "planner", "time_s", "reason"}
+    assert "(:goal" in (domain_dir / "problem.pddl").read_text()
+
+
+def test_plan_unsolvable_exit_code(tmp_path, capsys):
+    from batchlfd.domain import load_actions, write_domain
+
+    learned = tmp_path / "full"
+    assert main(["learn", *DEMOS, "-o", str(learned), "--format", "json"]) == 0
+    schemas = [s for s in load_actions(learned / "actions.json") if s.name != "unstack"]
+    write_domain(schemas, tmp_path / "no-unstack")
+    capsys.readouterr()
+    code = main(["plan", "--domain", str(tmp_path / "no-unstack" / "domain.pddl"), "--goal", "goal1",
+                 "--format", "json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 2 and out["status"] == "unsolvable"
+    assert "unstack" in out["reason"]
+
+
+def test_synth_writes_a_loadable_recording(tmp_path, capsys):
+    out = tmp_path / "d.jsonl"
+    assert main(["synth", "thesis", "--goal", "goal2", "-o", str(out), "--seed", "5", "--rate", "30"]) == 0
+    assert main(["learn", str(out), "-o", str(tmp_path / "dom")]) == 0
+    assert "unstack" in capsys.readouterr().out
+
+
+def test_bad_inputs_give_one_line_errors(tmp_path, capsys, domain_dir):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(Path(DEMOS[0]).read_text().replace('"t":', '"time":', 1))
+    one_line_error(capsys, 1, ["learn", str(bad), "-o", str(tmp_path)], "bad.jsonl:2: t: missing field")
+    one_line_error(capsys, 1, ["synth", "thesis", "--goal", "goal9", "-o", str(tmp_path / "x.jsonl")],
+                   "unknown goal 'goal9'")
+    one_line_error(capsys, 1, ["plan", "--domain", str(domain_dir / "domain.pddl"), "--goal", "nope"],
+                   "goals.nope: unknown goal")
+    notpddl = tmp_path / "domain.pddl"
+    notpddl.write_text("(define (domain")
+    one_line_error(capsys, 1, ["plan", "--domain", str(notpddl), "--goal", "goal1"], "not a readable PDDL domain")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "0"], "--worlds must be at least 1")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal7", "--worlds", "2"], "unknown goal 'goal7'")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "drop=1.5"],
+                   "outside [0, 1]")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "wobble=0.1"],
+                   "unknown perturbation 'wobble'")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "gentle"],
+                   "neither a preset")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--device", "cuda:7"],
+                   "device 'cuda:7' is not available")
+
+
+def test_no_complete_skill(tmp_path, capsys):
+    lines = Path(DEMOS[0]).read_text().splitlines()
+    short = tmp_path / "short.jsonl"
+    short.write_text("\n".join(lines[:40]) + "\n")  # the idle start only
+    one_line_error(capsys, 1, ["learn", str(short), "-o", str(tmp_path)], "no complete skill recognised")
