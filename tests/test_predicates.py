@@ -31,13 +31,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pytest
+from batchlfd.kernels import evaluator
+from batchlfd.kernels.evaluator import evaluate
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from batchlfd.config import Thresholds
-from batchlfd.kernels import evaluator
-from batchlfd.kernels.evaluator import evaluate
 from batchlfd.reference import (
     HELD_NONE,
     HELD_UNKNOWN,
@@ -70,9 +69,7 @@ TILT_Z45 = (0, 0, 24, 59)
 TILT_X90 = (45, 0, 0, 45)
 TILTS = (TILT_X45, TILT_Y45, TILT_Z45, TILT_X90, (-24, 0, 0, 59), (12, 12, 0, 62))
 
-EXAMPLES = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+EXAMPLES = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @dataclass(frozen=True)
@@ -193,7 +190,9 @@ def grid_configs(draw, max_batch: int = 4, max_cubes: int = 16) -> Configs:
         off = st.integers(-80, 80)
         hand.append(tuple(int(np.clip(p[k][a] + draw(off), -1024, 1024)) for a in range(3)))
         closed.append(draw(st.booleans()))
-        held.append(draw(st.one_of(st.sampled_from([HELD_NONE, HELD_UNKNOWN]), st.integers(0, n - 1))))
+        held.append(
+            draw(st.one_of(st.sampled_from([HELD_NONE, HELD_UNKNOWN]), st.integers(0, n - 1)))
+        )
     base = draw(st.one_of(st.just((0, 0, 0)), st.tuples(*[st.integers(-256, 256)] * 3)))
     return Configs(
         edges_u=np.asarray(edges),
@@ -224,7 +223,7 @@ def seeded_clutter(seed: int, batch: int, n: int) -> Configs:
     rand = np.rint(rand / np.linalg.norm(rand, axis=-1, keepdims=True) * QUAT_STEP)
     quat[kind > 0.85] = rand[kind > 0.85]
     h = half_extent_u(quat, edges[None, :])  # (B, n, 3)
-    spread = rng.choice([64, 128, 256], size=(batch, 1))
+    spread = rng.choice([64, 128, 256], size=(batch, 1, 1))
     pos = np.zeros((batch, n, 3), np.int64)
     pos[..., :2] = rng.integers(-1000, 1001, (batch, n, 2)) * spread // 1000
     boundary = np.array([-TOL_U, 0, 0, TOL_U, TOL_U + 1, 1, -1])
@@ -268,7 +267,7 @@ def test_kernel_equals_reference_on_drawn_clutter(device, c):
     assert_matches_reference(c, device)
 
 
-@settings(max_examples=80, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), batch=st.integers(1, 64), n=st.integers(4, 16))
 def test_kernel_equals_reference_on_stacked_clutter(device, seed, batch, n):
     assert_matches_reference(seeded_clutter(seed, batch, n), device)
@@ -284,9 +283,7 @@ def test_pair_tables_are_consistent(device, c):
     assert not (t.in_touch & diag).any()
     assert not (t.above & diag).any()
     assert not (t.above & t.above.transpose(0, 2, 1)).any()
-    assert np.array_equal(t.gripper_empty, ~t.grasped.any(axis=1) & ~(
-        (c.closed != 0) & (c.held >= len(c.edges_u))
-    ))
+    assert np.array_equal(t.gripper_empty, ~t.grasped.any(axis=1))  # held is < cube_count
 
 
 # --- touching faces -----------------------------------------------------------------------
@@ -388,8 +385,10 @@ def test_three_tower_semantics(device):
     assert not t.above[0, mid, top]
     assert t.interactable[0].tolist() == [False, False, True]
     assert t.on_table[0].tolist() == [True, False, False]
-    assert t.in_touch[0, top, mid] and t.in_touch[0, mid, top]
-    assert t.in_touch[0, mid, bottom] and t.in_touch[0, bottom, mid]
+    assert t.in_touch[0, top, mid]
+    assert t.in_touch[0, mid, top]
+    assert t.in_touch[0, mid, bottom]
+    assert t.in_touch[0, bottom, mid]
     assert not t.in_touch[0, top, bottom]
     assert t.gripper_empty[0]
     assert not t.grasped.any()
@@ -400,7 +399,7 @@ def test_three_tower_semantics(device):
 def bridges(draw):
     """A cube of edge e on two cubes A, B of edge e whose footprints do not overlap."""
     e = 2 * draw(st.integers(12, 51))
-    s = draw(st.integers((e - OVERLAP_U) // 2 + 1, e - OVERLAP_U))  # half the A-B spacing
+    s = draw(st.integers(e // 2, e - OVERLAP_U))  # half the A-B spacing: A and B apart
     x0, y0 = draw(st.integers(-400, 400)), draw(st.integers(-400, 400))
     dx = draw(st.integers(-(e - OVERLAP_U - s), e - OVERLAP_U - s))
     dy = draw(st.integers(-4, 4))
@@ -451,7 +450,8 @@ def test_tilted_cube_resting_on_upright(device, c):
     assert t.above[0].tolist() == [[False, False], [True, False]]
     assert t.interactable[0].tolist() == [False, True]
     assert t.on_table[0].tolist() == [True, False]
-    assert t.in_touch[0, 0, 1] and t.in_touch[0, 1, 0]
+    assert t.in_touch[0, 0, 1]
+    assert t.in_touch[0, 1, 0]
 
 
 # --- grasping -----------------------------------------------------------------------------
@@ -520,7 +520,12 @@ def test_grasp_unknown_is_nearest_lowest_index(device, c):
         st.one_of(
             st.tuples(*[st.integers(-900, 900)] * 3),
             st.sampled_from(
-                [(REACH_U, 0, 0), (0, -REACH_U - 1, 0), (0, 0, MIN_REACH_U), (MIN_REACH_U - 1, 0, 0)]
+                [
+                    (REACH_U, 0, 0),
+                    (0, -REACH_U - 1, 0),
+                    (0, 0, MIN_REACH_U),
+                    (MIN_REACH_U - 1, 0, 0),
+                ]
             ),
         ),
         min_size=1,
@@ -547,7 +552,7 @@ def test_reach_boundary_explicit(device):
 # --- the Python-loop baseline -------------------------------------------------------------
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(c=grid_configs(max_batch=3, max_cubes=10))
 def test_python_loop_equals_kernel_on_grid(device, c):
     """On the grids the float64 loop is exact too, so it agrees even on boundaries."""
@@ -559,11 +564,21 @@ def test_python_loop_equals_kernel_on_separated_scenes(device):
     e = 0.05
     scenes = [
         # tower of three, a neighbour 1 mm away (tol 4 mm), a far cube
-        [(0.4, 0.0, 0.025), (0.4, 0.0, 0.075), (0.401, 0.001, 0.125), (0.451, 0.0, 0.025),
-         (0.3, -0.3, 0.025)],
+        [
+            (0.4, 0.0, 0.025),
+            (0.4, 0.0, 0.075),
+            (0.401, 0.001, 0.125),
+            (0.451, 0.0, 0.025),
+            (0.3, -0.3, 0.025),
+        ],
         # bridge, a cube held in the air, a cube beyond reach
-        [(0.35, 0.1, 0.025), (0.41, 0.1, 0.025), (0.38, 0.1, 0.075), (0.5, 0.2, 0.3),
-         (1.2, 0.0, 0.025)],
+        [
+            (0.35, 0.1, 0.025),
+            (0.41, 0.1, 0.025),
+            (0.38, 0.1, 0.075),
+            (0.5, 0.2, 0.3),
+            (1.2, 0.0, 0.025),
+        ],
     ]
     pos = np.asarray(scenes)
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (2, 5, 1))
@@ -584,5 +599,6 @@ def test_python_loop_equals_kernel_on_separated_scenes(device):
     assert fast.grasped.tolist() == [[False] * 4 + [True], [False] * 3 + [True, False]]
     assert true_pairs(fast.above[0]) == {(1, 0), (2, 1)}
     assert true_pairs(fast.above[1]) == {(2, 0), (2, 1)}
-    assert fast.in_touch[0, 0, 3] and not fast.in_touch[0, 3, 4]
+    assert fast.in_touch[0, 0, 3]
+    assert not fast.in_touch[0, 3, 4]
     assert fast.reachable[1].tolist() == [True, True, True, True, False]

@@ -1,0 +1,287 @@
+"""How fast are the predicates evaluated? The Warp kernel against NumPy and a Python loop.
+
+For each (batch, cube_count) the benchmark times three evaluators of the same random,
+realistic configurations (cubes on a 0.5 m x 0.8 m table area in front of the robot, about
+a third stacked, a hand near a cube):
+
+* ``warp``: :meth:`PredicateEvaluator.launch` on arrays already on the device; one warm-up
+  launch (module load), then the median of ``repeat`` synchronised launches;
+* ``numpy``: :func:`batchlfd.reference.evaluate_reference` on host arrays, median of
+  ``repeat``. The reference builds ``(batch, n, n, n)`` boolean temporaries, so the bench
+  feeds it chunks of configurations (:func:`numpy_chunk`, about 1 GiB of temporaries) and
+  the time covers all chunks;
+* ``python``: :func:`batchlfd.reference.evaluate_python_loop`, timed once on at most
+  ``python_max_configs`` configurations and extrapolated to the batch (the row's note says
+  on how many).
+
+Effective bandwidth counts the bytes one launch must read and write (:func:`config_bytes`)
+over its time: a figure to compare with the memory system, not a measurement of traffic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from batchlfd.reference import HELD_NONE, HELD_UNKNOWN, evaluate_python_loop, evaluate_reference
+
+EDGE_M = 0.05
+TABLE_X_M = (0.15, 0.65)  # 0.5 m deep, in front of the robot base at the origin
+TABLE_Y_M = (-0.4, 0.4)  # 0.8 m wide
+STACK_FRACTION = 0.3
+NUMPY_TEMP_BYTES = 1 << 30
+PYTHON_MAX_CONFIGS = 2000
+
+
+def config_bytes(cube_count: int) -> int:
+    """Bytes one configuration reads and writes: pos 12 B + quat 16 B per cube, hand
+    12 + 4 + 4 B; 4 unary uint8 tables, 2 pair tables of n x n uint8, 1 gripper byte."""
+    n = cube_count
+    return n * (12 + 16) + (12 + 4 + 4) + 4 * n + 2 * n * n + 1
+
+
+def numpy_chunk(cube_count: int, temp_bytes: int = NUMPY_TEMP_BYTES) -> int:
+    """Configurations per call of the reference so its temporaries stay near ``temp_bytes``:
+    a few (n, n, n) boolean and (n, n, 3) float32 arrays per configuration."""
+    n = cube_count
+    per_config = 4 * n**3 + 64 * n**2 + 256 * n
+    return max(1, temp_bytes // per_config)
+
+
+def random_configs(batch: int, cube_count: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Realistic configurations as the evaluators' keyword arguments (float32 host arrays).
+
+    Shapes: ``cube_pos_m`` (batch, cube_count, 3), ``cube_quat_xyzw`` (batch, cube_count, 4),
+    ``hand_pos_m`` (batch, 3), ``hand_closed`` and ``held`` (batch,), ``edges_m`` (n,).
+    """
+    rng = np.random.default_rng(seed)
+    n, f32 = cube_count, np.float32
+    pos = np.empty((batch, n, 3), f32)
+    pos[..., 0] = rng.uniform(*TABLE_X_M, (batch, n))
+    pos[..., 1] = rng.uniform(*TABLE_Y_M, (batch, n))
+    pos[..., 2] = EDGE_M / 2
+    rows = np.arange(batch)
+    for i in range(1, n):  # put about a third of the cubes on an earlier one
+        stacked = np.flatnonzero(rng.random(batch) < STACK_FRACTION)
+        below = pos[stacked, rng.integers(0, i, stacked.size)]
+        pos[stacked, i, :2] = below[:, :2] + rng.uniform(-0.005, 0.005, (stacked.size, 2))
+        pos[stacked, i, 2] = below[:, 2] + EDGE_M
+    pos[..., 2] += rng.uniform(-0.001, 0.001, (batch, n))
+    yaw = rng.uniform(-np.pi, np.pi, (batch, n)).astype(f32)
+    quat = np.zeros((batch, n, 4), f32)
+    quat[..., 2] = np.sin(yaw / 2)
+    quat[..., 3] = np.cos(yaw / 2)
+    hand = pos[rows, rng.integers(0, n, batch)] + rng.normal(0.0, 0.03, (batch, 3)).astype(f32)
+    held = rng.choice([HELD_UNKNOWN, HELD_UNKNOWN, HELD_NONE, 0], batch).astype(np.int32)
+    held[held == 0] = rng.integers(0, n, int((held == 0).sum()))
+    return {
+        "edges_m": np.full(n, EDGE_M),
+        "cube_pos_m": pos,
+        "cube_quat_xyzw": quat,
+        "hand_pos_m": hand,
+        "hand_closed": (rng.random(batch) < 0.5).astype(np.int32),
+        "held": held,
+    }
+
+
+def _row(method, device, batch, cube_count, seconds, note=""):
+    return {
+        "method": method,
+        "device": device,
+        "batch": batch,
+        "cube_count": cube_count,
+        "seconds": seconds,
+        "configs_per_s": batch / seconds,
+        "gb_per_s": batch * config_bytes(cube_count) / seconds / 1e9,
+        "note": note,
+    }
+
+
+def time_warp(configs: dict[str, np.ndarray], device: str, repeat: int) -> float:
+    """Median seconds of one synchronised launch on device-resident arrays."""
+    import warp as wp
+
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+
+    ev = PredicateEvaluator(configs["edges_m"], device=device)
+    dev = ev.device
+    inputs = (
+        wp.array(configs["cube_pos_m"], dtype=wp.vec3, device=dev),
+        wp.array(configs["cube_quat_xyzw"], dtype=wp.quat, device=dev),
+        wp.array(configs["hand_pos_m"], dtype=wp.vec3, device=dev),
+        wp.array(configs["hand_closed"], dtype=wp.int32, device=dev),
+        wp.array(configs["held"], dtype=wp.int32, device=dev),
+    )
+    ev.launch(*inputs)  # warm-up: module load and output allocation
+    wp.synchronize_device(dev)
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        ev.launch(*inputs)
+        wp.synchronize_device(dev)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def time_numpy(configs: dict[str, np.ndarray], repeat: int) -> float:
+    """Median seconds of the reference over all configurations, chunk by chunk."""
+    batch, n = configs["cube_pos_m"].shape[:2]
+    chunk = numpy_chunk(n)
+    per_config = {k: v for k, v in configs.items() if k != "edges_m"}
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for lo in range(0, batch, chunk):
+            part = {k: v[lo : lo + chunk] for k, v in per_config.items()}
+            evaluate_reference(configs["edges_m"], **part)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def time_python(configs: dict[str, np.ndarray]) -> float:
+    """Seconds of the per-object Python loop over all the given configurations (once)."""
+    start = time.perf_counter()
+    evaluate_python_loop(**configs)
+    return time.perf_counter() - start
+
+
+def run_predicate_bench(
+    device: str,
+    batches: list[int],
+    cube_counts: list[int],
+    repeat: int,
+    include_python: bool,
+    *,
+    python_max_configs: int = PYTHON_MAX_CONFIGS,
+    numpy_max_batch: int | None = None,
+    seed: int = 0,
+) -> list[dict]:
+    """Time the three evaluators; one row per (method, batch, cube_count).
+
+    Rows: ``method`` (warp, numpy, python), ``device``, ``batch``, ``cube_count``,
+    ``seconds`` (for the whole batch), ``configs_per_s``, ``gb_per_s`` (effective, see
+    :func:`config_bytes`), ``note``. NumPy is left out for batches above
+    ``numpy_max_batch`` (None: never). Raises DeviceError for an absent device.
+    """
+    from batchlfd.kernels.evaluator import resolve_device
+
+    device = resolve_device(device)
+    rows: list[dict] = []
+    python_seconds: dict[tuple[int, int], float] = {}  # (cube_count, configs) -> seconds
+    for n in cube_counts:
+        for batch in batches:
+            configs = random_configs(batch, n, seed)
+            rows.append(_row("warp", device, batch, n, time_warp(configs, device, repeat)))
+            if numpy_max_batch is None or batch <= numpy_max_batch:
+                chunk = numpy_chunk(n)
+                note = f"in chunks of {chunk} configs" if batch > chunk else ""
+                rows.append(_row("numpy", "host", batch, n, time_numpy(configs, repeat), note))
+            if include_python:
+                measured = min(batch, python_max_configs)
+                if (n, measured) not in python_seconds:
+                    subset = {k: v if k == "edges_m" else v[:measured] for k, v in configs.items()}
+                    python_seconds[n, measured] = time_python(subset)
+                seconds = python_seconds[n, measured] * batch / measured
+                note = "" if measured == batch else f"measured on {measured} configs"
+                rows.append(_row("python", "host", batch, n, seconds, note))
+            del configs
+    return rows
+
+
+def machine_description(device: str) -> str:
+    """CPU model and core count, plus the GPU's name when ``device`` is a CUDA device."""
+    model = platform.processor() or "unknown CPU"
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass  # not Linux: platform.processor() stands
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    import warp as wp
+
+    text = f"{model}, {cores} cores available"
+    if device.startswith("cuda"):
+        text += f"; GPU {wp.get_device(device).name}"
+    return f"{text}; Warp {wp.__version__}, NumPy {np.__version__}"
+
+
+def print_table(rows: list[dict], machine: str, console=None) -> None:
+    """A rich table of the rows, with each method's speed relative to NumPy's."""
+    from rich.console import Console
+    from rich.table import Table
+
+    numpy_rate = {
+        (r["batch"], r["cube_count"]): r["configs_per_s"] for r in rows if r["method"] == "numpy"
+    }
+    table = Table(title=f"Predicate evaluation: {machine}")
+    for name in ("method", "device", "batch", "cubes", "time", "configs/s", "GB/s", "vs NumPy"):
+        table.add_column(name, justify="left" if name in ("method", "device") else "right")
+    table.add_column("note", no_wrap=True)
+    for r in rows:
+        base = numpy_rate.get((r["batch"], r["cube_count"]))
+        table.add_row(
+            r["method"],
+            r["device"],
+            f"{r['batch']:,}",
+            str(r["cube_count"]),
+            _seconds_text(r["seconds"]),
+            _si_text(r["configs_per_s"]),
+            f"{r['gb_per_s']:.3g}",
+            f"{r['configs_per_s'] / base:.2f}x" if base else "",
+            r["note"],
+        )
+    (console or Console()).print(table)
+
+
+def _seconds_text(seconds: float) -> str:
+    if seconds < 1e-3:
+        return f"{seconds * 1e6:.0f} us"
+    if seconds < 1.0:
+        return f"{seconds * 1e3:.1f} ms"
+    return f"{seconds:.2f} s"
+
+
+def _si_text(value: float) -> str:
+    for factor, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if value >= factor:
+            return f"{value / factor:.3g}{suffix}"
+    return f"{value:.3g}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cpu", help="Warp device: cpu, cuda:0 or auto")
+    parser.add_argument("--batches", type=int, nargs="+", default=[10_000, 100_000])
+    parser.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--no-python", action="store_true", help="leave out the Python loop")
+    parser.add_argument("--numpy-max-batch", type=int, default=None)
+    parser.add_argument("--format", choices=("human", "json"), default="human")
+    args = parser.parse_args(argv)
+    rows = run_predicate_bench(
+        args.device,
+        args.batches,
+        args.cubes,
+        args.repeat,
+        not args.no_python,
+        numpy_max_batch=args.numpy_max_batch,
+    )
+    machine = machine_description(rows[0]["device"] if rows else args.device)
+    if args.format == "json":
+        print(json.dumps({"machine": machine, "rows": rows}, indent=2))
+    else:
+        print_table(rows, machine)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

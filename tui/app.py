@@ -1,0 +1,125 @@
+"""The batchlfd terminal UI: one tab per screen over a Session computed before start-up.
+
+``make_app`` analyses the demonstrations and learns from them before Textual owns the
+terminal (Warp prints to stderr when it initialises); the CLI runs ``make_app(...).run()``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import ClassVar
+
+from batchlfd.tui.commands import BatchlfdCommands
+from batchlfd.tui.messages import JumpToFrames
+from batchlfd.tui.screens.actions import ActionsPane
+from batchlfd.tui.screens.demo import DemoPane
+from batchlfd.tui.screens.domain import DomainPane
+from batchlfd.tui.screens.help import HelpScreen
+from batchlfd.tui.screens.plan import PlanPane
+from batchlfd.tui.screens.record import RecordPane
+from batchlfd.tui.screens.rollouts import RolloutsPane
+from batchlfd.tui.session import Session, load_session
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.widgets import Footer, TabbedContent, TabPane
+
+PANES = {
+    "demo": DemoPane,
+    "actions": ActionsPane,
+    "domain": DomainPane,
+    "plan": PlanPane,
+    "rollouts": RolloutsPane,
+    "record": RecordPane,
+}
+
+
+class BatchlfdApp(App):
+    TITLE = "batchlfd"
+    CSS_PATH = "app.tcss"
+    COMMANDS = App.COMMANDS | {BatchlfdCommands}
+    TABS = (
+        ("demo", "Demonstration"),
+        ("actions", "Learned actions"),
+        ("domain", "Domain & problem"),
+        ("plan", "Plan"),
+        ("rollouts", "Rollouts"),
+        ("record", "Record"),
+    )
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("question_mark", "help", "Help", key_display="?"),
+        Binding("1", "open_tab('demo')", "Demo", show=False),
+        Binding("2", "open_tab('actions')", "Actions", show=False),
+        Binding("3", "open_tab('domain')", "Domain", show=False),
+        Binding("4", "open_tab('plan')", "Plan", show=False),
+        Binding("5", "open_tab('rollouts')", "Rollouts", show=False),
+        Binding("6", "open_tab('record')", "Record", show=False),
+        Binding("ctrl+q", "quit", "Quit"),
+    ]
+
+    def __init__(self, session: Session, results: str | None = None) -> None:
+        super().__init__()
+        self.session = session
+        self.results = results
+        self.sub_title = f"scenario {session.scenario.name}, {len(session.analyses)} demos, planner {session.planner}"
+
+    def compose(self) -> ComposeResult:
+        with TabbedContent(id="tabs"):
+            for tab, title in self.TABS:
+                with TabPane(title, id=f"tab-{tab}"):
+                    if tab == "rollouts":
+                        yield RolloutsPane(self.results, id=tab)
+                    else:
+                        yield PANES[tab](self.session, id=tab)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.focus_pane("demo")
+
+    def focus_pane(self, tab: str) -> None:
+        pane = self.pane(tab)
+        if hasattr(pane, "focus_default"):
+            pane.focus_default()
+        else:
+            pane.focus()
+
+    def pane(self, tab: str):
+        return self.query_one(f"#{tab}", PANES[tab])
+
+    def action_open_tab(self, tab: str) -> None:
+        self.query_one(TabbedContent).active = f"tab-{tab}"
+        self.focus_pane(tab)
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        tab = event.pane.id.removeprefix("tab-") if event.pane.id else ""
+        if tab in PANES:
+            self.focus_pane(tab)
+
+    def action_plan_goal(self, goal: str) -> None:
+        self.action_open_tab("plan")
+        self.pane("plan").action_plan(goal)
+
+    def action_help(self) -> None:
+        sections = {
+            "everywhere": [b for b in self.BINDINGS if b.description],
+            **{title: list(PANES[tab].BINDINGS) for tab, title in self.TABS},
+        }
+        self.push_screen(HelpScreen(sections))
+
+    def on_jump_to_frames(self, message: JumpToFrames) -> None:
+        if self.pane("demo").show_frames(message.demo, message.frame):
+            self.action_open_tab("demo")
+        else:
+            self.notify(f"demonstration {message.demo!r} is not loaded", severity="warning")
+
+
+def make_app(
+    scenario: str = "thesis",
+    demos: Sequence[str | Path] | None = None,
+    domain: str | Path | None = None,
+    results: str | Path | None = None,
+    planner: str = "pyperplan",
+) -> BatchlfdApp:
+    """Load and learn everything (the slow part, before the UI starts) and build the app."""
+    session = load_session(scenario, demos, domain, planner)
+    return BatchlfdApp(session, str(results) if results is not None else None)

@@ -1,0 +1,58 @@
+"""Domain & problem: the learned PDDL domain and the problem of the selected goal."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from batchlfd.tui.session import Session
+from batchlfd.tui.widgets.pddl import PddlView
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.widgets import Select, Static
+
+from batchlfd.errors import BatchLfdError
+
+
+class DomainPane(Vertical, can_focus=True):
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("g", "next_goal", "Next goal")]
+
+    def __init__(self, session: Session, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.session = session
+
+    def compose(self) -> ComposeResult:
+        goals = self.session.goals
+        with Horizontal(classes="toolbar"):
+            yield Static("goal ", classes="label")
+            yield Select(
+                [(g, g) for g in goals], value=goals[0], allow_blank=False, id="domain-goal"
+            )
+        with Horizontal(id="pddl-columns"):
+            with VerticalScroll(id="domain-scroll"):
+                yield Static("domain.pddl", classes="heading")
+                yield PddlView(id="domain-text")
+            with VerticalScroll(id="problem-scroll"):
+                yield Static("problem.pddl", classes="heading")
+                yield PddlView(id="problem-text")
+
+    def on_mount(self) -> None:
+        self.query_one("#domain-text", PddlView).show(self.session.domain_text())
+        self.show_goal(self.session.goals[0])
+
+    def show_goal(self, goal: str) -> None:
+        try:
+            text = self.session.problem_text(goal)
+        except BatchLfdError as exc:
+            self.notify(str(exc), severity="error", title="problem")
+            return
+        self.query_one("#problem-text", PddlView).show(text)
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        event.stop()
+        self.show_goal(str(event.value))
+
+    def action_next_goal(self) -> None:
+        sel = self.query_one("#domain-goal", Select)
+        goals = self.session.goals
+        sel.value = goals[(goals.index(str(sel.value)) + 1) % len(goals)]

@@ -1,0 +1,151 @@
+"""Plan: choose a goal, plan it in a worker thread, step through the plan with the symbolic
+state before and after each action (the learned schemas applied with batchlfd.symbolic)."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from batchlfd.tui.session import Session
+from rich.text import Text
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.message import Message
+from textual.widgets import OptionList, Select, Static
+from textual.widgets.option_list import Option
+
+from batchlfd.errors import BatchLfdError
+from batchlfd.planning import PlanOutcome
+from batchlfd.symbolic import apply, failed, preconditions
+from batchlfd.symbols import State, atom_text
+
+
+def state_diff(before: State, after: State) -> Text:
+    out = Text()
+    for atom in sorted(before | after):
+        if atom in after and atom not in before:
+            out.append(f"+ {atom_text(atom)}\n", "bold green")
+        elif atom in before and atom not in after:
+            out.append(f"- {atom_text(atom)}\n", "bold red")
+        else:
+            out.append(f"  {atom_text(atom)}\n", "dim")
+    return out
+
+
+class PlanPane(Vertical, can_focus=True):
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("p", "plan", "Plan goal"),
+        Binding("g", "next_goal", "Next goal"),
+    ]
+
+    class Planned(Message):
+        def __init__(self, goal: str, outcome: PlanOutcome | None, error: str = "") -> None:
+            super().__init__()
+            self.goal, self.outcome, self.error = goal, outcome, error
+
+    def __init__(self, session: Session, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.session = session
+        self.outcome: PlanOutcome | None = None
+        self.states: list[State] = []
+
+    def compose(self) -> ComposeResult:
+        goals = self.session.goals
+        with Horizontal(classes="toolbar"):
+            yield Static("goal ", classes="label")
+            yield Select([(g, g) for g in goals], value=goals[0], allow_blank=False, id="plan-goal")
+            yield Static(f" planner: {self.session.planner}  (p: plan)", id="plan-status")
+        with Horizontal(id="plan-body"):
+            yield OptionList(id="plan-steps")
+            with VerticalScroll(id="plan-state"):
+                yield Static("press p to plan the selected goal", id="plan-detail")
+
+    @property
+    def goal(self) -> str:
+        return str(self.query_one("#plan-goal", Select).value)
+
+    def action_next_goal(self) -> None:
+        goals = self.session.goals
+        self.query_one("#plan-goal", Select).value = goals[
+            (goals.index(self.goal) + 1) % len(goals)
+        ]
+
+    def action_plan(self, goal: str | None = None) -> None:
+        if goal is not None:
+            self.query_one("#plan-goal", Select).value = goal
+        goal = goal or self.goal
+        self.query_one("#plan-status", Static).update(
+            f" planning {goal} with {self.session.planner} …"
+        )
+        self.plan_worker(goal)
+
+    @work(thread=True, exclusive=True)
+    def plan_worker(self, goal: str) -> None:
+        try:
+            outcome = self.session.plan(goal)
+        except BatchLfdError as exc:
+            self.post_message(self.Planned(goal, None, str(exc)))
+            return
+        self.post_message(self.Planned(goal, outcome))
+
+    def on_plan_pane_planned(self, event: Planned) -> None:
+        status = self.query_one("#plan-status", Static)
+        steps = self.query_one("#plan-steps", OptionList)
+        steps.clear_options()
+        detail = self.query_one("#plan-detail", Static)
+        if event.outcome is None:
+            status.update(f" {event.goal}: error")
+            detail.update(Text(event.error, "bold red"))
+            self.notify(event.error, severity="error", title="planner")
+            return
+        o = self.outcome = event.outcome
+        status.update(
+            Text.assemble(
+                f" {event.goal}: ",
+                (o.status, "bold green" if o.ok else "bold red"),
+                f" by {o.planner} in {o.time_s:.2f} s, {len(o.plan)} actions",
+            )
+        )
+        self.states = [self.session.init]
+        schemas = self.session.schema_by_name
+        for s in o.plan:
+            if s.action not in schemas:
+                break
+            self.states.append(apply(schemas[s.action], s.args, self.states[-1]))
+        steps.add_options(Option(f"{k + 1}. {s.text()}") for k, s in enumerate(o.plan))
+        if not o.ok:
+            detail.update(Text(f"{o.status}: {o.reason}", "bold red"))
+        elif o.plan:
+            steps.highlighted = 0
+            steps.focus()
+        else:
+            detail.update(o.reason or "empty plan")
+
+    def on_option_list_option_highlighted(self, event: OptionList.OptionHighlighted) -> None:
+        event.stop()
+        o = self.outcome
+        k = event.option_index
+        if o is None or k >= len(o.plan):
+            return
+        step = o.plan[k]
+        schema = self.session.schema_by_name.get(step.action)
+        detail = self.query_one("#plan-detail", Static)
+        if schema is None or k + 1 >= len(self.states):
+            detail.update(f"{step.text()}: no learned schema {step.action!r} to apply")
+            return
+        before, after = self.states[k], self.states[k + 1]
+        bad = failed(preconditions(schema, step.args), before)
+        out = Text.assemble((f"step {k + 1}: {step.text()}\n", "bold"))
+        out.append(
+            "preconditions hold\n"
+            if not bad
+            else "preconditions FAIL: " + ", ".join(b.text() for b in bad) + "\n",
+            "green" if not bad else "bold red",
+        )
+        out.append("state before → after (+ added, - removed)\n", "underline")
+        out.append_text(state_diff(before, after))
+        detail.update(out)
+
+    def on_select_changed(self, event: Select.Changed) -> None:
+        event.stop()

@@ -1,0 +1,180 @@
+"""Rollouts: a statistics results JSON (``batchlfd stats`` output) as a success-rate table and
+bar chart; pick a world to replay its event log with failed checks in red.
+
+Starting a batch from the UI is not offered: run ``batchlfd stats`` and open its JSON here.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import ClassVar
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical, VerticalScroll
+from textual.widgets import DataTable, Input, OptionList, Static
+from textual.widgets.option_list import Option
+
+MODES = ("open-loop", "error-handling")
+
+
+class ResultsError(ValueError):
+    """A results file that cannot be read or is not a stats results JSON."""
+
+
+def load_results(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise ResultsError(f"{path}: cannot read ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ResultsError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    goals = data.get("goals") if isinstance(data, dict) else None
+    if not isinstance(goals, dict) or not goals:
+        raise ResultsError(
+            f'{path}: expected {{"goals": {{goal: {{"open-loop": ..., "error-handling": ...}}}}}}'
+        )
+    for goal, modes in goals.items():
+        if not isinstance(modes, dict):
+            raise ResultsError(f"{path}: goals.{goal}: expected an object of modes")
+        for mode, m in modes.items():
+            if not isinstance(m, dict) or not isinstance(m.get("success_rate"), int | float):
+                raise ResultsError(f"{path}: goals.{goal}.{mode}: missing success_rate")
+    return data
+
+
+def event_text(ev: dict) -> Text:
+    kind = ev.get("kind", "?")
+    rest = ", ".join(f"{k}={v}" for k, v in ev.items() if k not in ("kind", "failed"))
+    if kind == "check" and ev.get("ok") is False:
+        out = Text()
+        out.append(f"✗ check {rest}\n", "bold red")
+        for f in ev.get("failed", []):
+            out.append(f"    failed: {f}\n", "red")
+        return out
+    style = {
+        "plan": "cyan",
+        "action": "",
+        "check": "green",
+        "perturbation": "yellow",
+        "stop": "bold",
+    }.get(kind, "")
+    return Text(f"{'✓' if kind == 'check' else '•'} {kind} {rest}\n", style)
+
+
+def bar_chart(goals: dict, width: int = 20) -> Text:
+    out = Text()
+    for goal, modes in goals.items():
+        for mode, m in modes.items():
+            rate = float(m["success_rate"])
+            full = round(rate * width)
+            out.append(f"{goal} {mode}\n", "bold")
+            out.append("█" * full, "green" if mode == "error-handling" else "blue")
+            out.append("·" * (width - full), "dim")
+            out.append(f" {rate:6.1%}\n")
+    return out
+
+
+class RolloutsPane(Vertical, can_focus=True):
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("o", "open", "Open results"),
+        Binding("w", "worlds", "Worlds"),
+    ]
+
+    def __init__(self, results: str | None = None, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.results_path = results
+        self.worlds: list[dict] = []
+
+    def compose(self) -> ComposeResult:
+        yield Input(
+            placeholder="results JSON path (enter to open)",
+            value=self.results_path or "",
+            id="results-path",
+        )
+        with Horizontal(id="rollout-top"):
+            yield DataTable(id="rates", cursor_type="row")
+            yield Static("no results loaded", id="chart")
+        with Horizontal(id="rollout-bottom"):
+            yield OptionList(id="worlds")
+            with VerticalScroll(id="events-box"):
+                yield Static("select a world", id="events")
+
+    def on_mount(self) -> None:
+        table = self.query_one("#rates", DataTable)
+        table.add_columns("goal", "mode", "success", "95% CI", "replans", "failures")
+        if self.results_path:
+            self.open_results(self.results_path)
+
+    def action_open(self) -> None:
+        self.query_one("#results-path", Input).focus()
+
+    def action_worlds(self) -> None:
+        worlds = self.query_one("#worlds", OptionList)
+        worlds.focus()
+        if worlds.option_count and worlds.highlighted is None:
+            worlds.highlighted = 0
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        if event.value.strip():
+            self.open_results(event.value.strip())
+
+    def open_results(self, path: str) -> bool:
+        try:
+            data = load_results(path)
+        except ResultsError as exc:
+            self.notify(str(exc), severity="error", title="results")
+            return False
+        goals = data["goals"]
+        table = self.query_one("#rates", DataTable)
+        table.clear()
+        worlds = self.query_one("#worlds", OptionList)
+        worlds.clear_options()
+        self.worlds = []
+        for goal, modes in goals.items():
+            for mode, m in modes.items():
+                lo, hi = (m.get("wilson95") or [0.0, 1.0])[:2]
+                fails = (
+                    ", ".join(f"{k} {v}" for k, v in sorted((m.get("failures") or {}).items()))
+                    or "-"
+                )
+                table.add_row(
+                    goal,
+                    mode,
+                    f"{m['success_rate']:.0%}",
+                    f"{lo:.0%}-{hi:.0%}",
+                    f"{m.get('mean_replans', 0):.2f}",
+                    fails,
+                )
+                for w in m.get("per_world", []):
+                    self.worlds.append(w)
+                    bad = sum(
+                        1
+                        for e in w.get("events", [])
+                        if e.get("kind") == "check" and e.get("ok") is False
+                    )
+                    label = Text(f"{goal} {mode} world {w.get('world')}: {w.get('outcome')}")
+                    if bad:
+                        label.append(f" ({bad} failed checks)", "red")
+                    worlds.add_option(Option(label))
+        self.query_one("#chart", Static).update(bar_chart(goals))
+        self.results_path = path
+        self.notify(f"opened {path}", title="results")
+        return True
+
+    def on_option_list_option_highlighted(self, event: OptionList.OptionHighlighted) -> None:
+        event.stop()
+        w = self.worlds[event.option_index]
+        out = Text()
+        out.append(
+            f"world {w.get('world')}: {w.get('outcome')}, {w.get('actions', 0)} actions, "
+            f"{w.get('replans', 0)} replans\n",
+            "bold",
+        )
+        for ev in w.get("events", []):
+            out.append_text(event_text(ev))
+        self.query_one("#events", Static).update(out)

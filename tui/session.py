@@ -1,0 +1,120 @@
+"""What the TUI shows, computed before Textual takes the terminal: scenario, analysed demos,
+learned schemas, the domain as a unified-planning problem and the robot's initial state.
+
+No widgets here: the screens read a ``Session`` and call its methods.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from unified_planning.io import PDDLWriter
+from unified_planning.shortcuts import Problem
+
+from batchlfd.domain import build_domain, domain_text, load_actions, read_domain
+from batchlfd.learning import ActionSchema, LearnedDomain
+from batchlfd.pipeline import DemoAnalysis, analyse, learn_from_analyses, robot_init_state
+from batchlfd.planning import PlanOutcome, solve
+from batchlfd.problem import build_problem, scenario_goal
+from batchlfd.recording import load_demonstration
+from batchlfd.scenario import load_scenario
+from batchlfd.scene import Scenario
+from batchlfd.symbols import Atom, State
+
+# Pyperplan warns on every call that it ignores the timeout; the warning would land in the TUI.
+warnings.filterwarnings("ignore", message="Pyperplan does not support timeout")
+
+
+def shipped_demos() -> list[Path]:
+    root = resources.files("batchlfd.scenarios").joinpath("demos")
+    return sorted(Path(str(p)) for p in root.iterdir() if p.name.endswith(".jsonl"))
+
+
+def action_pddl(text: str, name: str) -> str:
+    """The ``(:action name ...)`` block of a PDDLWriter domain text."""
+    start = text.find(f"(:action {name}\n")
+    if start < 0:
+        return f"; action {name} not found in the domain"
+    end = text.find("(:action ", start + 1)
+    block = text[start:end] if end >= 0 else text[start:].rstrip().removesuffix(")")
+    return " " + block.rstrip()
+
+
+@dataclass
+class Session:
+    scenario: Scenario
+    analyses: list[DemoAnalysis]
+    schemas: tuple[ActionSchema, ...]
+    domain: Problem
+    init: State
+    planner: str = "pyperplan"
+    learned: LearnedDomain | None = None
+    goal_atoms: dict[str, frozenset[Atom]] = field(default_factory=dict)
+
+    @property
+    def goals(self) -> list[str]:
+        return list(self.scenario.goals)
+
+    @property
+    def schema_by_name(self) -> dict[str, ActionSchema]:
+        return {s.name: s for s in self.schemas}
+
+    def domain_text(self) -> str:
+        return domain_text(self.domain)
+
+    def goal(self, goal: str) -> frozenset[Atom]:
+        if goal not in self.goal_atoms:
+            self.goal_atoms[goal] = scenario_goal(self.scenario, goal)
+        return self.goal_atoms[goal]
+
+    def problem_text(self, goal: str) -> str:
+        problem = build_problem(
+            self.domain,
+            self.scenario.cube_names,
+            self.init,
+            self.goal(goal),
+            name=f"{self.scenario.name}-{goal}",
+        )
+        return PDDLWriter(problem).get_problem()
+
+    def plan(self, goal: str) -> PlanOutcome:
+        return solve(
+            self.domain, self.scenario.cube_names, self.init, self.goal(goal), self.planner
+        )
+
+    def demo_index(self, name: str) -> int | None:
+        for i, a in enumerate(self.analyses):
+            if a.demo.name == name:
+                return i
+        return None
+
+
+def load_session(
+    scenario: str = "thesis",
+    demos: Sequence[str | Path] | None = None,
+    domain: str | Path | None = None,
+    planner: str = "pyperplan",
+) -> Session:
+    """Analyse the demos (one kernel launch each), learn from them unless ``domain`` is given
+    (a domain.pddl; the actions.json beside it supplies the schemas), and evaluate the robot
+    side's initial state and every goal."""
+    sc = load_scenario(scenario)
+    paths = list(demos) if demos else shipped_demos()
+    analyses = [analyse(load_demonstration(p)) for p in paths]
+    learned = None
+    if domain is not None:
+        problem = read_domain(domain)
+        actions = Path(domain).parent / "actions.json"
+        schemas = tuple(load_actions(actions)) if actions.exists() else ()
+    else:
+        learned, analyses = learn_from_analyses(analyses)
+        schemas = learned.schemas
+        problem = build_domain(list(schemas))
+    session = Session(sc, analyses, schemas, problem, robot_init_state(sc), planner, learned)
+    for g in session.goals:
+        session.goal(g)
+    return session
