@@ -13,8 +13,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	@touch $(STAMP)
 
+# Learn + plan the three goals, then batch statistics sized for a 2-core CPU (a few minutes).
 run: $(STAMP)
 	$(VENV)/bin/batchlfd pipeline --scenario thesis --output out
+	$(VENV)/bin/batchlfd stats --scenario thesis --goal goal1,goal2,goal3 --worlds 2 \
+		--perturb default --seed 0 --out out/stats.json
 
 test: $(STAMP)
 	$(PY) -m pytest

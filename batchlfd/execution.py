@@ -284,6 +284,8 @@ class BatchExecutor:
                     obs_true, obs, states = self._observe()
             if progress is not None:
                 progress(int((~active).sum()), w_count)
+        if progress is not None:
+            progress(w_count, w_count)
         # Final verdict on the true (noise-free) state.
         true_states = self.observer.states(self.worlds.observe())
         for w in range(w_count):

@@ -149,37 +149,19 @@ def bar(rate: float, width: int = 30) -> str:
 def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
-    t = Table(title=header, title_justify="left")
-    for col in (
-        "goal",
-        "mode",
-        "success",
-        "95% CI",
-        "replans",
-        "planner calls",
-        "cache hits",
-        "failures",
-        "wall s",
-        "world-steps/s",
-    ):
-        t.add_column(col)
+    t = Table(title=header, title_justify="left", padding=(0, 1))
+    for col in ("goal", "mode", "success", "95% CI", "replans", "plans", "hits", "failures", "wall s", "steps/s"):
+        t.add_column(col, overflow="fold")
     for goal, modes in per_goal.items():
         for m in modes.values():
             lo, hi = wilson_interval(m.successes, m.worlds)
             fails = ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items())) or "-"
-            t.add_row(
-                goal,
-                m.mode,
-                f"{m.successes}/{m.worlds} ({m.rate:.0%})",
-                f"{lo:.0%}-{hi:.0%}",
-                f"{m.mean_replans:.2f}",
-                str(m.planner_calls),
-                str(m.cache_hits),
-                fails,
-                f"{m.wall_s:.1f}",
-                f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-",
-            )
+            t.add_row(goal, "handled" if m.mode == "error-handling" else "open", f"{m.successes}/{m.worlds}",
+                      f"{lo:.0%}-{hi:.0%}", f"{m.mean_replans:.2f}", str(m.planner_calls), str(m.cache_hits),
+                      fails, f"{m.wall_s:.0f}", f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-")
     console.print(t)
+    console.print("modes: open = first plan open-loop; handled = Fig. 3 error handling. "
+                  "plans = planner calls, hits = plan-cache hits")
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
         for m in modes.values():
