@@ -39,11 +39,16 @@ NUMPY_TEMP_BYTES = 1 << 30
 PYTHON_MAX_CONFIGS = 2000
 
 
-def config_bytes(cube_count: int) -> int:
+def config_bytes(cube_count: int, layout: str = "bytes") -> int:
     """Bytes one configuration reads and writes: pos 12 B + quat 16 B per cube, hand
-    12 + 4 + 4 B; 4 unary uint8 tables, 2 pair tables of n x n uint8, 1 gripper byte."""
+    12 + 4 + 4 B; then for the "bytes" layout (and the NumPy/Python tables) 4 unary uint8
+    tables, 2 pair tables of n x n uint8 and 1 gripper byte, for "packed" one unary byte and
+    two uint32 row masks per cube and 1 gripper byte."""
     n = cube_count
-    return n * (12 + 16) + (12 + 4 + 4) + 4 * n + 2 * n * n + 1
+    read = n * (12 + 16) + (12 + 4 + 4)
+    if layout == "packed":
+        return read + 9 * n + 1
+    return read + 4 * n + 2 * n * n + 1
 
 
 def numpy_chunk(cube_count: int, temp_bytes: int = NUMPY_TEMP_BYTES) -> int:
@@ -90,7 +95,7 @@ def random_configs(batch: int, cube_count: int, seed: int = 0) -> dict[str, np.n
     }
 
 
-def _row(method, device, batch, cube_count, seconds, note=""):
+def _row(method, device, batch, cube_count, seconds, note="", layout="bytes"):
     return {
         "method": method,
         "device": device,
@@ -98,18 +103,18 @@ def _row(method, device, batch, cube_count, seconds, note=""):
         "cube_count": cube_count,
         "seconds": seconds,
         "configs_per_s": batch / seconds,
-        "gb_per_s": batch * config_bytes(cube_count) / seconds / 1e9,
+        "gb_per_s": batch * config_bytes(cube_count, layout) / seconds / 1e9,
         "note": note,
     }
 
 
-def time_warp(configs: dict[str, np.ndarray], device: str, repeat: int) -> float:
+def time_warp(configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed") -> float:
     """Median seconds of one synchronised launch on device-resident arrays."""
     import warp as wp
 
     from batchlfd.kernels.evaluator import PredicateEvaluator
 
-    ev = PredicateEvaluator(configs["edges_m"], device=device)
+    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout)
     dev = ev.device
     inputs = (
         wp.array(configs["cube_pos_m"], dtype=wp.vec3, device=dev),
@@ -177,7 +182,9 @@ def run_predicate_bench(
     for n in cube_counts:
         for batch in batches:
             configs = random_configs(batch, n, seed)
-            rows.append(_row("warp", device, batch, n, time_warp(configs, device, repeat)))
+            for layout in ("packed", "bytes"):
+                seconds = time_warp(configs, device, repeat, layout)
+                rows.append(_row(f"warp-{layout}", device, batch, n, seconds, layout=layout))
             if numpy_max_batch is None or batch <= numpy_max_batch:
                 chunk = numpy_chunk(n)
                 note = f"in chunks of {chunk} configs" if batch > chunk else ""

@@ -6,8 +6,15 @@ import numpy as np
 import warp as wp
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
-from batchlfd.kernels.predicates import HELD_NONE, HELD_UNKNOWN, evaluate_predicates
+from batchlfd.kernels.predicates import (
+    HELD_NONE,
+    HELD_UNKNOWN,
+    evaluate_predicates,
+    evaluate_predicates_packed,
+)
 from batchlfd.symbols import TABLE_FIELDS, PredicateTables
+
+LAYOUTS = ("packed", "bytes")
 
 __all__ = ["HELD_NONE", "HELD_UNKNOWN", "PredicateEvaluator", "evaluate", "resolve_device"]
 
@@ -44,9 +51,16 @@ class PredicateEvaluator:
         robot_base_m=(0.0, 0.0, 0.0),
         thresholds: Thresholds = DEFAULT_THRESHOLDS,
         device: str | None = "cpu",
+        layout: str = "auto",
     ) -> None:
         self.device = resolve_device(device)
         self.cube_count = len(edges_m)
+        if layout == "auto":
+            layout = "packed" if self.cube_count <= 32 else "bytes"
+        if layout not in LAYOUTS or (layout == "packed" and self.cube_count > 32):
+            raise ValueError(f"layout {layout!r} is not available for {self.cube_count} cubes")
+        # "packed": bit masks, 9 bytes written per cube; "bytes": one uint8 per atom.
+        self.layout = layout
         self.thresholds = thresholds
         t = thresholds
         self._half = wp.array(np.asarray(edges_m, np.float32) / 2, dtype=float, device=self.device)
@@ -62,6 +76,15 @@ class PredicateEvaluator:
 
     def _allocate(self, batch: int) -> None:
         n, dev = self.cube_count, self.device
+        self._batch = batch
+        if self.layout == "packed":
+            self.out_packed = (
+                wp.zeros((batch, n), dtype=wp.uint8, device=dev),
+                wp.zeros((batch, n), dtype=wp.uint32, device=dev),
+                wp.zeros((batch, n), dtype=wp.uint32, device=dev),
+                wp.zeros(batch, dtype=wp.uint8, device=dev),
+            )
+            return
         self.out_unary = {
             f: wp.zeros((batch, n), dtype=wp.uint8, device=dev)
             for f in ("interactable", "grasped", "reachable", "on_table")
@@ -78,6 +101,15 @@ class PredicateEvaluator:
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
+        if self.layout == "packed":
+            wp.launch(
+                evaluate_predicates_packed,
+                dim=(batch, self.cube_count),
+                inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
+                outputs=list(self.out_packed),
+                device=self.device,
+            )
+            return
         wp.launch(
             evaluate_predicates,
             dim=(batch, self.cube_count),
@@ -129,6 +161,18 @@ class PredicateEvaluator:
         return self.tables()
 
     def tables(self) -> PredicateTables:
+        if self.layout == "packed":
+            unary, above, touch, empty = (a.numpy() for a in self.out_packed)
+            bits = np.uint32(1) << np.arange(self.cube_count, dtype=np.uint32)
+            return PredicateTables(
+                interactable=(unary & 1) != 0,
+                grasped=(unary & 2) != 0,
+                reachable=(unary & 4) != 0,
+                on_table=(unary & 8) != 0,
+                above=(above[..., None] & bits) != 0,
+                in_touch=(touch[..., None] & bits) != 0,
+                gripper_empty=empty.astype(bool),
+            )
         arrays = {**self.out_unary, **self.out_pair, "gripper_empty": self.out_empty}
         return PredicateTables(**{f: arrays[f].numpy().astype(bool) for f in TABLE_FIELDS})
 
@@ -143,7 +187,8 @@ def evaluate(
     robot_base_m=(0.0, 0.0, 0.0),
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
     device: str | None = "cpu",
+    layout: str = "auto",
 ) -> PredicateTables:
     """One-shot convenience wrapper around :class:`PredicateEvaluator`."""
-    ev = PredicateEvaluator(edges_m, robot_base_m, thresholds, device)
+    ev = PredicateEvaluator(edges_m, robot_base_m, thresholds, device, layout)
     return ev.evaluate(cube_pos_m, cube_quat_xyzw, hand_pos_m, hand_closed, held)

@@ -61,6 +61,82 @@ def xy_overlap(pa: wp.vec3, ha: wp.vec3, pb: wp.vec3, hb: wp.vec3, overlap_min: 
     return ox >= overlap_min and oy >= overlap_min
 
 
+@wp.func
+def grasped_cube(
+    b: int,
+    cube_pos_in: wp.array2d(dtype=wp.vec3),
+    hand_pos_in: wp.array(dtype=wp.vec3),
+    hand_closed_in: wp.array(dtype=wp.int32),
+    held_in: wp.array(dtype=wp.int32),
+    grasp_radius_sq: float,
+) -> int:
+    """Index of the cube the hand holds in configuration b, or -1."""
+    grasp = int(-1)
+    if hand_closed_in[b] != 0:
+        held = held_in[b]
+        if held >= 0:
+            grasp = held
+        elif held == HELD_UNKNOWN:
+            hand = hand_pos_in[b]
+            best = float(3.0e38)
+            for j in range(cube_pos_in.shape[1]):
+                d = cube_pos_in[b, j] - hand
+                dsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+                if dsq <= grasp_radius_sq and dsq < best:
+                    best = dsq
+                    grasp = j
+    return grasp
+
+
+@wp.func
+def pair_flags(
+    b: int,
+    i: int,
+    j: int,
+    pi: wp.vec3,
+    hi: wp.vec3,
+    cube_half_edge: wp.array(dtype=float),
+    cube_pos_in: wp.array2d(dtype=wp.vec3),
+    cube_quat_in: wp.array2d(dtype=wp.quat),
+    contact_tol: float,
+    overlap_min: float,
+) -> int:
+    """Bit 0: in_touch(i, j); bit 1: above(i, j); bit 2: j rests on i (j != i)."""
+    pj = cube_pos_in[b, j]
+    hj = aabb_half_extent(cube_quat_in[b, j], cube_half_edge[j])
+    gx = wp.abs(pi[0] - pj[0]) - (hi[0] + hj[0])
+    gy = wp.abs(pi[1] - pj[1]) - (hi[1] + hj[1])
+    gz = wp.abs(pi[2] - pj[2]) - (hi[2] + hj[2])
+    touch = gx <= contact_tol and gy <= contact_tol and gz <= contact_tol
+    overlap = xy_overlap(pi, hi, pj, hj, overlap_min)
+    bottom_i = pi[2] - hi[2]
+    top_i = pi[2] + hi[2]
+    top_j = pj[2] + hj[2]
+    bottom_j = pj[2] - hj[2]
+    rests = touch and overlap and bottom_j >= top_i - contact_tol and pj[2] > pi[2]
+    above = overlap and bottom_i >= top_j - contact_tol and pi[2] > pj[2]
+    if above:
+        for k in range(cube_pos_in.shape[1]):
+            if k != i and k != j:
+                pk = cube_pos_in[b, k]
+                hk = aabb_half_extent(cube_quat_in[b, k], cube_half_edge[k])
+                if (
+                    xy_overlap(pi, hi, pk, hk, overlap_min)
+                    and xy_overlap(pk, hk, pj, hj, overlap_min)
+                    and bottom_i >= (pk[2] + hk[2]) - contact_tol
+                    and (pk[2] - hk[2]) >= top_j - contact_tol
+                ):
+                    above = False
+    flags = int(0)
+    if touch:
+        flags = flags | 1
+    if above:
+        flags = flags | 2
+    if rests:
+        flags = flags | 4
+    return flags
+
+
 @wp.kernel
 def evaluate_predicates(
     # Model:
@@ -86,67 +162,95 @@ def evaluate_predicates(
     in_touch_out: wp.array3d(dtype=wp.uint8),
     gripper_empty_out: wp.array(dtype=wp.uint8),
 ):
+    """Byte tables: one uint8 per unary atom and per ordered pair."""
     b, i = wp.tid()
-    cube_count = cube_pos_in.shape[1]
     pi = cube_pos_in[b, i]
     hi = aabb_half_extent(cube_quat_in[b, i], cube_half_edge[i])
-    bottom_i = pi[2] - hi[2]
-    top_i = pi[2] + hi[2]
-
-    # Which cube the hand holds (every thread of the configuration agrees).
-    grasp = int(-1)
-    if hand_closed_in[b] != 0:
-        held = held_in[b]
-        if held >= 0:
-            grasp = held
-        elif held == HELD_UNKNOWN:
-            hand = hand_pos_in[b]
-            best = float(3.0e38)
-            for j in range(cube_count):
-                d = cube_pos_in[b, j] - hand
-                dsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-                if dsq <= grasp_radius_sq and dsq < best:
-                    best = dsq
-                    grasp = j
+    grasp = grasped_cube(b, cube_pos_in, hand_pos_in, hand_closed_in, held_in, grasp_radius_sq)
     if i == 0:
         gripper_empty_out[b] = wp.uint8(grasp < 0)
     grasped_out[b, i] = wp.uint8(grasp == i)
-
     r = pi - robot_base
     rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
     reachable_out[b, i] = wp.uint8(rsq <= reach_sq and rsq >= min_reach_sq)
-    on_table_out[b, i] = wp.uint8(wp.abs(bottom_i) <= contact_tol)
-
+    on_table_out[b, i] = wp.uint8(wp.abs(pi[2] - hi[2]) <= contact_tol)
     interactable = bool(True)
-    for j in range(cube_count):
-        touch = bool(False)
-        above = bool(False)
+    for j in range(cube_pos_in.shape[1]):
+        flags = int(0)
         if j != i:
-            pj = cube_pos_in[b, j]
-            hj = aabb_half_extent(cube_quat_in[b, j], cube_half_edge[j])
-            gx = wp.abs(pi[0] - pj[0]) - (hi[0] + hj[0])
-            gy = wp.abs(pi[1] - pj[1]) - (hi[1] + hj[1])
-            gz = wp.abs(pi[2] - pj[2]) - (hi[2] + hj[2])
-            touch = gx <= contact_tol and gy <= contact_tol and gz <= contact_tol
-            overlap = xy_overlap(pi, hi, pj, hj, overlap_min)
-            top_j = pj[2] + hj[2]
-            bottom_j = pj[2] - hj[2]
-            # j rests on i: i is not interactable.
-            if touch and overlap and bottom_j >= top_i - contact_tol and pj[2] > pi[2]:
-                interactable = False
-            above = overlap and bottom_i >= top_j - contact_tol and pi[2] > pj[2]
-            if above:
-                for k in range(cube_count):
-                    if k != i and k != j:
-                        pk = cube_pos_in[b, k]
-                        hk = aabb_half_extent(cube_quat_in[b, k], cube_half_edge[k])
-                        if (
-                            xy_overlap(pi, hi, pk, hk, overlap_min)
-                            and xy_overlap(pk, hk, pj, hj, overlap_min)
-                            and bottom_i >= (pk[2] + hk[2]) - contact_tol
-                            and (pk[2] - hk[2]) >= top_j - contact_tol
-                        ):
-                            above = False
-        above_out[b, i, j] = wp.uint8(above)
-        in_touch_out[b, i, j] = wp.uint8(touch)
+            flags = pair_flags(
+                b, i, j, pi, hi, cube_half_edge, cube_pos_in, cube_quat_in, contact_tol, overlap_min
+            )
+        if (flags & 4) != 0:
+            interactable = False
+        above_out[b, i, j] = wp.uint8((flags >> 1) & 1)
+        in_touch_out[b, i, j] = wp.uint8(flags & 1)
     interactable_out[b, i] = wp.uint8(interactable)
+
+
+# Bits of the packed unary byte.
+BIT_INTERACTABLE = wp.constant(1)
+BIT_GRASPED = wp.constant(2)
+BIT_REACHABLE = wp.constant(4)
+BIT_ON_TABLE = wp.constant(8)
+
+
+@wp.kernel
+def evaluate_predicates_packed(
+    # Model:
+    cube_half_edge: wp.array(dtype=float),
+    robot_base: wp.vec3,
+    reach_sq: float,
+    min_reach_sq: float,
+    contact_tol: float,
+    overlap_min: float,
+    grasp_radius_sq: float,
+    # Data in:
+    cube_pos_in: wp.array2d(dtype=wp.vec3),
+    cube_quat_in: wp.array2d(dtype=wp.quat),
+    hand_pos_in: wp.array(dtype=wp.vec3),
+    hand_closed_in: wp.array(dtype=wp.int32),
+    held_in: wp.array(dtype=wp.int32),
+    # Data out:
+    unary_out: wp.array2d(dtype=wp.uint8),
+    above_out: wp.array2d(dtype=wp.uint32),
+    in_touch_out: wp.array2d(dtype=wp.uint32),
+    gripper_empty_out: wp.array(dtype=wp.uint8),
+):
+    """Packed tables (cube_count <= 32): unary bits in one byte per cube (BIT_*), and row i of
+    each pair table as a 32-bit mask over j, so each thread writes 9 coalesced bytes."""
+    b, i = wp.tid()
+    pi = cube_pos_in[b, i]
+    hi = aabb_half_extent(cube_quat_in[b, i], cube_half_edge[i])
+    grasp = grasped_cube(b, cube_pos_in, hand_pos_in, hand_closed_in, held_in, grasp_radius_sq)
+    if i == 0:
+        gripper_empty_out[b] = wp.uint8(grasp < 0)
+    r = pi - robot_base
+    rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    unary = int(0)
+    if grasp == i:
+        unary = unary | BIT_GRASPED
+    if rsq <= reach_sq and rsq >= min_reach_sq:
+        unary = unary | BIT_REACHABLE
+    if wp.abs(pi[2] - hi[2]) <= contact_tol:
+        unary = unary | BIT_ON_TABLE
+    above = wp.uint32(0)
+    touch = wp.uint32(0)
+    rested = bool(False)
+    for j in range(cube_pos_in.shape[1]):
+        if j != i:
+            flags = pair_flags(
+                b, i, j, pi, hi, cube_half_edge, cube_pos_in, cube_quat_in, contact_tol, overlap_min
+            )
+            bit = wp.uint32(1) << wp.uint32(j)
+            if (flags & 1) != 0:
+                touch = touch | bit
+            if (flags & 2) != 0:
+                above = above | bit
+            if (flags & 4) != 0:
+                rested = True
+    if not rested:
+        unary = unary | BIT_INTERACTABLE
+    unary_out[b, i] = wp.uint8(unary)
+    above_out[b, i] = above
+    in_touch_out[b, i] = touch
