@@ -424,20 +424,42 @@ def cmd_tui(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    if args.what == "predicates":
-        from batchlfd import bench_predicates
+    from batchlfd import bench_predicates
 
-        device = _device(args.device)
-        rows = bench_predicates.run_predicate_bench(
-            device, args.batches, args.cubes, args.repeat, include_python=not args.no_python
-        )
-        machine = bench_predicates.machine_description(device)
+    device = _device(args.device)
+    machine = bench_predicates.machine_description(device)
+    if args.what == "predicates":
+        rows = bench_predicates.run_predicate_bench(device, args.batches, args.cubes, args.repeat,
+                                                    include_python=not args.no_python)
         if args.format == "json":
             print(json.dumps({"machine": machine, "rows": rows}))
         else:
             bench_predicates.print_table(rows, machine)
         return 0
-    raise BatchLfdError(f"unknown benchmark {args.what!r}")
+    if args.what == "rollouts":
+        from batchlfd.bench_rollouts import run_rollout_bench
+
+        result = {"machine": machine, "rows": run_rollout_bench(device, args.worlds, planner_name=args.planner)}
+    elif args.what == "planner":
+        from batchlfd import bench_planner
+
+        planners = tuple(args.planners)
+        result = {"machine": machine, "fig7": bench_planner.fig7(planners, runs=args.runs),
+                  "goal_sizes": bench_planner.goal_sizes(planners), "cache": bench_planner.cache_effect()}
+        if args.chart:
+            bench_planner.chart(result["fig7"], args.chart)
+    else:
+        from batchlfd.bench_learn import run_learn_bench
+
+        result = {"machine": machine, "rows": run_learn_bench(args.minutes, device=device)}
+    if args.format == "json":
+        print(json.dumps(result))
+    else:
+        console.print(f"machine: {machine}")
+        for key, value in result.items():
+            if key != "machine":
+                console.print(key, value)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -524,12 +546,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_tui)
 
     s = sub.add_parser("bench", help="benchmarks (print the machine they ran on)")
-    s.add_argument("what", choices=("predicates",))
+    s.add_argument("what", choices=("predicates", "rollouts", "planner", "learn"))
     s.add_argument("--device", default="cpu")
-    s.add_argument("--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
-    s.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16])
-    s.add_argument("--repeat", type=int, default=5)
-    s.add_argument("--no-python", action="store_true", help="skip the plain Python loop")
+    s.add_argument("--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000], help="predicates")
+    s.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16], help="predicates")
+    s.add_argument("--repeat", type=int, default=5, help="predicates")
+    s.add_argument("--no-python", action="store_true", help="predicates: skip the plain Python loop")
+    s.add_argument("--worlds", type=int, nargs="+", default=[2], help="rollouts")
+    s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
+    s.add_argument("--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner")
+    s.add_argument("--runs", type=int, default=5, help="planner: runs per domain size")
+    s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
+    s.add_argument("--minutes", type=float, nargs="+", default=[1, 10, 60], help="learn")
     s.add_argument("--format", choices=("human", "json"), default="human")
     s.set_defaults(func=cmd_bench)
     return p

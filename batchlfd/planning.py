@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -186,7 +187,10 @@ def solve(
     problem = build_problem(domain, cube_names, init, goal)
     t0 = time.perf_counter()
     try:
-        with OneshotPlanner(name=PLANNERS[planner]) as engine:
+        with warnings.catch_warnings(), OneshotPlanner(name=PLANNERS[planner]) as engine:
+            # pyperplan ignores timeouts (said once in the README), and UP warns when it cannot
+            # classify a problem for an engine; neither is a user's concern at each call.
+            warnings.filterwarnings("ignore", message=".*(does not support timeout|cannot establish whether).*")
             if engine.supports(problem.kind):
                 result = engine.solve(problem, timeout=timeout_s)
             else:
