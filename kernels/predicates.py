@@ -71,14 +71,14 @@ def grasped_cube(
     grasp_radius_sq: float,
 ) -> int:
     """Index of the cube the hand holds in configuration b, or -1."""
-    grasp = -1
+    grasp = int(-1)
     if hand_closed_in[b] != 0:
         held = held_in[b]
         if held >= 0:
             grasp = held
         elif held == HELD_UNKNOWN:
             hand = hand_pos_in[b]
-            best = 3.0e38
+            best = float(3.0e38)
             for j in range(cube_pos_in.shape[1]):
                 d = cube_pos_in[b, j] - hand
                 dsq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
@@ -127,7 +127,7 @@ def pair_flags(
                     and (pk[2] - hk[2]) >= top_j - contact_tol
                 ):
                     above = False
-    flags = 0
+    flags = int(0)
     if touch:
         flags = flags | 1
     if above:
@@ -174,9 +174,9 @@ def evaluate_predicates(
     rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
     reachable_out[b, i] = wp.uint8(rsq <= reach_sq and rsq >= min_reach_sq)
     on_table_out[b, i] = wp.uint8(wp.abs(pi[2] - hi[2]) <= contact_tol)
-    interactable = True
+    interactable = bool(True)
     for j in range(cube_pos_in.shape[1]):
-        flags = 0
+        flags = int(0)
         if j != i:
             flags = pair_flags(
                 b, i, j, pi, hi, cube_half_edge, cube_pos_in, cube_quat_in, contact_tol, overlap_min
@@ -227,7 +227,7 @@ def evaluate_predicates_packed(
         gripper_empty_out[b] = wp.uint8(grasp < 0)
     r = pi - robot_base
     rsq = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
-    unary = 0
+    unary = int(0)
     if grasp == i:
         unary = unary | BIT_GRASPED
     if rsq <= reach_sq and rsq >= min_reach_sq:
@@ -236,7 +236,7 @@ def evaluate_predicates_packed(
         unary = unary | BIT_ON_TABLE
     above = wp.uint32(0)
     touch = wp.uint32(0)
-    rested = False
+    rested = bool(False)
     for j in range(cube_pos_in.shape[1]):
         if j != i:
             flags = pair_flags(

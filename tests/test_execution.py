@@ -1,0 +1,173 @@
+"""The monitor's decisions (Fig. 3), on a kinematic stand-in for the physics and on Newton."""
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from batchlfd.domain import build_domain
+from batchlfd.execution import BatchExecutor
+from batchlfd.kernels.evaluator import PredicateEvaluator
+from batchlfd.kernels.skills import SkillKind, SkillStatus
+from batchlfd.pipeline import learn_from_files
+from batchlfd.planning import Planner
+from batchlfd.problem import scenario_goal
+from batchlfd.scenario import load_scenario
+
+DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+CARRY = np.array([0.17, 0.0, 0.2])
+
+
+@dataclass
+class Obs:
+    cube_pos_m: np.ndarray
+    cube_quat_xyzw: np.ndarray
+    hand_pos_m: np.ndarray
+    hand_closed: np.ndarray
+    held: np.ndarray
+    finite: np.ndarray
+
+
+class KinematicWorlds:
+    """Skills succeed exactly (cubes teleport); ``faults[(world, action_no)]`` runs after an action."""
+
+    def __init__(self, scenario, world_count, faults=None):
+        self.edge = 0.05
+        self.world_count = world_count
+        self.cube_count = len(scenario.cube_names)
+        self.pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], world_count, 0)
+        self.held = np.full(world_count, -1)
+        self.actions = np.zeros(world_count, int)
+        self.faults = faults or {}
+        self.step_count = 0
+        self.commands = []
+
+    def command(self, kind, a, b, xy):
+        self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
+
+    def run(self, max_steps):
+        kind, a, b, xy = self.pending
+        self.commands.append(kind.copy())
+        for w in np.flatnonzero(kind):
+            k = SkillKind(int(kind[w]))
+            if k in (SkillKind.PICK, SkillKind.UNSTACK):
+                self.pos[w, a[w]] = CARRY
+                self.held[w] = a[w]
+            elif k == SkillKind.STACK:
+                self.pos[w, a[w]] = self.pos[w, b[w]] + [0, 0, self.edge]
+                self.held[w] = -1
+            else:
+                self.pos[w, a[w]] = [xy[w, 0], xy[w, 1], self.edge / 2]
+                self.held[w] = -1
+            self.actions[w] += 1
+            fault = self.faults.get((int(w), int(self.actions[w])))
+            if fault:
+                fault(self, w)
+        self.step_count += 100
+        return np.where(kind != 0, SkillStatus.DONE, SkillStatus.IDLE)
+
+    def observe(self):
+        w = self.world_count
+        return Obs(self.pos.copy(), np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
+                   np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(), np.isfinite(self.pos).all(axis=(1, 2)))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario("thesis")
+    schemas = learn_from_files(DEMOS)[0].schemas
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
+    evaluator = PredicateEvaluator(scenario.edges_m)
+    return scenario, schemas, planner, evaluator
+
+
+def knock_top_cube_off(worlds, w):
+    """Someone takes the green cube off the yellow one and puts it on the table."""
+    worlds.pos[w, 1] = [0.6, -0.3, 0.025]
+
+
+def test_goal_reached_without_faults_and_world_stops(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 2)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert [log.outcome for log in logs] == ["success", "success"]
+    assert all(log.actions == 6 and log.replans == 0 for log in logs)
+    # The world stops when the goal holds: nothing is commanded after the sixth action.
+    assert len(worlds.commands) == 6
+
+
+def test_already_satisfied_goal_runs_no_action(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1)
+    goal = frozenset({("is_above", ("blue", "red"))})  # true at the start
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(goal)
+    assert logs[0].outcome == "success" and logs[0].actions == 0 and worlds.commands == []
+
+
+def test_failed_precondition_replans_from_the_observed_state(setup):
+    scenario, schemas, planner, evaluator = setup
+    # goal3's plan starts pick(green), stack(green, yellow), unstack(blue, red), ...
+    worlds = KinematicWorlds(scenario, 2, faults={(1, 2): knock_top_cube_off})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    ok, hit = logs
+    assert ok.outcome == "success" and ok.replans == 0
+    assert hit.outcome == "success" and hit.replans == 1
+    checks = [e for e in hit.events if e["kind"] == "check" and not e["ok"]]
+    assert checks and checks[0]["check"] in ("pre", "post")
+    assert any("green" in f for f in checks[0]["failed"])
+    replan = [e for e in hit.events if e["kind"] == "plan"][1]
+    assert replan["plan"][0] == "pick(green)"  # planned from where green really is
+
+
+def test_open_loop_does_not_recover(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1, faults={(0, 2): knock_top_cube_off})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, error_handling=False).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "goal-not-reached" and logs[0].actions == 6
+
+
+def test_replan_budget_is_enforced(setup):
+    scenario, schemas, planner, evaluator = setup
+    faults = {(0, k): knock_top_cube_off for k in range(2, 40)}  # green never stays on yellow
+    worlds = KinematicWorlds(scenario, 1, faults=faults)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, max_replans=2).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "replan-budget"
+
+
+def test_unreachable_cube_makes_the_world_unsolvable(setup):
+    scenario, schemas, planner, evaluator = setup
+
+    def push_away(worlds, w):
+        worlds.pos[w, 2] = [0.95, 0.0, 0.025]  # blue beyond 0.9 m
+
+    worlds = KinematicWorlds(scenario, 1, faults={(0, 3): push_away})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "unsolvable"
+    assert "blue out of the robot's reach" in logs[0].events[-1]["reason"]
+
+
+def test_nan_world_is_marked_physics_and_others_go_on(setup):
+    scenario, schemas, planner, evaluator = setup
+
+    def explode(worlds, w):
+        worlds.pos[w, 0] = np.nan
+
+    worlds = KinematicWorlds(scenario, 2, faults={(0, 1): explode})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "physics" and logs[1].outcome == "success"
+
+
+@pytest.mark.slow
+def test_newton_world_reaches_goal2_in_both_modes():
+    """One Newton world (MuJoCo C on CPU), no perturbations: the plan executes on the arm and
+    both the open-loop and the error-handling run reach goal2."""
+    from batchlfd.sim.perturbations import PerturbationSpec
+    from batchlfd.stats import run_goal
+
+    scenario = load_scenario("thesis")
+    schemas = learn_from_files(DEMOS)[0].schemas
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
+    res = run_goal(scenario, "goal2", schemas, 1, PerturbationSpec(), 0, "cpu", 5, planner)
+    assert res["open-loop"].successes == 1 and res["error-handling"].successes == 1
