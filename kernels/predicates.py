@@ -103,6 +103,11 @@ def pair_flags(
 ) -> int:
     """Bit 0: in_touch(i, j); bit 1: above(i, j); bit 2: j rests on i (j != i)."""
     pj = cube_pos_in[b, j]
+    # Far apart in x or y: no relation at all. A rotated cube's AABB half extent is at most
+    # sqrt(3) half edges, so 2 half edges is a safe bound; the quaternion is not even read.
+    reach_j = 2.0 * cube_half_edge[j] + contact_tol + wp.abs(overlap_min)
+    if wp.abs(pi[0] - pj[0]) > hi[0] + reach_j or wp.abs(pi[1] - pj[1]) > hi[1] + reach_j:
+        return 0
     hj = aabb_half_extent(cube_quat_in[b, j], cube_half_edge[j])
     gx = wp.abs(pi[0] - pj[0]) - (hi[0] + hj[0])
     gy = wp.abs(pi[1] - pj[1]) - (hi[1] + hj[1])
@@ -117,8 +122,15 @@ def pair_flags(
     above = overlap and bottom_i >= top_j - contact_tol and pi[2] > pj[2]
     if above:
         for k in range(cube_pos_in.shape[1]):
-            if k != i and k != j:
-                pk = cube_pos_in[b, k]
+            pk = cube_pos_in[b, k]
+            # Necessary for k to lie between (half extents are >= 0): its centre is within
+            # [top_j - tol, bottom_i + tol] in z; checked before the quaternion is read.
+            if (
+                k != i
+                and k != j
+                and pk[2] >= top_j - contact_tol
+                and pk[2] <= bottom_i + contact_tol
+            ):
                 hk = aabb_half_extent(cube_quat_in[b, k], cube_half_edge[k])
                 if (
                     xy_overlap(pi, hi, pk, hk, overlap_min)
