@@ -10,6 +10,7 @@ Each padded action is a learned action with one extra cube parameter and the pre
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from dataclasses import replace
 from importlib import resources
@@ -68,7 +69,7 @@ def fig7(planners=("enhsp", "fast-downward", "pyperplan"), sizes=(4, 8, 12, 16, 
                          "plan_length": length, "mean_s": statistics.mean(times),
                          "std_s": statistics.stdev(times) if runs > 1 else 0.0,
                          "min_s": min(times), "max_s": max(times)})
-            print(rows[-1], flush=True)
+            print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 
@@ -90,7 +91,7 @@ def goal_sizes(planners=("enhsp", "fast-downward", "pyperplan"), cube_counts=(4,
             out = solve(domain, cubes, init, goal, planner=planner, timeout_s=timeout_s)
             rows.append({"planner": planner, "cubes": n, "status": out.status, "plan_length": len(out.plan),
                          "time_s": out.time_s})
-            print(rows[-1], flush=True)
+            print(rows[-1], file=sys.stderr, flush=True)
     return rows
 
 

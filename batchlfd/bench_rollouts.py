@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from importlib import resources
 from pathlib import Path
@@ -43,7 +44,7 @@ def run_rollout_bench(device: str, worlds_list: list[int], goal: str = "goal3", 
                 "planner_calls": m.planner_calls, "cache_hits": m.cache_hits, "failures": m.failures,
                 "mean_replans": m.mean_replans,
             })
-            print(json.dumps(rows[-1]), flush=True)
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
         del sim
     return rows
 

@@ -11,7 +11,7 @@ from unified_planning.io import PDDLReader
 from batchlfd.domain import build_domain, read_domain, write_domain
 from batchlfd.errors import DomainError
 from batchlfd.pipeline import learn_from_files, robot_init_state
-from batchlfd.planning import PlanCache, Planner, solve
+from batchlfd.planning import Planner, solve
 from batchlfd.problem import arrangement_state, scenario_goal
 from batchlfd.scenario import load_scenario
 from batchlfd.soundness import atoms_of, random_state, successors

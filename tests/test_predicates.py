@@ -31,12 +31,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from batchlfd.kernels import evaluator
-from batchlfd.kernels.evaluator import evaluate
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from batchlfd.config import Thresholds
+from batchlfd.kernels import evaluator
+from batchlfd.kernels.evaluator import evaluate
 from batchlfd.reference import (
     HELD_NONE,
     HELD_UNKNOWN,

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from batchlfd.kernels.evaluator import evaluate
 
 from batchlfd.errors import ScenarioError
+from batchlfd.kernels.evaluator import evaluate
 from batchlfd.recording import Demonstration, load_demonstration
 from batchlfd.reference import HELD_NONE
 from batchlfd.scenario import load_scenario

@@ -7,11 +7,11 @@ import functools
 import json
 
 import pytest
-from batchlfd.tui.app import BatchlfdApp, make_app
-from batchlfd.tui.session import load_session
 from textual.widgets import OptionList, Static
 
 from batchlfd.recognition import Phase
+from batchlfd.tui.app import BatchlfdApp, make_app
+from batchlfd.tui.session import load_session
 
 pytestmark = [
     pytest.mark.tui,

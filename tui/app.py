@@ -10,6 +10,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.widgets import Footer, TabbedContent, TabPane
+
 from batchlfd.tui.commands import BatchlfdCommands
 from batchlfd.tui.messages import JumpToFrames
 from batchlfd.tui.screens.actions import ActionsPane
@@ -20,9 +24,6 @@ from batchlfd.tui.screens.plan import PlanPane
 from batchlfd.tui.screens.record import RecordPane
 from batchlfd.tui.screens.rollouts import RolloutsPane
 from batchlfd.tui.session import Session, load_session
-from textual.app import App, ComposeResult
-from textual.binding import Binding, BindingType
-from textual.widgets import Footer, TabbedContent, TabPane
 
 PANES = {
     "demo": DemoPane,

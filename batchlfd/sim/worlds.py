@@ -296,8 +296,10 @@ class ArmWorlds:
         n = self.layout.coord_count
         w = self.world_count
         self.ik_joint_q = wp.zeros((w, n), dtype=float, device=self.device)
-        lower = np.tile(self.arm_model.joint_limit_lower.numpy()[:n], w)
-        upper = np.tile(self.arm_model.joint_limit_upper.numpy()[:n], w)
+        # Limits of the one-arm model: IKSolver applies them to every problem (tiling them
+        # per world would make w times as many residuals, and overflow the tiled LM solve).
+        lower = self.arm_model.joint_limit_lower.numpy()[:n]
+        upper = self.arm_model.joint_limit_upper.numpy()[:n]
         objectives = [
             ik.IKObjectivePosition(self.layout.hand_body, self.tcp_offset, self.tcp_target),
             ik.IKObjectiveRotation(self.layout.hand_body, wp.quat_identity(), self.rot_target),

@@ -5,9 +5,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from batchlfd.tui.messages import JumpToFrames
-from batchlfd.tui.session import Session, action_pddl
-from batchlfd.tui.widgets.pddl import PddlView
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -17,6 +14,9 @@ from textual.widgets.option_list import Option
 
 from batchlfd.learning import ActionSchema
 from batchlfd.report import literal_words
+from batchlfd.tui.messages import JumpToFrames
+from batchlfd.tui.session import Session, action_pddl
+from batchlfd.tui.widgets.pddl import PddlView
 
 
 def schema_words(s: ActionSchema) -> Text:

@@ -5,9 +5,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from batchlfd.tui.session import Session
-from batchlfd.tui.widgets.scene_view import SceneView
-from batchlfd.tui.widgets.timeline import Timeline
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
@@ -18,6 +15,9 @@ from textual.widgets.option_list import Option
 
 from batchlfd.recognition import Phase
 from batchlfd.symbols import format_state, state_of
+from batchlfd.tui.session import Session
+from batchlfd.tui.widgets.scene_view import SceneView
+from batchlfd.tui.widgets.timeline import Timeline
 
 
 class DemoPane(Vertical, can_focus=True):

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from batchlfd.tui.session import Session
-from batchlfd.tui.widgets.pddl import PddlView
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Select, Static
 
 from batchlfd.errors import BatchLfdError
+from batchlfd.tui.session import Session
+from batchlfd.tui.widgets.pddl import PddlView
 
 
 class DomainPane(Vertical, can_focus=True):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from batchlfd.tui.session import Session
 from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
@@ -19,6 +18,7 @@ from batchlfd.errors import BatchLfdError
 from batchlfd.planning import PlanOutcome
 from batchlfd.symbolic import apply, failed, preconditions
 from batchlfd.symbols import State, atom_text
+from batchlfd.tui.session import Session
 
 
 def state_diff(before: State, after: State) -> Text:

@@ -5,10 +5,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from batchlfd.tui.recorder import STEP_M, Recorder, next_recording_path
-from batchlfd.tui.screens.actions import schema_words
-from batchlfd.tui.session import Session
-from batchlfd.tui.widgets.scene_view import SceneView
 from rich.text import Text
 from textual import work
 from textual.app import ComposeResult
@@ -20,6 +16,10 @@ from textual.widgets import Static
 from batchlfd.errors import BatchLfdError
 from batchlfd.pipeline import analyse, learn_from_analyses
 from batchlfd.recording import load_demonstration, save_demonstration
+from batchlfd.tui.recorder import STEP_M, Recorder, next_recording_path
+from batchlfd.tui.screens.actions import schema_words
+from batchlfd.tui.session import Session
+from batchlfd.tui.widgets.scene_view import SceneView
 
 
 class RecordPane(Vertical, can_focus=True):
