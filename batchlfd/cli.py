@@ -372,6 +372,7 @@ def cmd_stats(args) -> int:
                 planner,
                 sim_worlds=sim,
                 progress=report,
+                jitter_m=args.start_jitter_m,
             )
             if args.out:
                 write_results(args, scenario, device, per_goal)
@@ -396,6 +397,7 @@ def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
         "seed": args.seed,
         "device": device,
         "max_replans": args.max_replans,
+        "start_jitter_m": args.start_jitter_m,
         "goals": {
             g: {m: r.to_json(with_worlds) for m, r in modes.items()}
             for g, modes in per_goal.items()
@@ -429,8 +431,9 @@ def cmd_bench(args) -> int:
     device = _device(args.device)
     machine = bench_predicates.machine_description(device)
     if args.what == "predicates":
-        rows = bench_predicates.run_predicate_bench(device, args.batches, args.cubes, args.repeat,
-                                                    include_python=not args.no_python)
+        rows = bench_predicates.run_predicate_bench(
+            device, args.batches, args.cubes, args.repeat, include_python=not args.no_python
+        )
         if args.format == "json":
             print(json.dumps({"machine": machine, "rows": rows}))
         else:
@@ -439,13 +442,20 @@ def cmd_bench(args) -> int:
     if args.what == "rollouts":
         from batchlfd.bench_rollouts import run_rollout_bench
 
-        result = {"machine": machine, "rows": run_rollout_bench(device, args.worlds, planner_name=args.planner)}
+        result = {
+            "machine": machine,
+            "rows": run_rollout_bench(device, args.worlds, planner_name=args.planner),
+        }
     elif args.what == "planner":
         from batchlfd import bench_planner
 
         planners = tuple(args.planners)
-        result = {"machine": machine, "fig7": bench_planner.fig7(planners, runs=args.runs),
-                  "goal_sizes": bench_planner.goal_sizes(planners), "cache": bench_planner.cache_effect()}
+        result = {
+            "machine": machine,
+            "fig7": bench_planner.fig7(planners, runs=args.runs),
+            "goal_sizes": bench_planner.goal_sizes(planners),
+            "cache": bench_planner.cache_effect(),
+        }
         if args.chart:
             bench_planner.chart(result["fig7"], args.chart)
     else:
@@ -534,6 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--worlds", type=int, required=True)
             s.add_argument("--format", choices=("human", "json"), default="human")
             s.add_argument("--out", help="write results (per-world outcomes included) as JSON")
+            s.add_argument(
+                "--start-jitter-m",
+                type=_nonneg_float,
+                default=0.0,
+                help="per-world random xy shift of each start tower, up to this (m)",
+            )
             s.set_defaults(func=cmd_stats)
         else:
             s.set_defaults(func=cmd_run)
@@ -548,13 +564,19 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="benchmarks (print the machine they ran on)")
     s.add_argument("what", choices=("predicates", "rollouts", "planner", "learn"))
     s.add_argument("--device", default="cpu")
-    s.add_argument("--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000], help="predicates")
+    s.add_argument(
+        "--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000], help="predicates"
+    )
     s.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16], help="predicates")
     s.add_argument("--repeat", type=int, default=5, help="predicates")
-    s.add_argument("--no-python", action="store_true", help="predicates: skip the plain Python loop")
+    s.add_argument(
+        "--no-python", action="store_true", help="predicates: skip the plain Python loop"
+    )
     s.add_argument("--worlds", type=int, nargs="+", default=[2], help="rollouts")
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
-    s.add_argument("--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner")
+    s.add_argument(
+        "--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner"
+    )
     s.add_argument("--runs", type=int, default=5, help="planner: runs per domain size")
     s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
     s.add_argument("--minutes", type=float, nargs="+", default=[1, 10, 60], help="learn")
