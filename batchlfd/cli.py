@@ -280,6 +280,7 @@ def _goals(text: str, scenario) -> list[str]:
 
 def cmd_run(args) -> int:
     from batchlfd.planning import Planner
+    from batchlfd.report import event_line
     from batchlfd.scenario import load_scenario
     from batchlfd.stats import run_goal
 
@@ -297,28 +298,11 @@ def cmd_run(args) -> int:
         log = m.logs[0]
         console.rule(f"{goal}: {mode}")
         for ev in log.events:
-            console.print("  " + event_text(ev), markup=False)
+            console.print("  " + event_line(ev), markup=False)
         console.print(
             f"  outcome: {log.outcome} after {log.actions} actions, {log.replans} replans"
         )
     return 0 if result["error-handling"].logs[0].success else 5
-
-
-def event_text(ev: dict) -> str:
-    kind = ev["kind"]
-    if kind == "plan":
-        plan = " ".join(ev["plan"]) or "-"
-        return f"plan  {ev['status']}{' (cached)' if ev.get('cached') else ''}: {plan} {ev.get('reason') or ''}".rstrip()
-    if kind == "check":
-        mark = "ok" if ev["ok"] else "FAILED " + "; ".join(ev.get("failed", []))
-        return f"check {ev['check']:<4} {ev['action']}: {mark}"
-    if kind == "action":
-        return f"act   {ev['action']}"
-    if kind == "perturbation":
-        return f"!!    {ev['cube']} {ev['what']}"
-    if kind == "stop":
-        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip()
-    return str(ev)
 
 
 def cmd_stats(args) -> int:

@@ -140,12 +140,13 @@ class BatchExecutor:
         max_actions: int = 30,
         steps_per_action: int = 4000,
     ) -> None:
-        from batchlfd.kernels.skills import SkillKind
+        from batchlfd.kernels.skills import SkillKind, SkillStatus
 
         self.worlds = worlds
         self.planner = planner
         self.schemas = {s.name: s for s in schemas}
         self.kind_of = {s.name: int(SkillKind[s.skill.upper()]) for s in schemas}
+        self.status_name = {int(v): v.name.lower() for v in SkillStatus}
         self.observer = Observer(evaluator, planner.cube_names)
         self.perturber = perturber
         self.error_handling = error_handling
@@ -256,7 +257,7 @@ class BatchExecutor:
             for w in np.flatnonzero(ran):
                 s = plans[w][step[w]]
                 logs[w].actions += 1
-                logs[w].add("action", action=s.text(), status=int(status[w]))
+                logs[w].add("action", action=s.text(), status=self.status_name[int(status[w])])
                 if self.error_handling:
                     bad = failed(effects(self.schemas[s.action], s.args), states[w])
                     if bad:

@@ -14,3 +14,23 @@ def literal_text(lit: tuple[str, tuple[str, ...], bool]) -> str:
 def literal_words(lit: tuple[str, tuple[str, ...], bool]) -> str:
     pred, args, value = lit
     return plain_text((pred, tuple(a.lstrip("?") for a in args)), value)
+
+
+def event_line(ev: dict) -> str:
+    """One line of a world's event log (see :class:`batchlfd.execution.WorldLog`)."""
+    kind = ev["kind"]
+    if kind == "plan":
+        plan = " ".join(ev["plan"]) or "-"
+        cached = " (cached)" if ev.get("cached") else ""
+        return f"plan  {ev['status']}{cached}: {plan} {ev.get('reason') or ''}".rstrip()
+    if kind == "check":
+        mark = "ok" if ev["ok"] else "FAILED " + "; ".join(ev.get("failed", []))
+        return f"check {ev['check']:<4} {ev['action']}: {mark}"
+    if kind == "action":
+        status = ev.get("status", "")
+        return f"act   {ev['action']}" + (f" (skill {status})" if status not in ("", "done") else "")
+    if kind == "perturbation":
+        return f"!!    {ev['cube']} {ev['what']}"
+    if kind == "stop":
+        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip()
+    return str(ev)

@@ -17,6 +17,8 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import DataTable, Input, OptionList, Static
 from textual.widgets.option_list import Option
 
+from batchlfd.report import event_line
+
 MODES = ("open-loop", "error-handling")
 
 
@@ -48,21 +50,15 @@ def load_results(path: str | Path) -> dict:
 
 def event_text(ev: dict) -> Text:
     kind = ev.get("kind", "?")
-    rest = ", ".join(f"{k}={v}" for k, v in ev.items() if k not in ("kind", "failed"))
+    line = event_line(ev)
     if kind == "check" and ev.get("ok") is False:
         out = Text()
-        out.append(f"✗ check {rest}\n", "bold red")
+        out.append(f"✗ check {ev.get('check', '')} {ev.get('action', '')}\n", "bold red")
         for f in ev.get("failed", []):
             out.append(f"    failed: {f}\n", "red")
         return out
-    style = {
-        "plan": "cyan",
-        "action": "",
-        "check": "green",
-        "perturbation": "yellow",
-        "stop": "bold",
-    }.get(kind, "")
-    return Text(f"{'✓' if kind == 'check' else '•'} {kind} {rest}\n", style)
+    style = {"plan": "cyan", "check": "green", "perturbation": "yellow", "stop": "bold"}.get(kind, "")
+    return Text(line + "\n", style)
 
 
 def bar_chart(goals: dict, width: int = 20) -> Text:
