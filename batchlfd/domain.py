@@ -215,7 +215,7 @@ def schemas_from_domain(problem: Problem) -> list[ActionSchema]:
     for action in problem.actions:
         params = tuple((f"?{p.name}", p.type.name) for p in action.parameters)
 
-        def lit(node, positive: bool = True):
+        def lit(node, positive: bool = True, action=action):
             if node.is_not():
                 return lit(node.arg(0), not positive)
             if not node.is_fluent_exp():

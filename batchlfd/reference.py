@@ -172,7 +172,7 @@ def evaluate_python_loop(
                 )
             )
 
-        def overlap(i, j):
+        def overlap(i, j, h=h, pos=pos):
             return all(h[i][k] + h[j][k] - abs(pos[i][k] - pos[j][k]) >= omin for k in range(2))
 
         grasp = -1

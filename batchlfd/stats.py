@@ -142,7 +142,7 @@ def run_goal(
 
 
 def bar(rate: float, width: int = 30) -> str:
-    full = int(round(rate * width))
+    full = round(rate * width)
     return "█" * full + "·" * (width - full)
 
 

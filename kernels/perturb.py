@@ -10,6 +10,7 @@ coordinates start at `world * dofs_per_world + cube_dof_start + 6 * cube`.
 """
 
 import warp as wp
+
 from batchlfd.kernels.skills import Fault, SkillKind
 
 EVENT_STRIDE = wp.constant(9973)

@@ -42,7 +42,7 @@ def run_plan(start, plan):
 
 
 def test_domain_round_trips_through_pddl(tmp_path, schemas, scenario):
-    domain_path, actions_path = write_domain(schemas, tmp_path)
+    domain_path, _ = write_domain(schemas, tmp_path)
     text = domain_path.read_text()
     assert "(:action pick" in text and ":negative-preconditions" in text
     parsed = PDDLReader().parse_problem(str(domain_path))

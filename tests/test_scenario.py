@@ -72,5 +72,5 @@ def test_not_toml(tmp_path):
 
 
 def test_missing_file_lists_shipped(tmp_path):
-    with pytest.raises(ScenarioError, match="no such scenario file.*thesis"):
+    with pytest.raises(ScenarioError, match=r"no such scenario file.*thesis"):
         load_scenario(tmp_path / "nope.toml")
