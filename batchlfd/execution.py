@@ -139,6 +139,7 @@ class BatchExecutor:
         max_replans: int = 5,
         max_actions: int = 30,
         steps_per_action: int = 4000,
+        unsolvable_confirmations: int = 2,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -153,6 +154,8 @@ class BatchExecutor:
         self.max_replans = max_replans
         self.max_actions = max_actions
         self.steps_per_action = steps_per_action
+        # Consecutive observations with no plan before a world is declared unsolvable.
+        self.unsolvable_confirmations = unsolvable_confirmations
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
         self.planner_calls = 0
@@ -171,6 +174,7 @@ class BatchExecutor:
         plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
         step = np.zeros(w_count, int)
         need_plan = np.ones(w_count, bool)
+        unsolvable_seen = np.zeros(w_count, int)
         calls_before = self.planner.calls
 
         def finish(w: int, outcome: str, **data) -> None:
@@ -210,8 +214,13 @@ class BatchExecutor:
                 )
                 if out.status == "solved":
                     plans[w], step[w], need_plan[w] = out.plan, 0, False
+                    unsolvable_seen[w] = 0
                 elif out.status == "unsolvable":
-                    finish(int(w), "unsolvable", reason=out.reason)
+                    # A single noisy observation can show a state no action leads out of (a
+                    # cube seen hovering over the one it rests on): look again before giving up.
+                    unsolvable_seen[w] += 1
+                    if unsolvable_seen[w] >= self.unsolvable_confirmations:
+                        finish(int(w), "unsolvable", reason=out.reason)
                 elif out.status != "already-satisfied":
                     finish(int(w), "planner", reason=out.reason)
             # Precondition checks, then one action per ready world.

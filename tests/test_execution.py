@@ -33,7 +33,7 @@ class Obs:
 class KinematicWorlds:
     """Skills succeed exactly (cubes teleport); ``faults[(world, action_no)]`` runs after an action."""
 
-    def __init__(self, scenario, world_count, faults=None):
+    def __init__(self, scenario, world_count, faults=None, glitches=0):
         self.edge = 0.05
         self.world_count = world_count
         self.cube_count = len(scenario.cube_names)
@@ -43,6 +43,7 @@ class KinematicWorlds:
         self.faults = faults or {}
         self.step_count = 0
         self.commands = []
+        self.glitches = glitches  # the first observations show blue 8 mm above red (tracking error)
 
     def command(self, kind, a, b, xy):
         self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
@@ -70,7 +71,11 @@ class KinematicWorlds:
 
     def observe(self):
         w = self.world_count
-        return Obs(self.pos.copy(), np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
+        pos = self.pos.copy()
+        if self.glitches > 0:
+            self.glitches -= 1
+            pos[:, 2, 2] += 0.008
+        return Obs(pos, np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
                    np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(), np.isfinite(self.pos).all(axis=(1, 2)))
 
 
@@ -119,6 +124,24 @@ def test_failed_precondition_replans_from_the_observed_state(setup):
     assert any("green" in f for f in checks[0]["failed"])
     replan = [e for e in hit.events if e["kind"] == "plan"][1]
     assert replan["plan"][0] == "pick(green)"  # planned from where green really is
+
+
+def test_one_inconsistent_observation_is_looked_at_again(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1, glitches=1)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    plans = [e for e in logs[0].events if e["kind"] == "plan"]
+    assert plans[0]["status"] == "unsolvable"  # blue seen hovering: no action applies
+    assert plans[1]["status"] == "solved"
+    assert logs[0].outcome == "success"
+
+
+def test_persistently_inconsistent_observations_are_unsolvable(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1, glitches=100)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "unsolvable"
+    assert worlds.commands == []
 
 
 def test_open_loop_does_not_recover(setup):
