@@ -68,7 +68,7 @@ def cmd_synth(args) -> int:
 def print_learning(learned, analyses) -> None:
     from rich.table import Table
 
-    from batchlfd.report import literal_text
+    from batchlfd.report import literal_compact
 
     for a in analyses:
         rec = a.recognition
@@ -100,9 +100,9 @@ def print_learning(learned, analyses) -> None:
     for sc in learned.schemas:
         t.add_row(
             sc.name,
-            " ".join(f"{p} - {ty}" for p, ty in sc.parameters),
-            "\n".join(literal_text(lit) for lit in sorted(sc.preconditions)),
-            "\n".join(literal_text(lit) for lit in sorted(sc.effects, key=lambda x: (x[2], x[0]))),
+            ", ".join(f"{p.lstrip('?')}: {ty}" for p, ty in sc.parameters),
+            "\n".join(literal_compact(lit) for lit in sorted(sc.preconditions)),
+            "\n".join(literal_compact(lit) for lit in sorted(sc.effects, key=lambda x: (x[2], x[0]))),
             str(sc.support),
         )
     console.print(t)

@@ -34,3 +34,12 @@ def event_line(ev: dict) -> str:
     if kind == "stop":
         return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip()
     return str(ev)
+
+
+def literal_compact(lit: tuple[str, tuple[str, ...], bool]) -> str:
+    """Short form for narrow tables: ``¬above(x,y)`` for ``not is_above(?x, ?y)``."""
+    pred, args, value = lit
+    name = pred.removeprefix("is_")
+    shown = [a.lstrip("?") for a in args if a not in ("table", "gripper")]
+    call = f"({','.join(shown)})" if shown else ""
+    return f"{'' if value else '¬'}{name}{call}"
