@@ -150,18 +150,37 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
     t = Table(title=header, title_justify="left", padding=(0, 1))
-    for col in ("goal", "mode", "success", "95% CI", "replans", "plans", "hits", "failures", "wall s", "steps/s"):
-        t.add_column(col, overflow="fold")
+    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "wall s", "steps/s"):
+        t.add_column(col, no_wrap=True)
+    failures = []
     for goal, modes in per_goal.items():
         for m in modes.values():
             lo, hi = wilson_interval(m.successes, m.worlds)
-            fails = ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items())) or "-"
-            t.add_row(goal, "handled" if m.mode == "error-handling" else "open", f"{m.successes}/{m.worlds}",
-                      f"{lo:.0%}-{hi:.0%}", f"{m.mean_replans:.2f}", str(m.planner_calls), str(m.cache_hits),
-                      fails, f"{m.wall_s:.0f}", f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-")
+            mode = "handled" if m.mode == "error-handling" else "open"
+            if m.failures:
+                failures.append(
+                    f"  {goal} {mode}: "
+                    + ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items()))
+                )
+            t.add_row(
+                goal,
+                mode,
+                f"{m.successes}/{m.worlds}",
+                f"{lo:.0%}-{hi:.0%}",
+                f"{m.mean_replans:.2f}",
+                str(m.planner_calls),
+                str(m.cache_hits),
+                f"{m.wall_s:.0f}",
+                f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-",
+            )
     console.print(t)
-    console.print("modes: open = first plan open-loop; handled = Fig. 3 error handling. "
-                  "plans = planner calls, hits = plan-cache hits")
+    console.print("failures by cause:" if failures else "failures by cause: none")
+    for line in failures:
+        console.print(line)
+    console.print(
+        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; "
+        "plans = planner calls, hits = plan-cache hits"
+    )
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
         for m in modes.values():
