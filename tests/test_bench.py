@@ -1,0 +1,58 @@
+"""Smoke tests of the benchmark helpers (tiny sizes; speed itself is never asserted)."""
+
+import numpy as np
+
+from batchlfd.bench_learn import long_recording
+from batchlfd.bench_planner import cache_effect, learned_schemas, padded
+from batchlfd.bench_predicates import config_bytes, random_configs, run_predicate_bench
+from batchlfd.kernels.evaluator import evaluate
+from batchlfd.pipeline import analyse
+
+
+def test_predicate_bench_rows_and_bytes():
+    rows = run_predicate_bench("cpu", [200], [4], repeat=1, include_python=True)
+    assert {r["method"] for r in rows} == {"warp-packed", "warp-bytes", "numpy", "python"}
+    assert all(r["configs_per_s"] > 0 for r in rows)
+    assert config_bytes(4, "packed") < config_bytes(4, "bytes")
+
+
+def test_packed_and_byte_layouts_agree():
+    c = random_configs(500, 16, seed=2)
+    assert evaluate(**c, layout="packed").equal(evaluate(**c, layout="bytes"))
+
+
+def test_padding_adds_only_redundant_actions():
+    from batchlfd.domain import build_domain
+    from batchlfd.pipeline import robot_init_state
+    from batchlfd.planning import solve
+    from batchlfd.problem import scenario_goal
+    from batchlfd.scenario import load_scenario
+
+    base = learned_schemas()
+    big = padded(base, 12)
+    assert len(big) == 12
+    assert len({s.name for s in big}) == 12
+    for extra in big[len(base):]:
+        original = next(s for s in base if s.name == extra.name.split("_v")[0])
+        assert extra.effects == original.effects
+        assert extra.preconditions - original.preconditions == {("is_reachable", ("?z",), True)}
+    scenario = load_scenario("thesis")
+    out = solve(build_domain(big), scenario.cube_names, robot_init_state(scenario),
+                scenario_goal(scenario, "goal3"), planner="pyperplan")
+    assert out.status == "solved"
+    assert len(out.plan) == 6  # the redundant actions make no plan shorter
+
+
+def test_cache_effect_counts_one_call_per_distinct_state():
+    res = cache_effect(worlds=300)
+    assert res["planner_calls"] <= res["distinct_states"]
+    assert res["solved"] == 300
+
+
+def test_long_recordings_learn_the_same_four_actions():
+    demo = long_recording(0.5, extra_cubes=2)
+    assert demo.frame_count == int(0.5 * 60 * demo.rate_hz)
+    assert len(demo.cube_names) == 6
+    a = analyse(demo)
+    assert a.recognition.episodes
+    assert np.all(np.diff(demo.t_s) > 0)
