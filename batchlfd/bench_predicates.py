@@ -110,28 +110,12 @@ def _row(method, device, batch, cube_count, seconds, note="", layout="bytes"):
 
 def time_warp(configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed") -> float:
     """Median seconds of one synchronised launch on device-resident arrays."""
-    import warp as wp
-
     from batchlfd.kernels.evaluator import PredicateEvaluator
 
     ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout)
-    dev = ev.device
-    inputs = (
-        wp.array(configs["cube_pos_m"], dtype=wp.vec3, device=dev),
-        wp.array(configs["cube_quat_xyzw"], dtype=wp.quat, device=dev),
-        wp.array(configs["hand_pos_m"], dtype=wp.vec3, device=dev),
-        wp.array(configs["hand_closed"], dtype=wp.int32, device=dev),
-        wp.array(configs["held"], dtype=wp.int32, device=dev),
-    )
-    ev.launch(*inputs)  # warm-up: module load and output allocation
-    wp.synchronize_device(dev)
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        ev.launch(*inputs)
-        wp.synchronize_device(dev)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    inputs = ev.upload(configs["cube_pos_m"], configs["cube_quat_xyzw"], configs["hand_pos_m"],
+                       configs["hand_closed"], configs["held"])
+    return statistics.median(ev.time_launch(inputs, repeat))
 
 
 def time_numpy(configs: dict[str, np.ndarray], repeat: int) -> float:
@@ -213,12 +197,14 @@ def machine_description(device: str) -> str:
     except OSError:
         pass  # not Linux: platform.processor() stands
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    import warp as wp
+    from importlib.metadata import version
+
+    from batchlfd.kernels.evaluator import device_name
 
     text = f"{model}, {cores} cores available"
     if device.startswith("cuda"):
-        text += f"; GPU {wp.get_device(device).name}"
-    return f"{text}; Warp {wp.__version__}, NumPy {np.__version__}"
+        text += f"; GPU {device_name(device)}"
+    return f"{text}; Warp {version('warp-lang')}, NumPy {np.__version__}"
 
 
 def print_table(rows: list[dict], machine: str, console=None) -> None:

@@ -19,6 +19,11 @@ LAYOUTS = ("packed", "bytes")
 __all__ = ["HELD_NONE", "HELD_UNKNOWN", "PredicateEvaluator", "evaluate", "resolve_device"]
 
 
+def device_name(device: str) -> str:
+    """The Warp device's name (the GPU model for CUDA devices)."""
+    return str(wp.get_device(device).name)
+
+
 def resolve_device(device: str | None) -> str:
     """``None``/"auto" -> cuda:0 when present, else cpu; raises DeviceError when absent."""
     from batchlfd.errors import DeviceError
@@ -159,6 +164,32 @@ class PredicateEvaluator:
             wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev),
         )
         return self.tables()
+
+    def upload(self, cube_pos_m, cube_quat_xyzw, hand_pos_m, hand_closed, held) -> tuple:
+        """NumPy inputs -> device arrays in the order :meth:`launch` takes them."""
+        dev = self.device
+        return (
+            wp.array(np.asarray(cube_pos_m, np.float32), dtype=wp.vec3, device=dev),
+            wp.array(np.asarray(cube_quat_xyzw, np.float32), dtype=wp.quat, device=dev),
+            wp.array(np.asarray(hand_pos_m, np.float32), dtype=wp.vec3, device=dev),
+            wp.array(np.asarray(hand_closed, np.int32), dtype=wp.int32, device=dev),
+            wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev),
+        )
+
+    def time_launch(self, inputs: tuple, repeat: int) -> list[float]:
+        """Seconds of ``repeat`` synchronised launches on device-resident ``inputs`` (after
+        one warm-up launch that loads the module and allocates the outputs)."""
+        import time
+
+        self.launch(*inputs)
+        wp.synchronize_device(self.device)
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            self.launch(*inputs)
+            wp.synchronize_device(self.device)
+            times.append(time.perf_counter() - start)
+        return times
 
     def tables(self) -> PredicateTables:
         if self.layout == "packed":
