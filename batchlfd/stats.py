@@ -150,7 +150,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
     t = Table(title=header, title_justify="left", padding=(0, 1))
-    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "wall s", "steps/s"):
+    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s"):
         t.add_column(col, no_wrap=True)
     failures = []
     for goal, modes in per_goal.items():
@@ -178,7 +178,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     for line in failures:
         console.print(line)
     console.print(
-        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; "
+        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; s = wall seconds; "
         "plans = planner calls, hits = plan-cache hits"
     )
     console.print("success rate by goal (Fig. 6 style):")
