@@ -158,9 +158,7 @@ def cmd_plan(args) -> int:
     problem = build_problem(
         domain, scenario.cube_names, init, goal, name=f"{scenario.name}-{args.goal}"
     )
-    problem_path = (
-        out_dir / "problem.pddl" if not args.output else out_dir / f"problem-{args.goal}.pddl"
-    )
+    problem_path = out_dir / "problem.pddl"
     PDDLWriter(problem).write_problem(str(problem_path))
     outcome = solve(
         domain, scenario.cube_names, init, goal, planner=args.planner, timeout_s=args.timeout
