@@ -45,13 +45,7 @@ class DemoPane(Vertical, can_focus=True):
         sc = self.session.scenario
         yield Static(id="demo-title")
         with Horizontal(id="demo-body"):
-            yield SceneView(
-                sc.cube_names,
-                [c.color for c in sc.cubes],
-                sc.edges_m,
-                sc.sides["human"].area_m,
-                id="scene",
-            )
+            yield SceneView.for_scenario(sc, id="scene")
             with Vertical(id="demo-side"):
                 yield Static(id="phase")
                 with VerticalScroll(id="atoms-box"):

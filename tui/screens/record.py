@@ -51,13 +51,7 @@ class RecordPane(Vertical, can_focus=True):
         sc = self.session.scenario
         yield Static(id="record-status")
         with Horizontal(id="record-body"):
-            yield SceneView(
-                sc.cube_names,
-                [c.color for c in sc.cubes],
-                sc.edges_m,
-                sc.sides["human"].area_m,
-                id="record-scene",
-            )
+            yield SceneView.for_scenario(sc, id="record-scene")
             with VerticalScroll(id="record-learned-box"):
                 yield Static(
                     "arrows/wasd (x for down) move the hand, g grabs/releases, s saves and learns",

@@ -112,6 +112,17 @@ class SceneView(Widget):
 
     DEFAULT_CSS = "SceneView { height: 1fr; }"
 
+    @classmethod
+    def for_scenario(cls, scenario, **kwargs) -> SceneView:
+        """A view of the scenario's cubes (names, colours, edges) over its human-side area."""
+        return cls(
+            scenario.cube_names,
+            [c.color for c in scenario.cubes],
+            scenario.edges_m,
+            scenario.sides["human"].area_m,
+            **kwargs,
+        )
+
     def __init__(
         self,
         names: Sequence[str],
