@@ -67,6 +67,24 @@ def literal_failure(lit: GroundLiteral) -> str:
     return f"{pred}({', '.join(args)}) expected {'true' if lit.value else 'false'}"
 
 
+def check(
+    log: WorldLog, which: str, step: PlanStep, lits: list[GroundLiteral], state: State
+) -> bool:
+    """Check an action's pre- or postconditions on the observed state and log the result."""
+    bad = failed(lits, state)
+    if bad:
+        log.add(
+            "check",
+            check=which,
+            action=step.text(),
+            ok=False,
+            failed=[literal_failure(b) for b in bad],
+        )
+    else:
+        log.add("check", check=which, action=step.text(), ok=True)
+    return not bad
+
+
 class Observer:
     """Observed symbolic states of every world, from one predicate launch; identical
     predicate rows share one State object (so grouping by state is cheap)."""
@@ -234,19 +252,11 @@ class BatchExecutor:
                     continue
                 s = plans[w][step[w]]
                 schema = self.schemas[s.action]
-                if self.error_handling:
-                    bad = failed(preconditions(schema, s.args), states[w])
-                    if bad:
-                        logs[w].add(
-                            "check",
-                            check="pre",
-                            action=s.text(),
-                            ok=False,
-                            failed=[literal_failure(b) for b in bad],
-                        )
-                        need_plan[w] = True
-                        continue
-                    logs[w].add("check", check="pre", action=s.text(), ok=True)
+                if self.error_handling and not check(
+                    logs[w], "pre", s, preconditions(schema, s.args), states[w]
+                ):
+                    need_plan[w] = True
+                    continue
                 kind[w] = self.kind_of[s.action]
                 cube_a[w] = self.index[s.args[0]]
                 cube_b[w] = self.index[s.args[1]] if len(s.args) > 1 else -1
@@ -267,19 +277,11 @@ class BatchExecutor:
                 s = plans[w][step[w]]
                 logs[w].actions += 1
                 logs[w].add("action", action=s.text(), status=self.status_name[int(status[w])])
-                if self.error_handling:
-                    bad = failed(effects(self.schemas[s.action], s.args), states[w])
-                    if bad:
-                        logs[w].add(
-                            "check",
-                            check="post",
-                            action=s.text(),
-                            ok=False,
-                            failed=[literal_failure(b) for b in bad],
-                        )
-                        need_plan[w] = True
-                        continue
-                    logs[w].add("check", check="post", action=s.text(), ok=True)
+                if self.error_handling and not check(
+                    logs[w], "post", s, effects(self.schemas[s.action], s.args), states[w]
+                ):
+                    need_plan[w] = True
+                    continue
                 step[w] += 1
             if self.perturber is not None:
                 displaced, pushed = self.perturber.between_actions()
