@@ -14,6 +14,7 @@ remembers states across rounds and runs).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -94,7 +95,9 @@ class Observer:
         self.cube_names = tuple(cube_names)
         self._memo: dict[bytes, State] = {}
 
-    def states(self, obs) -> list[State]:
+    def states(self, obs, which: Sequence[int] | None = None) -> list[State | None]:
+        """One State per world (all worlds are evaluated in one launch); with `which`, only
+        those worlds' States are built and the others are None."""
         held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
         t = self.evaluator.evaluate(
             obs.cube_pos_m,
@@ -117,15 +120,25 @@ class Observer:
             axis=1,
         )
         packed = np.packbits(rows, axis=1)
-        out = []
-        for b in range(w):
+        out: list[State | None] = [None] * w
+        for b in range(w) if which is None else which:
             key = packed[b].tobytes()
             st = self._memo.get(key)
             if st is None:
                 st = state_of(t, b, self.cube_names)
                 self._memo[key] = st
-            out.append(st)
+            out[b] = st
         return out
+
+
+@dataclass
+class View:
+    """One observation of every world: the true one, what the monitor sees (noisy), and
+    the monitor's symbolic states (built only for the worlds that need one)."""
+
+    true: object
+    seen: object
+    states: list
 
 
 def release_spots(
@@ -177,18 +190,37 @@ class BatchExecutor:
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
         self.planner_calls = 0
+        # Wall seconds by part: simulate (skills, IK, physics), observe (observation,
+        # noise, predicate launch, symbolic states), plan (planner calls, cache included),
+        # decide (goal, pre- and postcondition checks, commands).
+        self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0}
 
-    def _observe(self):
+    def _observe(self, which) -> View:
+        t0 = time.perf_counter()
         obs_true = self.worlds.observe()
-        obs = self.perturber.observe() if self.perturber is not None else obs_true
-        return obs_true, obs, self.observer.states(obs)
+        obs = self.perturber.noisy(obs_true) if self.perturber is not None else obs_true
+        view = View(obs_true, obs, self.observer.states(obs, which))
+        self.timing["observe"] += time.perf_counter() - t0
+        return view
+
+    def _true_goal(self, view: View, w: int, goal: frozenset[Atom]) -> bool:
+        """Does the goal hold in world w's true (noise-free) state of this observation?"""
+        if view.seen is view.true:
+            return goal <= view.states[w]
+        return goal <= self.observer.states(view.true, [w])[w]
 
     def run(
         self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None
     ) -> list[WorldLog]:
+        """Run every world until it stops; each world's next action starts as soon as its
+        last one ends (worlds at different actions of different plans share each step)."""
+        from batchlfd.kernels.skills import SkillStatus
+
         w_count = self.worlds.world_count
         logs = [WorldLog(w) for w in range(w_count)]
         active = np.ones(w_count, bool)
+        busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
+        started = np.zeros(w_count, np.int64)  # step count at its command
         plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
         step = np.zeros(w_count, int)
         need_plan = np.ones(w_count, bool)
@@ -197,32 +229,44 @@ class BatchExecutor:
 
         def finish(w: int, outcome: str, **data) -> None:
             active[w] = False
+            busy[w] = False
             logs[w].outcome = outcome
             logs[w].add("stop", outcome=outcome, **data)
 
-        obs_true, obs, states = self._observe()
+        def succeed(w: int) -> None:
+            # The verdict is the true state at the moment the world stops.
+            if self._true_goal(view, w, goal):
+                finish(w, "success")
+            else:
+                finish(w, "goal-not-reached", reason="observed goal, true state differs")
+
+        view = self._observe(None)
         while active.any():
-            for w in np.flatnonzero(active & ~obs_true.finite):
+            t0 = time.perf_counter()
+            for w in np.flatnonzero(active & ~view.true.finite):
                 finish(int(w), "physics", reason="simulation state is not finite")
-            # Goal check: every round with error handling; open-loop only before the first plan
+            idle = np.flatnonzero(active & ~busy)
+            # Goal check: every time with error handling; open-loop only before the first plan
             # and once the plan is used up.
-            for w in np.flatnonzero(active):
+            for w in idle:
                 plan_done = plans[w] is not None and step[w] >= len(plans[w])
                 if self.error_handling or plans[w] is None or plan_done:
-                    if goal <= states[w]:
-                        finish(int(w), "success")
+                    if goal <= view.states[w]:
+                        succeed(int(w))
                     elif plan_done and not self.error_handling:
                         finish(int(w), "goal-not-reached")
                     elif plan_done:
                         need_plan[w] = True
             # Plan, one planner call per distinct observed state.
-            for w in np.flatnonzero(active & need_plan):
+            for w in np.flatnonzero(active & ~busy & need_plan):
                 if plans[w] is not None:
                     logs[w].replans += 1
                     if logs[w].replans > self.max_replans:
                         finish(int(w), "replan-budget", replans=logs[w].replans - 1)
                         continue
-                out = self.planner.plan(states[w], goal)
+                t_plan = time.perf_counter()
+                out = self.planner.plan(view.states[w], goal)
+                self.timing["plan"] += time.perf_counter() - t_plan
                 logs[w].add(
                     "plan",
                     status=out.status,
@@ -241,19 +285,19 @@ class BatchExecutor:
                         finish(int(w), "unsolvable", reason=out.reason)
                 elif out.status != "already-satisfied":
                     finish(int(w), "planner", reason=out.reason)
-            # Precondition checks, then one action per ready world.
+            # Precondition checks, then the next action of every idle world that is ready.
             kind = np.zeros(w_count, np.int32)
             cube_a = np.zeros(w_count, np.int32)
             cube_b = np.zeros(w_count, np.int32)
             place = np.zeros((w_count, 2), np.float32)
-            for w in np.flatnonzero(active & ~need_plan):
+            for w in np.flatnonzero(active & ~busy & ~need_plan):
                 if logs[w].actions >= self.max_actions:
                     finish(int(w), "action-limit")
                     continue
                 s = plans[w][step[w]]
                 schema = self.schemas[s.action]
                 if self.error_handling and not check(
-                    logs[w], "pre", s, preconditions(schema, s.args), states[w]
+                    logs[w], "pre", s, preconditions(schema, s.args), view.states[w]
                 ):
                     need_plan[w] = True
                     continue
@@ -261,31 +305,49 @@ class BatchExecutor:
                 cube_a[w] = self.index[s.args[0]]
                 cube_b[w] = self.index[s.args[1]] if len(s.args) > 1 else -1
                 if schema.skill == "release":
-                    place[w] = free_spot(self.spots, obs.cube_pos_m[w, :, :2], 0.1)
-            ran = kind != 0
-            if not ran.any():
-                if not (active & need_plan).any():
-                    break
-                obs_true, obs, states = self._observe()  # re-observe before replanning
+                    place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
+            new = kind != 0
+            if new.any():
+                if self.perturber is not None:
+                    self.perturber.before_action(kind)
+                self.worlds.command(kind, cube_a, cube_b, place)
+                busy |= new
+                started[new] = self.worlds.step_count
+            self.timing["decide"] += time.perf_counter() - t0
+            if not busy.any():
+                if active.any():
+                    # Nothing runs: re-observe, and replan from what is seen.
+                    view = self._observe(np.flatnonzero(active))
                 continue
-            if self.perturber is not None:
-                self.perturber.before_action(kind)
-            self.worlds.command(kind, cube_a, cube_b, place)
-            status = self.worlds.run(self.steps_per_action)
-            obs_true, obs, states = self._observe()
-            for w in np.flatnonzero(ran):
+            # Simulate until some world's action ends (or the oldest action's budget is spent).
+            elapsed = self.worlds.step_count - started[busy]
+            t0 = time.perf_counter()
+            status = self.worlds.run(max(1, self.steps_per_action - int(elapsed.max())), until="any")
+            self.timing["simulate"] += time.perf_counter() - t0
+            elapsed = self.worlds.step_count - started
+            ended = busy & ((status != SkillStatus.RUNNING) | (elapsed >= self.steps_per_action))
+            view = self._observe(np.flatnonzero(ended | (active & ~busy)))
+            t0 = time.perf_counter()
+            for w in np.flatnonzero(ended):
                 s = plans[w][step[w]]
                 logs[w].actions += 1
-                logs[w].add("action", action=s.text(), status=self.status_name[int(status[w])])
+                logs[w].add(
+                    "action",
+                    action=s.text(),
+                    status=self.status_name[int(status[w])],
+                    steps=int(elapsed[w]),
+                )
                 if self.error_handling and not check(
-                    logs[w], "post", s, effects(self.schemas[s.action], s.args), states[w]
+                    logs[w], "post", s, effects(self.schemas[s.action], s.args), view.states[w]
                 ):
                     need_plan[w] = True
                     continue
                 step[w] += 1
-            if self.perturber is not None:
-                displaced, pushed = self.perturber.between_actions()
-                for w in np.flatnonzero(ran & ((displaced >= 0) | (pushed >= 0))):
+            busy[ended] = False
+            self.timing["decide"] += time.perf_counter() - t0
+            if self.perturber is not None and ended.any():
+                displaced, pushed = self.perturber.between_actions(ended)
+                for w in np.flatnonzero(ended & ((displaced >= 0) | (pushed >= 0))):
                     moved = displaced[w] if displaced[w] >= 0 else pushed[w]
                     logs[w].add(
                         "perturbation",
@@ -293,20 +355,10 @@ class BatchExecutor:
                         what="displaced" if displaced[w] >= 0 else "pushed out of reach",
                     )
                 if (displaced >= 0).any() or (pushed >= 0).any():
-                    obs_true, obs, states = self._observe()
+                    view = self._observe(np.flatnonzero(ended | (active & ~busy)))
             if progress is not None:
                 progress(int((~active).sum()), w_count)
         if progress is not None:
             progress(w_count, w_count)
-        # Final verdict on the true (noise-free) state.
-        true_states = self.observer.states(self.worlds.observe())
-        for w in range(w_count):
-            if not logs[w].outcome:
-                logs[w].outcome = "success" if goal <= true_states[w] else "goal-not-reached"
-            elif logs[w].outcome == "success" and not goal <= true_states[w]:
-                logs[w].outcome = "goal-not-reached"
-                logs[w].add(
-                    "stop", outcome="goal-not-reached", reason="observed goal, true state differs"
-                )
         self.planner_calls += self.planner.calls - calls_before
         return logs

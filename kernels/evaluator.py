@@ -7,14 +7,17 @@ import warp as wp
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.kernels.predicates import (
+    CONFIG_CAPACITIES,
     HELD_NONE,
     HELD_UNKNOWN,
     evaluate_predicates,
     evaluate_predicates_packed,
+    per_config_kernel,
 )
 from batchlfd.symbols import TABLE_FIELDS, PredicateTables
 
 LAYOUTS = ("packed", "bytes")
+THREADS = ("config", "cube")
 
 __all__ = ["HELD_NONE", "HELD_UNKNOWN", "PredicateEvaluator", "evaluate", "resolve_device"]
 
@@ -48,6 +51,10 @@ class PredicateEvaluator:
         robot_base_m: (3,) robot base in the side frame.
         thresholds: the tolerances of :class:`batchlfd.config.Thresholds`.
         device: a Warp device name.
+        layout: "packed" (bit masks) or "bytes" (one uint8 per atom); "auto": packed up to
+            32 cubes.
+        threads: "config" (one thread per configuration; packed layout, up to 16 cubes) or
+            "cube" (one thread per cube and configuration); "auto": config where it applies.
     """
 
     def __init__(
@@ -57,6 +64,7 @@ class PredicateEvaluator:
         thresholds: Thresholds = DEFAULT_THRESHOLDS,
         device: str | None = "cpu",
         layout: str = "auto",
+        threads: str = "auto",
     ) -> None:
         self.device = resolve_device(device)
         self.cube_count = len(edges_m)
@@ -64,6 +72,15 @@ class PredicateEvaluator:
             layout = "packed" if self.cube_count <= 32 else "bytes"
         if layout not in LAYOUTS or (layout == "packed" and self.cube_count > 32):
             raise ValueError(f"layout {layout!r} is not available for {self.cube_count} cubes")
+        fits = layout == "packed" and self.cube_count <= CONFIG_CAPACITIES[-1]
+        if threads == "auto":
+            threads = "config" if fits else "cube"
+        if threads not in THREADS or (threads == "config" and not fits):
+            raise ValueError(
+                f"threads {threads!r} is not available for layout {layout!r} and "
+                f"{self.cube_count} cubes"
+            )
+        self.threads = threads
         # "packed": bit masks, 9 bytes written per cube; "bytes": one uint8 per atom.
         self.layout = layout
         self.thresholds = thresholds
@@ -106,6 +123,15 @@ class PredicateEvaluator:
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
+        if self.threads == "config":
+            wp.launch(
+                per_config_kernel(self.cube_count),
+                dim=batch,
+                inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
+                outputs=list(self.out_packed),
+                device=self.device,
+            )
+            return
         if self.layout == "packed":
             wp.launch(
                 evaluate_predicates_packed,
@@ -219,7 +245,8 @@ def evaluate(
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
     device: str | None = "cpu",
     layout: str = "auto",
+    threads: str = "auto",
 ) -> PredicateTables:
     """One-shot convenience wrapper around :class:`PredicateEvaluator`."""
-    ev = PredicateEvaluator(edges_m, robot_base_m, thresholds, device, layout)
+    ev = PredicateEvaluator(edges_m, robot_base_m, thresholds, device, layout, threads)
     return ev.evaluate(cube_pos_m, cube_quat_xyzw, hand_pos_m, hand_closed, held)

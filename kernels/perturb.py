@@ -41,14 +41,17 @@ def sample_action_faults_kernel(
     fault_out: wp.array[wp.int32],
     place_offset_out: wp.array[wp.vec2],
 ):
-    """Per world, decide this action's controller faults and placement error.
+    """Per world starting an action (kind not NONE), decide its controller faults and
+    placement error; other worlds are left as they are.
 
     Grasp failure applies to PICK/UNSTACK, drop and placement error to STACK/RELEASE.
     The placement offset has length `placement_magnitude_m` in a uniform direction.
     """
     world = wp.tid()
-    rng = world_rng(seed, STREAM_FAULT, event_in[world], world)
     kind = kind_in[world]
+    if kind == SkillKind.NONE:
+        return
+    rng = world_rng(seed, STREAM_FAULT, event_in[world], world)
     grasps = kind == SkillKind.PICK or kind == SkillKind.UNSTACK
     places = kind == SkillKind.STACK or kind == SkillKind.RELEASE
     fault = int(0)  # noqa: RUF046, UP018 (Warp: a dynamic variable, mutated below)
@@ -99,20 +102,22 @@ def displace_cube_kernel(
     # Data in:
     event_in: wp.array[wp.int32],
     held_in: wp.array[wp.int32],
+    acting_in: wp.array[wp.int32],
     # Data out:
     moved_out: wp.array[wp.int32],
     joint_q_out: wp.array[float],
     joint_qd_out: wp.array[float],
 ):
-    """With probability `rate`, slide a random cube (not the held one) by `magnitude_m`
-    horizontally in a uniform direction; `moved_out` gets its index or -1."""
+    """In worlds whose action just ended (`acting_in` 1), with probability `rate`, slide a
+    random cube (not the held one) by `magnitude_m` horizontally in a uniform direction;
+    `moved_out` gets its index or -1."""
     world = wp.tid()
     rng = world_rng(seed, STREAM_DISPLACE, event_in[world], world)
     u = wp.randf(rng)
     angle = wp.randf(rng) * 2.0 * wp.pi
     c = pick_free_cube(rng, cube_count, held_in[world])
     moved_out[world] = -1
-    if u >= rate or c < 0:
+    if acting_in[world] == 0 or u >= rate or c < 0:
         return
     q = world * coords_per_world + cube_coord_start + 7 * c
     joint_q_out[q + 0] = joint_q_out[q + 0] + magnitude_m * wp.cos(angle)
@@ -136,19 +141,21 @@ def push_out_of_reach_kernel(
     # Data in:
     event_in: wp.array[wp.int32],
     held_in: wp.array[wp.int32],
+    acting_in: wp.array[wp.int32],
     # Data out:
     moved_out: wp.array[wp.int32],
     joint_q_out: wp.array[float],
     joint_qd_out: wp.array[float],
 ):
-    """With probability `rate`, move a random cube (not the held one) onto the table at
-    `radius_m` from the robot base, keeping its azimuth, upright; `moved_out` as above."""
+    """In worlds whose action just ended, with probability `rate`, move a random cube (not
+    the held one) onto the table at `radius_m` from the robot base, keeping its azimuth,
+    upright; `moved_out` as above."""
     world = wp.tid()
     rng = world_rng(seed, STREAM_REACH, event_in[world], world)
     u = wp.randf(rng)
     c = pick_free_cube(rng, cube_count, held_in[world])
     moved_out[world] = -1
-    if u >= rate or c < 0:
+    if acting_in[world] == 0 or u >= rate or c < 0:
         return
     q = world * coords_per_world + cube_coord_start + 7 * c
     azimuth = wp.atan2(joint_q_out[q + 1], joint_q_out[q + 0])

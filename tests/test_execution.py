@@ -48,26 +48,31 @@ class KinematicWorlds:
     def command(self, kind, a, b, xy):
         self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
 
-    def run(self, max_steps):
+    def run(self, max_steps, until="all"):
         kind, a, b, xy = self.pending
-        self.commands.append(kind.copy())
+        self.pending = (np.zeros_like(kind), a, b, xy)
+        if kind.any():
+            self.commands.append(kind.copy())
         for w in np.flatnonzero(kind):
-            k = SkillKind(int(kind[w]))
-            if k in (SkillKind.PICK, SkillKind.UNSTACK):
-                self.pos[w, a[w]] = CARRY
-                self.held[w] = a[w]
-            elif k == SkillKind.STACK:
-                self.pos[w, a[w]] = self.pos[w, b[w]] + [0, 0, self.edge]
-                self.held[w] = -1
-            else:
-                self.pos[w, a[w]] = [xy[w, 0], xy[w, 1], self.edge / 2]
-                self.held[w] = -1
-            self.actions[w] += 1
-            fault = self.faults.get((int(w), int(self.actions[w])))
-            if fault:
-                fault(self, w)
-        self.step_count += 100
+            self.apply(w, kind[w], a[w], b[w], xy[w])
+        self.step_count += max_steps
         return np.where(kind != 0, SkillStatus.DONE, SkillStatus.IDLE)
+
+    def apply(self, w, kind, a, b, xy):
+        k = SkillKind(int(kind))
+        if k in (SkillKind.PICK, SkillKind.UNSTACK):
+            self.pos[w, a] = CARRY
+            self.held[w] = a
+        elif k == SkillKind.STACK:
+            self.pos[w, a] = self.pos[w, b] + [0, 0, self.edge]
+            self.held[w] = -1
+        else:
+            self.pos[w, a] = [xy[0], xy[1], self.edge / 2]
+            self.held[w] = -1
+        self.actions[w] += 1
+        fault = self.faults.get((int(w), int(self.actions[w])))
+        if fault:
+            fault(self, w)
 
     def observe(self):
         w = self.world_count
@@ -77,6 +82,34 @@ class KinematicWorlds:
             pos[:, 2, 2] += 0.008
         return Obs(pos, np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
                    np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(), np.isfinite(self.pos).all(axis=(1, 2)))
+
+
+class TimedWorlds(KinematicWorlds):
+    """Each action of world w takes ``durations[w]`` steps (``None``: it never ends); ``run``
+    advances like `ArmWorlds.run`, so each world keeps its own pace."""
+
+    def __init__(self, scenario, durations):
+        super().__init__(scenario, len(durations))
+        self.durations = durations
+        self.remaining = np.zeros(len(durations))
+        self.current = [None] * len(durations)
+        self.starts = []  # (step count, world) of every command
+
+    def command(self, kind, a, b, xy):
+        for w in np.flatnonzero(kind):
+            self.remaining[w] = np.inf if self.durations[w] is None else self.durations[w]
+            self.current[w] = (kind[w], a[w], b[w], xy[w].copy())
+            self.starts.append((self.step_count, int(w)))
+
+    def run(self, max_steps, until="all"):
+        running = self.remaining > 0
+        steps = min(max_steps, self.remaining[running].min()) if until == "any" else max_steps
+        self.step_count += int(steps)
+        self.remaining[running] -= steps
+        for w in np.flatnonzero(running & (self.remaining <= 0)):
+            self.apply(w, *self.current[w])
+        status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
+        return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
 
 
 @pytest.fixture(scope="module")
@@ -180,6 +213,56 @@ def test_nan_world_is_marked_physics_and_others_go_on(setup):
     worlds = KinematicWorlds(scenario, 2, faults={(0, 1): explode})
     logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
     assert logs[0].outcome == "physics" and logs[1].outcome == "success"
+
+
+def test_each_world_starts_its_next_action_when_its_last_one_ends(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [100, 300])
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert [log.outcome for log in logs] == ["success", "success"]
+    fast = [t for t, w in worlds.starts if w == 0]
+    slow = [t for t, w in worlds.starts if w == 1]
+    assert fast == [100 * k for k in range(6)]  # never waits for the slow world
+    assert slow == [300 * k for k in range(6)]
+    assert [e["steps"] for e in logs[0].events if e["kind"] == "action"] == [100] * 6
+
+
+def test_an_action_past_its_step_budget_is_judged_and_replanned(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [None, 100])
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, steps_per_action=500, max_replans=1).run(
+        scenario_goal(scenario, "goal3")
+    )
+    stuck, ok = logs
+    assert ok.outcome == "success"
+    actions = [e for e in stuck.events if e["kind"] == "action"]
+    assert actions[0]["status"] == "running" and actions[0]["steps"] == 500
+    assert stuck.outcome == "replan-budget"
+
+
+class ShowsGoal:
+    """A perturber whose noisy observation shows blue on the table (it rests on red)."""
+
+    def before_action(self, kind):
+        pass
+
+    def between_actions(self, acted):
+        n = len(acted)
+        return np.full(n, -1), np.full(n, -1)
+
+    def noisy(self, obs):
+        pos = obs.cube_pos_m.copy()
+        pos[:, 2] = [0.6, 0.3, 0.025]
+        return Obs(pos, obs.cube_quat_xyzw, obs.hand_pos_m, obs.hand_closed, obs.held, obs.finite)
+
+
+def test_the_verdict_is_the_true_state_when_the_world_stops(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1)
+    goal = frozenset({("is_on_table", ("blue", "table"))})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, perturber=ShowsGoal()).run(goal)
+    assert logs[0].outcome == "goal-not-reached"
+    assert logs[0].events[-1]["reason"] == "observed goal, true state differs"
 
 
 @pytest.mark.slow

@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -126,8 +127,8 @@ def single(cubes, edges_u, hand_u=(0, 0, 0), closed=0, held=HELD_NONE, base_u=(0
     )
 
 
-def kernel(c: Configs, device: str) -> PredicateTables:
-    return evaluate(**c.args(), device=device)
+def kernel(c: Configs, device: str, threads: str = "auto") -> PredicateTables:
+    return evaluate(**c.args(), device=device, threads=threads)
 
 
 def assert_tables_equal(actual: PredicateTables, expected: PredicateTables, c: Configs) -> None:
@@ -146,8 +147,8 @@ def assert_tables_equal(actual: PredicateTables, expected: PredicateTables, c: C
             )
 
 
-def assert_matches_reference(c: Configs, device: str) -> PredicateTables:
-    tables = kernel(c, device)
+def assert_matches_reference(c: Configs, device: str, threads: str = "auto") -> PredicateTables:
+    tables = kernel(c, device, threads)
     assert_tables_equal(tables, evaluate_reference(**c.args()), c)
     return tables
 
@@ -261,16 +262,23 @@ def test_held_constants_agree():
     assert int(evaluator.HELD_UNKNOWN) == HELD_UNKNOWN
 
 
+# Both kernels: one thread per configuration (the default up to 16 cubes) and one thread per
+# cube and configuration.
+THREADS = pytest.mark.parametrize("threads", ["config", "cube"])
+
+
+@THREADS
 @EXAMPLES
 @given(c=grid_configs())
-def test_kernel_equals_reference_on_drawn_clutter(device, c):
-    assert_matches_reference(c, device)
+def test_kernel_equals_reference_on_drawn_clutter(device, threads, c):
+    assert_matches_reference(c, device, threads)
 
 
+@THREADS
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), batch=st.integers(1, 64), n=st.integers(4, 16))
-def test_kernel_equals_reference_on_stacked_clutter(device, seed, batch, n):
-    assert_matches_reference(seeded_clutter(seed, batch, n), device)
+def test_kernel_equals_reference_on_stacked_clutter(device, threads, seed, batch, n):
+    assert_matches_reference(seeded_clutter(seed, batch, n), device, threads)
 
 
 @EXAMPLES

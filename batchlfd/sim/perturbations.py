@@ -113,7 +113,8 @@ class Perturber:
         self._noisy = wp.zeros((worlds.world_count, worlds.cube_count), dtype=wp.vec3, device=d)
 
     def before_action(self, kind: np.ndarray) -> None:
-        """Sample this action's grasp failure / drop / placement error per world (W,)."""
+        """Sample the grasp failure / drop / placement error of the action each world starts
+        now (kind (W,) SkillKind; worlds with NONE keep theirs)."""
         w = self.worlds
         s = self.spec
         kind_wp = wp.array(np.asarray(kind, dtype=np.int32), dtype=wp.int32, device=w.device)
@@ -126,11 +127,16 @@ class Perturber:
             device=w.device,
         )  # fmt: skip
 
-    def between_actions(self) -> tuple[np.ndarray, np.ndarray]:
-        """Displace / push cubes out of reach; returns the moved cube per world (W,) for each
-        (-1 none), and advances every world's action counter."""
+    def between_actions(self, acted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Displace / push cubes out of reach in the worlds whose action just ended (`acted`
+        (W,) bool, default all); returns the moved cube per world (W,) for each (-1 none),
+        and advances those worlds' action counters."""
         w = self.worlds
         s = self.spec
+        acted = np.ones(w.world_count, bool) if acted is None else np.asarray(acted, bool)
+        if acted.shape != (w.world_count,):
+            raise ValueError(f"acted must have shape ({w.world_count},), got {acted.shape}")
+        acting = wp.array(acted.astype(np.int32), dtype=wp.int32, device=w.device)
         self._held.assign(w.observe().held)
         common = [
             w.cube_count,
@@ -146,7 +152,8 @@ class Perturber:
             wp.launch(
                 perturb.displace_cube_kernel,
                 dim=w.world_count,
-                inputs=[self.seed, s.displace[0], s.displace[1], *common, self._action, self._held],
+                inputs=[self.seed, s.displace[0], s.displace[1], *common, self._action, self._held,
+                        acting],
                 outputs=outputs,
                 device=w.device,
             )
@@ -156,19 +163,22 @@ class Perturber:
                 perturb.push_out_of_reach_kernel,
                 dim=w.world_count,
                 inputs=[self.seed, s.out_of_reach[0], REACH_M + s.out_of_reach[1], *common, w.cube_edges,
-                        self._action, self._held],
+                        self._action, self._held, acting],
                 outputs=outputs,
                 device=w.device,
             )  # fmt: skip
             pushed = self._moved.numpy().copy()
         if np.any(displaced >= 0) or np.any(pushed >= 0):
             w.notify_state_changed()
-        self._action.assign(self._action.numpy() + 1)
+        self._action.assign(self._action.numpy() + acted)
         return displaced, pushed
 
     def observe(self) -> Observation:
         """`ArmWorlds.observe()` with observation noise on the cube positions."""
-        obs = self.worlds.observe()
+        return self.noisy(self.worlds.observe())
+
+    def noisy(self, obs: Observation) -> Observation:
+        """A copy of `obs` (a true observation) with observation noise on the cube positions."""
         rate, std = self.spec.observation_noise
         if rate <= 0.0 or std <= 0.0:
             return obs

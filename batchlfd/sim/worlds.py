@@ -32,6 +32,7 @@ attachment assist. `impratio` stays 1: at 100 the pinched cube was squeezed upwa
 out of the pads.
 """
 
+import time
 from dataclasses import dataclass, field
 
 import newton
@@ -87,6 +88,7 @@ class SimConfig:
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
+    cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
 
     @property
     def frame_dt_s(self) -> float:
@@ -180,7 +182,6 @@ class ArmWorlds:
         self._setup_ik()
         self._graph = None
         self._dirty = True
-        self._commanded = np.zeros(self.world_count, dtype=bool)
         self.reset(
             self._default_cube_pos(),
             np.tile([0.0, 0.0, 0.0, 1.0], (self.world_count, self.cube_count, 1)),
@@ -390,7 +391,6 @@ class ArmWorlds:
             self.solver.reset(self.state_0, world_mask=mask_wp, flags=0)
         for i in np.flatnonzero(mask) if self._world_solvers else []:
             self._world_solvers[i].reset(self._world_states[i][0], flags=0)
-        self._commanded[mask] = False
         self._dirty = True
 
     def command(
@@ -399,7 +399,8 @@ class ArmWorlds:
         """Start one skill per world: kind (W,) SkillKind, cube_a / cube_b (W,) cube indices,
         place_xy_m (W, 2) table target of RELEASE [m]. PICK cube_a from the table, UNSTACK
         cube_a from cube_b, STACK the held cube_a onto cube_b, RELEASE the held cube_a on the
-        table at place_xy_m. Worlds with kind NONE become IDLE and hold their pose."""
+        table at place_xy_m. Worlds with kind NONE are left as they are: a running skill goes
+        on, an idle, done or failed world holds its pose."""
         w = self.world_count
         kind = np.asarray(kind, dtype=np.int32)
         a = np.asarray(cube_a, dtype=np.int32)
@@ -421,9 +422,6 @@ class ArmWorlds:
                 f"world {w_bad}: bad cube indices a={a[w_bad]}, b={b[w_bad]} for "
                 f"{SkillKind(kind[w_bad]).name} with {n} cubes"
             )
-        status = self.skill_status.numpy()
-        status[kind == SkillKind.NONE] = SkillStatus.IDLE
-        self.skill_status.assign(status)
         d = self.device
         wp.launch(
             skills.start_skill_kernel,
@@ -440,24 +438,28 @@ class ArmWorlds:
             ],
             device=d,
         )  # fmt: skip
-        self._commanded = kind != SkillKind.NONE
 
-    def run(self, max_steps: int) -> np.ndarray:
-        """Step physics until no commanded world is RUNNING or `max_steps` physics steps
-        have passed; returns (W,) int32 SkillStatus values."""
+    def run(self, max_steps: int, until: str = "all") -> np.ndarray:
+        """Step physics for at most `max_steps` physics steps (whole frames), until no world
+        is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
+        has stopped (`until="any"`, for executors that start each world's next skill as
+        soon as its last one ends); returns (W,) int32 SkillStatus values."""
         if max_steps < 1:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
+        if until not in ("all", "any"):
+            raise SimError(f"until must be 'all' or 'any', got {until!r}")
         self._push_to_solver()
         frames = -(-max_steps // self.config.substeps)
         check = self.config.status_check_frames
         if self.is_cuda:
             check = max(check, 10)
+        running = self.skill_status.numpy() == SkillStatus.RUNNING
         for f in range(frames):
             self._frame()
             self.step_count += self.config.substeps
             if (f + 1) % check == 0 or f == frames - 1:
-                status = self.skill_status.numpy()
-                if not np.any(status[self._commanded] == SkillStatus.RUNNING):
+                still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
+                if not still.any() or (until == "any" and not still.all()):
                     break
         return self.skill_status.numpy().copy()
 
@@ -496,7 +498,7 @@ class ArmWorlds:
     # -- stepping ---------------------------------------------------------------------------
 
     def _frame(self) -> None:
-        if self.is_cuda:
+        if self.is_cuda and self.config.cuda_graph:
             if self._graph is None:
                 with wp.ScopedCapture(device=self.device) as capture:
                     self._control_and_physics()
@@ -505,7 +507,30 @@ class ArmWorlds:
         else:
             self._control_and_physics()
 
+    def profile_frame(self, frames: int = 10) -> dict[str, float]:
+        """Seconds per frame of each part of the step loop, timed one part at a time with a
+        device synchronisation around each (no CUDA graph): "skills" (phase machine),
+        "ik" (`ik_iterations` LM iterations + joint targets), "physics" (`substeps` solver
+        steps). The state advances as in `run`."""
+        self._push_to_solver()
+        parts = {"skills": self._control, "ik": self._ik, "physics": self._physics_all}
+        total = dict.fromkeys(parts, 0.0)
+        for _ in range(frames):
+            for name, part in parts.items():
+                wp.synchronize_device(self.device)
+                t0 = time.perf_counter()
+                part()
+                wp.synchronize_device(self.device)
+                total[name] += time.perf_counter() - t0
+            self.step_count += self.config.substeps
+        return {name: t / frames for name, t in total.items()}
+
     def _control_and_physics(self) -> None:
+        self._control()
+        self._ik()
+        self._physics_all()
+
+    def _control(self) -> None:
         d = self.device
         wp.launch(
             skills.skill_step_kernel,
@@ -522,6 +547,9 @@ class ArmWorlds:
             ],
             device=d,
         )  # fmt: skip
+
+    def _ik(self) -> None:
+        d = self.device
         self.ik_solver.step(self.ik_joint_q, self.ik_joint_q, iterations=self.config.ik_iterations)
         wp.launch(
             skills.write_joint_targets_kernel,
@@ -535,6 +563,8 @@ class ArmWorlds:
             outputs=[self.control.joint_target_q],
             device=d,
         )
+
+    def _physics_all(self) -> None:
         if self.solver is not None:
             self._physics(self.solver, self.state_0, self.state_1, self.control)
             return
