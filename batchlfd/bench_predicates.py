@@ -37,6 +37,9 @@ TABLE_Y_M = (-0.4, 0.4)  # 0.8 m wide
 STACK_FRACTION = 0.3
 NUMPY_TEMP_BYTES = 1 << 30
 PYTHON_MAX_CONFIGS = 2000
+# (layout, threads) of the Warp kernels timed: packed bit masks with one thread per
+# configuration (the default up to 16 cubes) or per cube, and bytes with one per cube.
+WARP_VARIANTS = (("packed", "config"), ("packed", "cube"), ("bytes", "cube"))
 
 
 def config_bytes(cube_count: int, layout: str = "bytes") -> int:
@@ -108,11 +111,14 @@ def _row(method, device, batch, cube_count, seconds, note="", layout="bytes"):
     }
 
 
-def time_warp(configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed") -> float:
+def time_warp(
+    configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed",
+    threads: str = "auto",
+) -> float:  # fmt: skip
     """Median seconds of one synchronised launch on device-resident arrays."""
     from batchlfd.kernels.evaluator import PredicateEvaluator
 
-    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout)
+    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout, threads=threads)
     inputs = ev.upload(configs["cube_pos_m"], configs["cube_quat_xyzw"], configs["hand_pos_m"],
                        configs["hand_closed"], configs["held"])
     return statistics.median(ev.time_launch(inputs, repeat))
@@ -158,7 +164,7 @@ def run_predicate_bench(
     :func:`config_bytes`), ``note``. NumPy is left out for batches above
     ``numpy_max_batch`` (None: never). Raises DeviceError for an absent device.
     """
-    from batchlfd.kernels.evaluator import resolve_device
+    from batchlfd.kernels.evaluator import CONFIG_CAPACITIES, resolve_device
 
     device = resolve_device(device)
     rows: list[dict] = []
@@ -166,9 +172,13 @@ def run_predicate_bench(
     for n in cube_counts:
         for batch in batches:
             configs = random_configs(batch, n, seed)
-            for layout in ("packed", "bytes"):
-                seconds = time_warp(configs, device, repeat, layout)
-                rows.append(_row(f"warp-{layout}", device, batch, n, seconds, layout=layout))
+            for layout, threads in WARP_VARIANTS:
+                if threads == "config" and n > CONFIG_CAPACITIES[-1]:
+                    continue
+                seconds = time_warp(configs, device, repeat, layout, threads)
+                rows.append(
+                    _row(f"warp-{layout}-{threads}", device, batch, n, seconds, layout=layout)
+                )
             if numpy_max_batch is None or batch <= numpy_max_batch:
                 chunk = numpy_chunk(n)
                 note = f"in chunks of {chunk} configs" if batch > chunk else ""

@@ -1,7 +1,17 @@
 """Rollout benchmark: full goal rollouts with perturbations and error handling, timed.
 
-Prints world-steps per second and full rollouts per minute per world count, and the machine.
-Usage: ``python -m batchlfd.bench_rollouts --device cuda:0 --worlds 1024 4096 16384``.
+Two parts, each row naming the world count and whether the step loop is a CUDA graph:
+
+* `run_rollout_bench`: full rollouts of one goal in every world (both modes, or those
+  asked for): success rate, wall seconds, world-steps per second, full rollouts per
+  minute, and where the wall time went (simulate / observe / plan / decide, from
+  `BatchExecutor.timing`);
+* `step_sweep`: step throughput alone, every world running a PICK: world-steps per second
+  over `frames` frames, and the split of one frame into phase machine, IK and physics
+  (`ArmWorlds.profile_frame`, each part synchronised on its own).
+
+Usage: ``python -m batchlfd.bench_rollouts --device cuda:0 --worlds 1024 16384 [--no-graph]
+[--sweep]``; rows go to stderr as JSON lines as they finish, and all rows to stdout.
 """
 
 from __future__ import annotations
@@ -10,42 +20,116 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter
 from importlib import resources
 from pathlib import Path
 
 
-def run_rollout_bench(device: str, worlds_list: list[int], goal: str = "goal3", preset: str = "default",
-                      seed: int = 0, max_replans: int = 5, planner_name: str = "pyperplan") -> list[dict]:
+def _learned(planner_name: str):
     from batchlfd.domain import build_domain
     from batchlfd.pipeline import learn_from_files
     from batchlfd.planning import Planner
     from batchlfd.scenario import load_scenario
-    from batchlfd.sim.perturbations import PerturbationSpec
-    from batchlfd.sim.worlds import ArmWorlds
-    from batchlfd.stats import run_goal, wilson_interval
 
     scenario = load_scenario("thesis")
-    demos = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-*.jsonl"))
+    demos = sorted(
+        Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-*.jsonl")
+    )
     schemas = learn_from_files(demos)[0].schemas
-    planner = Planner(build_domain(schemas), scenario.cube_names, planner_name)
-    spec = PerturbationSpec.parse(scenario.perturbation_presets[preset])
+    return scenario, schemas, Planner(build_domain(schemas), scenario.cube_names, planner_name)
+
+
+def _emit(row: dict) -> dict:
+    print(json.dumps(row), file=sys.stderr, flush=True)
+    return row
+
+
+def run_rollout_bench(
+    device: str,
+    worlds_list: list[int],
+    goal: str = "goal3",
+    preset: str = "default",
+    seed: int = 0,
+    max_replans: int = 5,
+    planner_name: str = "pyperplan",
+    graph: bool = True,
+    modes: tuple[str, ...] = ("open-loop", "error-handling"),
+) -> list[dict]:
+    from batchlfd.sim.perturbations import PerturbationSpec
+    from batchlfd.sim.worlds import ArmWorlds, SimConfig
+    from batchlfd.stats import run_goal
+
+    scenario, schemas, planner = _learned(planner_name)
+    spec = (
+        PerturbationSpec()
+        if preset == "none"
+        else PerturbationSpec.parse(scenario.perturbation_presets[preset])
+    )
     rows = []
     for w in worlds_list:
         t0 = time.perf_counter()
-        sim = ArmWorlds(scenario.edges_m, w, device=device)
+        sim = ArmWorlds(scenario.edges_m, w, device=device, config=SimConfig(cuda_graph=graph))
         build_s = time.perf_counter() - t0
-        res = run_goal(scenario, goal, schemas, w, spec, seed, device, max_replans, planner, sim_worlds=sim)
-        for mode, m in res.items():
-            lo, hi = wilson_interval(m.successes, m.worlds)
-            rows.append({
-                "worlds": w, "mode": mode, "goal": goal, "preset": preset, "build_s": round(build_s, 2),
-                "wall_s": round(m.wall_s, 2), "success_rate": m.rate, "wilson95": [lo, hi],
-                "world_steps_per_s": m.world_steps / m.wall_s, "rollouts_per_min": 60 * w / m.wall_s,
-                "planner_calls": m.planner_calls, "cache_hits": m.cache_hits, "failures": m.failures,
-                "mean_replans": m.mean_replans,
-            })
-            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+        res = run_goal(
+            scenario, goal, schemas, w, spec, seed, device, max_replans, planner, sim_worlds=sim,
+            modes=modes,
+        )  # fmt: skip
+        for m in res.values():
+            row = m.to_json(with_worlds=False)
+            events = [e for log in m.logs for e in log.events]
+            steps = [e["steps"] for e in events if e["kind"] == "action"]
+            stops = Counter(
+                f"{e['outcome']}: {e.get('reason', '')}" for e in events if e["kind"] == "stop"
+            )
+            literals = Counter(
+                f"{e['check']} {lit}" for e in events if e["kind"] == "check" and not e["ok"]
+                for lit in e["failed"]
+            )  # fmt: skip
+            rows.append(_emit({
+                "part": "rollouts", "worlds": w, "graph": graph, "goal": goal, "preset": preset,
+                "build_s": round(build_s, 2), **row,
+                "physics_steps": row["world_steps"] // w,
+                "mean_actions": len(steps) / w,
+                "mean_steps_per_action": sum(steps) / max(1, len(steps)),
+                "max_steps_per_action": max(steps, default=0),
+                "stops": dict(stops.most_common(8)),
+                "failed_literals": dict(literals.most_common(8)),
+            }))  # fmt: skip
         del sim
+    return rows
+
+
+def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(True, False)) -> list[dict]:
+    import numpy as np
+
+    from batchlfd.kernels.skills import SkillKind
+    from batchlfd.sim.worlds import ArmWorlds, SimConfig
+    from batchlfd.stats import start_poses
+
+    scenario, _, _ = _learned("pyperplan")
+    rows = []
+    for w in worlds_list:
+        for graph in graphs:
+            t0 = time.perf_counter()
+            sim = ArmWorlds(scenario.edges_m, w, device=device, config=SimConfig(cuda_graph=graph))
+            build_s = time.perf_counter() - t0
+            pos, quat = start_poses(scenario, w, 0.0, 0)
+            sim.reset(pos, quat)
+            green = scenario.cube_names.index("green")
+            sim.command(np.full(w, SkillKind.PICK), np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
+            sim.run(2 * sim.config.substeps)  # warm-up: module loads, graph capture
+            steps = frames * sim.config.substeps
+            t0 = time.perf_counter()
+            sim.run(steps)
+            wall = time.perf_counter() - t0
+            split = sim.profile_frame(5)
+            rows.append(_emit({
+                "part": "steps", "worlds": w, "graph": graph, "build_s": round(build_s, 2),
+                "frames": frames, "ms_per_step": 1e3 * wall / steps,
+                "world_steps_per_s": w * steps / wall,
+                "frame_split_ms": {k: round(1e3 * v, 3) for k, v in split.items()},
+            }))  # fmt: skip
+            del sim
     return rows
 
 
@@ -57,9 +141,21 @@ if __name__ == "__main__":
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--worlds", type=int, nargs="+", default=[4])
     ap.add_argument("--goal", default="goal3")
-    ap.add_argument("--preset", default="default")
+    ap.add_argument("--preset", default="default", help="a scenario preset, or none")
     ap.add_argument("--planner", default="pyperplan")
+    ap.add_argument("--no-graph", action="store_true")
+    ap.add_argument("--modes", default="open-loop,error-handling")
+    ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
+    ap.add_argument("--frames", type=int, default=50)
     args = ap.parse_args()
     dev = resolve_device(args.device)
-    print("machine:", machine_description(dev), flush=True)
-    run_rollout_bench(dev, args.worlds, args.goal, args.preset, planner_name=args.planner)
+    machine = machine_description(dev)
+    print("machine:", machine, file=sys.stderr, flush=True)
+    if args.sweep:
+        out = step_sweep(dev, args.worlds, args.frames)
+    else:
+        out = run_rollout_bench(
+            dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
+            graph=not args.no_graph, modes=tuple(args.modes.split(",")),
+        )  # fmt: skip
+    print(json.dumps({"machine": machine, "rows": out}))

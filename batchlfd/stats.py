@@ -11,7 +11,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -42,6 +42,7 @@ class ModeResult:
     wall_s: float
     world_steps: int
     logs: list
+    timing: dict = field(default_factory=dict)  # wall seconds by part (BatchExecutor.timing)
 
     @property
     def rate(self) -> float:
@@ -62,6 +63,8 @@ class ModeResult:
             "wall_s": self.wall_s,
             "world_steps": self.world_steps,
             "world_steps_per_s": self.world_steps / self.wall_s if self.wall_s > 0 else 0.0,
+            "rollouts_per_min": 60.0 * self.worlds / self.wall_s if self.wall_s > 0 else 0.0,
+            "timing_s": self.timing,
         }
         if with_worlds:
             out["per_world"] = [log.to_json() for log in self.logs]
@@ -97,8 +100,10 @@ def run_goal(
     sim_worlds=None,
     progress: Callable | None = None,
     jitter_m: float = 0.0,
+    modes: Sequence[str] = ("open-loop", "error-handling"),
 ) -> dict:
-    """Both modes for one goal; returns {"open-loop": ModeResult, "error-handling": ModeResult}."""
+    """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
+    "error-handling": ModeResult}."""
     from batchlfd.execution import BatchExecutor
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
@@ -110,7 +115,8 @@ def run_goal(
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
     pos, quat = start_poses(scenario, worlds, jitter_m, seed)
     results = {}
-    for mode, eh in (("open-loop", False), ("error-handling", True)):
+    for mode in modes:
+        eh = {"open-loop": False, "error-handling": True}[mode]
         sim.reset(pos, quat)
         perturber = Perturber(sim, spec, seed=seed)
         hits0, calls0 = planner.cache.hits, planner.calls
@@ -137,6 +143,7 @@ def run_goal(
             wall_s=wall,
             world_steps=(sim.step_count - steps0) * worlds,
             logs=logs,
+            timing={k: round(v, 3) for k, v in ex.timing.items()},
         )
     return results
 

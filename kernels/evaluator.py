@@ -19,7 +19,14 @@ from batchlfd.symbols import TABLE_FIELDS, PredicateTables
 LAYOUTS = ("packed", "bytes")
 THREADS = ("config", "cube")
 
-__all__ = ["HELD_NONE", "HELD_UNKNOWN", "PredicateEvaluator", "evaluate", "resolve_device"]
+__all__ = [
+    "CONFIG_CAPACITIES",
+    "HELD_NONE",
+    "HELD_UNKNOWN",
+    "PredicateEvaluator",
+    "evaluate",
+    "resolve_device",
+]
 
 
 def device_name(device: str) -> str:

@@ -11,14 +11,18 @@ from batchlfd.pipeline import analyse
 
 def test_predicate_bench_rows_and_bytes():
     rows = run_predicate_bench("cpu", [200], [4], repeat=1, include_python=True)
-    assert {r["method"] for r in rows} == {"warp-packed", "warp-bytes", "numpy", "python"}
+    assert {r["method"] for r in rows} == {
+        "warp-packed-config", "warp-packed-cube", "warp-bytes-cube", "numpy", "python"
+    }
     assert all(r["configs_per_s"] > 0 for r in rows)
     assert config_bytes(4, "packed") < config_bytes(4, "bytes")
 
 
-def test_packed_and_byte_layouts_agree():
+def test_packed_and_byte_layouts_and_both_kernels_agree():
     c = random_configs(500, 16, seed=2)
-    assert evaluate(**c, layout="packed").equal(evaluate(**c, layout="bytes"))
+    bytes_ = evaluate(**c, layout="bytes")
+    assert evaluate(**c, layout="packed", threads="cube").equal(bytes_)
+    assert evaluate(**c, layout="packed", threads="config").equal(bytes_)
 
 
 def test_padding_adds_only_redundant_actions():
