@@ -54,7 +54,11 @@ def run_rollout_bench(
     planner_name: str = "pyperplan",
     graph: bool = True,
     modes: tuple[str, ...] = ("open-loop", "error-handling"),
+    hold_s: float = 5.0,
 ) -> list[dict]:
+    """Full rollouts per world count; after the last mode, the worlds are stepped `hold_s`
+    more seconds with the arms at rest, and the row of that mode says in how many of its
+    successful worlds the goal still holds (are finished towers stable?)."""
     from batchlfd.sim.perturbations import PerturbationSpec
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.stats import run_goal
@@ -74,6 +78,7 @@ def run_rollout_bench(
             scenario, goal, schemas, w, spec, seed, device, max_replans, planner, sim_worlds=sim,
             modes=modes,
         )  # fmt: skip
+        held = _goal_still_holds(sim, scenario, goal, res, hold_s) if hold_s > 0 else None
         for m in res.values():
             row = m.to_json(with_worlds=False)
             events = [e for log in m.logs for e in log.events]
@@ -94,9 +99,27 @@ def run_rollout_bench(
                 "max_steps_per_action": max(steps, default=0),
                 "stops": dict(stops.most_common(8)),
                 "failed_literals": dict(literals.most_common(8)),
+                **({"hold_s": hold_s, "goal_holds_after_hold": held}
+                   if held is not None and m is list(res.values())[-1] else {}),
             }))  # fmt: skip
         del sim
     return rows
+
+
+def _goal_still_holds(sim, scenario, goal: str, res: dict, hold_s: float) -> int:
+    import numpy as np
+
+    from batchlfd.execution import Observer
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.problem import scenario_goal
+
+    last = list(res.values())[-1]
+    sim.run(max(1, round(hold_s / sim.config.dt_s)), until="steps")
+    evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=sim.device)
+    ok = np.flatnonzero([log.success for log in last.logs])
+    states = Observer(evaluator, scenario.cube_names).states(sim.observe(), ok)
+    atoms = scenario_goal(scenario, goal)
+    return int(sum(atoms <= states[w] for w in ok))
 
 
 def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(True, False)) -> list[dict]:

@@ -443,11 +443,12 @@ class ArmWorlds:
         """Step physics for at most `max_steps` physics steps (whole frames), until no world
         is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
         has stopped (`until="any"`, for executors that start each world's next skill as
-        soon as its last one ends); returns (W,) int32 SkillStatus values."""
+        soon as its last one ends), or for all of them (`until="steps"`); returns (W,)
+        int32 SkillStatus values."""
         if max_steps < 1:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
-        if until not in ("all", "any"):
-            raise SimError(f"until must be 'all' or 'any', got {until!r}")
+        if until not in ("all", "any", "steps"):
+            raise SimError(f"until must be 'all', 'any' or 'steps', got {until!r}")
         self._push_to_solver()
         frames = -(-max_steps // self.config.substeps)
         check = self.config.status_check_frames
@@ -457,7 +458,7 @@ class ArmWorlds:
         for f in range(frames):
             self._frame()
             self.step_count += self.config.substeps
-            if (f + 1) % check == 0 or f == frames - 1:
+            if until != "steps" and ((f + 1) % check == 0 or f == frames - 1):
                 still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
                 if not still.any() or (until == "any" and not still.all()):
                     break
