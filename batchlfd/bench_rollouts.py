@@ -64,11 +64,13 @@ def run_rollout_bench(
     from batchlfd.stats import run_goal
 
     scenario, schemas, planner = _learned(planner_name)
-    spec = (
-        PerturbationSpec()
-        if preset == "none"
-        else PerturbationSpec.parse(scenario.perturbation_presets[preset])
-    )
+    if preset == "none":
+        spec = PerturbationSpec()
+    elif preset in scenario.perturbation_presets:
+        spec = PerturbationSpec.parse(scenario.perturbation_presets[preset])
+    else:
+        known = ", ".join(dict.fromkeys(["none", *scenario.perturbation_presets]))
+        raise ValueError(f"unknown perturbation preset {preset!r}; known: {known}")
     rows = []
     for w in worlds_list:
         t0 = time.perf_counter()

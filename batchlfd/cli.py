@@ -422,12 +422,19 @@ def cmd_bench(args) -> int:
             bench_predicates.print_table(rows, machine)
         return 0
     if args.what == "rollouts":
-        from batchlfd.bench_rollouts import run_rollout_bench
+        from batchlfd.bench_rollouts import run_rollout_bench, step_sweep
 
-        result = {
-            "machine": machine,
-            "rows": run_rollout_bench(device, args.worlds, planner_name=args.planner),
-        }
+        if args.sweep:
+            rows = step_sweep(device, args.worlds)
+        else:
+            try:
+                rows = run_rollout_bench(
+                    device, args.worlds, preset=args.preset, planner_name=args.planner,
+                    graph=not args.no_graph,
+                )  # fmt: skip
+            except ValueError as exc:
+                raise BatchLfdError(f"bench rollouts: {exc}") from None
+        result = {"machine": machine, "rows": rows}
     elif args.what == "planner":
         from batchlfd import bench_planner
 
@@ -556,6 +563,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--worlds", type=int, nargs="+", default=[2], help="rollouts")
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
+    s.add_argument("--preset", default="default", help="rollouts: a scenario preset, or none")
+    s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
+    s.add_argument(
+        "--sweep", action="store_true", help="rollouts: step throughput only, graph and none"
+    )
     s.add_argument(
         "--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner"
     )
