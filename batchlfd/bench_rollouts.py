@@ -39,6 +39,10 @@ def _learned(planner_name: str):
     return scenario, schemas, Planner(build_domain(schemas), scenario.cube_names, planner_name)
 
 
+def wp_is_cuda(device: str) -> bool:
+    return device.startswith("cuda")
+
+
 def _emit(row: dict) -> dict:
     print(json.dumps(row), file=sys.stderr, flush=True)
     return row
@@ -93,7 +97,8 @@ def run_rollout_bench(
                 for lit in e["failed"]
             )  # fmt: skip
             rows.append(_emit({
-                "part": "rollouts", "worlds": w, "graph": graph, "goal": goal, "preset": preset,
+                "part": "rollouts", "worlds": w, "graph": graph and sim.is_cuda, "goal": goal,
+                "preset": preset,
                 "build_s": round(build_s, 2), **row,
                 "physics_steps": row["world_steps"] // w,
                 "mean_actions": len(steps) / w,
@@ -132,6 +137,10 @@ def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(Tr
     from batchlfd.stats import start_poses
 
     scenario, _, _ = _learned("pyperplan")
+    from batchlfd.kernels.evaluator import resolve_device
+
+    if not wp_is_cuda(resolve_device(device)):
+        graphs = (False,)  # CUDA graphs exist on CUDA devices only
     rows = []
     for w in worlds_list:
         for graph in graphs:
