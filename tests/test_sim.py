@@ -84,6 +84,26 @@ def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
     assert status[1] == SkillStatus.IDLE
 
 
+def test_run_until_any_returns_when_one_world_stops(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    pos[0, RED, :2] = [0.85, 0.30]  # world 0's pick fails at once, world 1's runs on
+    worlds.reset(pos, quat)
+    w = worlds.world_count
+    worlds.command(np.full(w, SkillKind.PICK), np.zeros(w), np.full(w, -1), np.zeros((w, 2)))
+    before = worlds.step_count
+    status = worlds.run(4000, until="any")
+    assert status.tolist() == [SkillStatus.FAILED, SkillStatus.RUNNING]
+    assert worlds.step_count - before < 100
+    # a new command in world 0 leaves world 1's skill running
+    worlds.command(
+        np.array([SkillKind.PICK, SkillKind.NONE]), np.full(w, BLUE), np.full(w, -1), np.zeros((w, 2))
+    )
+    assert worlds.run(20, until="steps")[1] == SkillStatus.RUNNING
+    assert worlds.step_count - before < 100 + 20 + worlds.config.substeps
+    with pytest.raises(SimError, match="until"):
+        worlds.run(10, until="never")
+
+
 def test_a_nan_world_is_flagged_and_leaves_the_other_alone(worlds: ArmWorlds):
     pos, quat = scene(2)
     worlds.reset(pos, quat)
