@@ -40,7 +40,7 @@ import newton.ik as ik
 import numpy as np
 import warp as wp
 
-from batchlfd.kernels import skills
+from batchlfd.kernels import arm_state, skills
 from batchlfd.kernels.skills import SkillKind, SkillStatus
 from batchlfd.sim import arm
 
@@ -468,7 +468,7 @@ class ArmWorlds:
         """Current poses of every world (see `Observation`)."""
         d = self.device
         wp.launch(
-            skills.observe_hand_kernel,
+            arm_state.observe_hand_kernel,
             dim=self.world_count,
             inputs=[
                 self.bodies_per_world, self.layout.hand_body, self.tcp_offset, self.layout.coord_count - 2,
@@ -480,7 +480,7 @@ class ArmWorlds:
             device=d,
         )  # fmt: skip
         wp.launch(
-            skills.gather_cubes_kernel,
+            arm_state.gather_cubes_kernel,
             dim=(self.world_count, self.cube_count),
             inputs=[self.bodies_per_world, self.cube_body_start, self.state_0.body_q],
             outputs=[self._cube_pos, self._cube_quat],
@@ -553,7 +553,7 @@ class ArmWorlds:
         d = self.device
         self.ik_solver.step(self.ik_joint_q, self.ik_joint_q, iterations=self.config.ik_iterations)
         wp.launch(
-            skills.write_joint_targets_kernel,
+            arm_state.write_joint_targets_kernel,
             dim=(self.world_count, self.layout.coord_count),
             inputs=[
                 self.coords_per_world,

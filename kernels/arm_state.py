@@ -1,0 +1,115 @@
+"""Kernels between the batched Newton state and the controller: joint targets out of the IK
+solution, and what the monitor observes (TCP, gripper, held cube, finiteness, cube poses).
+
+Layouts as in `batchlfd.sim.worlds.ArmWorlds`: world w's bodies start at
+`w * bodies_per_world`, its joint coordinates at `w * coords_per_world`.
+"""
+
+import warp as wp
+
+
+@wp.kernel(enable_backward=False)
+def write_joint_targets_kernel(
+    # Model:
+    coords_per_world: int,
+    arm_coord_count: int,
+    # Data in:
+    ik_joint_q_in: wp.array2d[float],
+    finger_target_in: wp.array[float],
+    # Data out:
+    joint_target_q_out: wp.array[float],
+):
+    """Joint position targets per world: IK solution for the arm, finger opening [m]."""
+    world, j = wp.tid()
+    value = ik_joint_q_in[world, j]
+    if j >= arm_coord_count:
+        value = finger_target_in[world]
+    if wp.isfinite(value):
+        joint_target_q_out[world * coords_per_world + j] = value
+
+
+@wp.kernel(enable_backward=False)
+def observe_hand_kernel(
+    # Model:
+    bodies_per_world: int,
+    hand_body: int,
+    tcp_offset_m: wp.vec3,
+    finger_coord: int,
+    coords_per_world: int,
+    cube_body_start: int,
+    cube_count: int,
+    cube_edge_m: wp.array[float],
+    closed_below_m: float,
+    # Data in:
+    body_q_in: wp.array[wp.transform],
+    joint_q_in: wp.array[float],
+    finger_target_in: wp.array[float],
+    # Data out:
+    hand_pos_out: wp.array[wp.vec3],
+    hand_closed_out: wp.array[wp.int32],
+    held_out: wp.array[wp.int32],
+    finite_out: wp.array[wp.int32],
+):
+    """TCP position, gripper closed flag, index of the cube between the fingers, finiteness.
+
+    A cube is held when the gripper is commanded closed, its centre lies within half an
+    edge of the TCP (across and along the fingers, 1.5 cm vertically), and the fingers
+    are stopped by it (opening at least 80 % of the cube edge).
+    """
+    world = wp.tid()
+    base = world * bodies_per_world
+    hand = body_q_in[base + hand_body]
+    tcp = wp.transform_point(hand, tcp_offset_m)
+    hand_pos_out[world] = tcp
+    closed = finger_target_in[world] < closed_below_m
+    hand_closed_out[world] = 0
+    if closed:
+        hand_closed_out[world] = 1
+
+    finite = int(1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
+    for i in range(bodies_per_world):
+        x = body_q_in[base + i]
+        if not (
+            wp.isfinite(wp.transform_get_translation(x))
+            and wp.isfinite(wp.transform_get_rotation(x))
+        ):
+            finite = 0
+    finite_out[world] = finite
+
+    q0 = joint_q_in[world * coords_per_world + finger_coord]
+    q1 = joint_q_in[world * coords_per_world + finger_coord + 1]
+    opening = q0 + q1
+    held = int(-1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
+    if closed and finite == 1:
+        rot_inv = wp.quat_inverse(wp.transform_get_rotation(hand))
+        for c in range(cube_count):
+            p = wp.transform_get_translation(body_q_in[base + cube_body_start + c])
+            local = wp.quat_rotate(rot_inv, p - tcp)
+            e = cube_edge_m[c]
+            if (
+                wp.abs(local[0]) < 0.5 * e
+                and wp.abs(local[1]) < 0.5 * e
+                and wp.abs(local[2]) < 0.015 + 0.25 * e
+                and opening > 0.8 * e
+            ):
+                held = c
+    held_out[world] = held
+
+
+@wp.kernel(enable_backward=False)
+def gather_cubes_kernel(
+    # Model:
+    bodies_per_world: int,
+    cube_body_start: int,
+    # Data in:
+    body_q_in: wp.array[wp.transform],
+    # Data out:
+    cube_pos_out: wp.array2d[wp.vec3],
+    cube_quat_out: wp.array2d[wp.vec4],
+):
+    """Cube poses (world_count, cube_count) out of the flat body array."""
+    world, i = wp.tid()
+    x = body_q_in[world * bodies_per_world + cube_body_start + i]
+    q = wp.transform_get_rotation(x)
+    cube_pos_out[world, i] = wp.transform_get_translation(x)
+    cube_quat_out[world, i] = wp.vec4(q[0], q[1], q[2], q[3])
