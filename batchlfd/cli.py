@@ -288,17 +288,23 @@ def cmd_run(args) -> int:
     device = _device(args.device)
     schemas, domain = _schemas(args, scenario)
     planner = Planner(domain, scenario.cube_names, args.planner)
-    with console.status("building the simulation (the first run compiles kernels)..."):
-        result = run_goal(
-            scenario, goal, schemas, 1, spec, args.seed, device, args.max_replans, planner
-        )
+    shown: list[str] = []
+
+    def show(mode: str, world: int, ev: dict) -> None:
+        if not shown or shown[-1] != mode:
+            shown.append(mode)
+            console.rule(f"{goal}: {mode}")
+        console.print("  " + event_line(ev), markup=False)
+
+    console.print("building the simulation (the first run compiles kernels)...")
+    result = run_goal(
+        scenario, goal, schemas, 1, spec, args.seed, device, args.max_replans, planner,
+        on_event=show,
+    )  # fmt: skip
     for mode, m in result.items():
         log = m.logs[0]
-        console.rule(f"{goal}: {mode}")
-        for ev in log.events:
-            console.print("  " + event_line(ev), markup=False)
         console.print(
-            f"  outcome: {log.outcome} after {log.actions} actions, {log.replans} replans"
+            f"{mode}: {log.outcome} after {log.actions} actions, {log.replans} replans"
         )
     return 0 if result["error-handling"].logs[0].success else 5
 

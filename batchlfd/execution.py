@@ -45,6 +45,7 @@ class WorldLog:
     outcome: str = ""
     replans: int = 0
     actions: int = 0
+    listener: Callable[[int, dict], None] | None = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
@@ -52,6 +53,8 @@ class WorldLog:
 
     def add(self, kind: str, **data) -> None:
         self.events.append({"kind": kind, **data})
+        if self.listener is not None:
+            self.listener(self.world, self.events[-1])
 
     def to_json(self) -> dict:
         return {
@@ -171,6 +174,7 @@ class BatchExecutor:
         max_actions: int = 30,
         steps_per_action: int = 4000,
         unsolvable_confirmations: int = 2,
+        on_event: Callable[[int, dict], None] | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -187,6 +191,7 @@ class BatchExecutor:
         self.steps_per_action = steps_per_action
         # Consecutive observations with no plan before a world is declared unsolvable.
         self.unsolvable_confirmations = unsolvable_confirmations
+        self.on_event = on_event  # called with (world, event) as each event happens
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
         self.planner_calls = 0
@@ -217,7 +222,7 @@ class BatchExecutor:
         from batchlfd.kernels.skills import SkillStatus
 
         w_count = self.worlds.world_count
-        logs = [WorldLog(w) for w in range(w_count)]
+        logs = [WorldLog(w, listener=self.on_event) for w in range(w_count)]
         active = np.ones(w_count, bool)
         busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
         started = np.zeros(w_count, np.int64)  # step count at its command

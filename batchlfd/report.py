@@ -28,7 +28,9 @@ def event_line(ev: dict) -> str:
         return f"check {ev['check']:<4} {ev['action']}: {mark}"
     if kind == "action":
         status = ev.get("status", "")
-        return f"act   {ev['action']}" + (f" (skill {status})" if status not in ("", "done") else "")
+        steps = f" [{ev['steps']} steps]" if "steps" in ev else ""
+        skill = f" (skill {status})" if status not in ("", "done") else ""
+        return f"act   {ev['action']}{skill}{steps}"
     if kind == "perturbation":
         return f"!!    {ev['cube']} {ev['what']}"
     if kind == "stop":

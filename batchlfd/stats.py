@@ -101,9 +101,11 @@ def run_goal(
     progress: Callable | None = None,
     jitter_m: float = 0.0,
     modes: Sequence[str] = ("open-loop", "error-handling"),
+    on_event: Callable[[str, int, dict], None] | None = None,
 ) -> dict:
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
-    "error-handling": ModeResult}."""
+    "error-handling": ModeResult}. `on_event(mode, world, event)` sees each event as it
+    happens."""
     from batchlfd.execution import BatchExecutor
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
@@ -123,8 +125,9 @@ def run_goal(
         steps0 = sim.step_count
         t0 = time.perf_counter()
         ex = BatchExecutor(
-            sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans
-        )
+            sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
+            on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
+        )  # fmt: skip
         logs = ex.run(
             goal_atoms,
             progress=(lambda done, total, m=mode: progress(goal, m, done, total))

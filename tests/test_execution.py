@@ -277,3 +277,15 @@ def test_newton_world_reaches_goal2_in_both_modes():
     planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
     res = run_goal(scenario, "goal2", schemas, 1, PerturbationSpec(), 0, "cpu", 5, planner)
     assert res["open-loop"].successes == 1 and res["error-handling"].successes == 1
+
+
+def test_events_are_reported_as_they_happen(setup):
+    scenario, schemas, planner, evaluator = setup
+    seen = []
+    worlds = KinematicWorlds(scenario, 2)
+    logs = BatchExecutor(
+        worlds, planner, schemas, evaluator, on_event=lambda w, ev: seen.append((w, ev))
+    ).run(scenario_goal(scenario, "goal3"))
+    for w in range(2):
+        assert [ev for v, ev in seen if v == w] == logs[w].events
+    assert seen[-1][1]["kind"] == "stop"
