@@ -248,6 +248,7 @@ class BatchExecutor:
         view = self._observe(None)
         while active.any():
             t0 = time.perf_counter()
+            planned_s = self.timing["plan"]
             for w in np.flatnonzero(active & ~view.true.finite):
                 finish(int(w), "physics", reason="simulation state is not finite")
             idle = np.flatnonzero(active & ~busy)
@@ -318,7 +319,8 @@ class BatchExecutor:
                 self.worlds.command(kind, cube_a, cube_b, place)
                 busy |= new
                 started[new] = self.worlds.step_count
-            self.timing["decide"] += time.perf_counter() - t0
+            # (planning time has its own entry)
+            self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
             if not busy.any():
                 if active.any():
                     # Nothing runs: re-observe, and replan from what is seen.

@@ -61,7 +61,8 @@ class PredicateEvaluator:
         layout: "packed" (bit masks) or "bytes" (one uint8 per atom); "auto": packed up to
             32 cubes.
         threads: "config" (one thread per configuration; packed layout, up to 16 cubes) or
-            "cube" (one thread per cube and configuration); "auto": config where it applies.
+            "cube" (one thread per cube and configuration); "auto": config where it applies,
+            on CUDA only up to 8 cubes.
     """
 
     def __init__(
@@ -81,7 +82,11 @@ class PredicateEvaluator:
             raise ValueError(f"layout {layout!r} is not available for {self.cube_count} cubes")
         fits = layout == "packed" and self.cube_count <= CONFIG_CAPACITIES[-1]
         if threads == "auto":
-            threads = "config" if fits else "cube"
+            # Measured (BENCHMARKS.md): one thread per configuration is 2.8-4.4x faster on the
+            # CPU up to 16 cubes, and 1.9-2.3x faster on an H200 up to 8 cubes, where at 16 it
+            # is 14% slower than one thread per cube.
+            on_gpu = wp.get_device(self.device).is_cuda
+            threads = "config" if fits and (not on_gpu or self.cube_count <= 8) else "cube"
         if threads not in THREADS or (threads == "config" and not fits):
             raise ValueError(
                 f"threads {threads!r} is not available for layout {layout!r} and "
