@@ -231,3 +231,19 @@ def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
     obs = worlds.observe()
     assert (obs.held == -1).all()
     assert (obs.cube_pos_m[:, RED, 2] < 0.03).all()
+
+
+@pytest.mark.slow
+def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
+    """Four cubes stacked a little off-centre and turned stay put (MuJoCo's soft contacts
+    let a stack slide about 0.3 mm per 5 s without the no-slip pass)."""
+    pos, quat = scene(2, yaw_rad=(0.05, -0.08))
+    base = TABLE_POS_M[YELLOW]
+    for level, (cube, dx) in enumerate(((YELLOW, 0.0), (GREEN, 0.003), (BLUE, -0.002), (RED, 0.003))):
+        pos[:, cube] = base + np.array([dx, 0.002 * level, EDGE_M * level + 0.002 * (level > 0)])
+    worlds.reset(pos, quat)
+    worlds.run(500, until="steps")  # settle
+    settled = worlds.observe().cube_pos_m
+    worlds.run(2000, until="steps")
+    drift = np.linalg.norm(worlds.observe().cube_pos_m - settled, axis=2)
+    assert drift.max() < 2e-5, f"tower crept by {drift.max() * 1e3:.3f} mm"

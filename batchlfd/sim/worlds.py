@@ -29,7 +29,10 @@ place for large batches. One skill takes ~1400-1450 physics steps (2.8-2.9 s sim
 Grasping is by friction only (MuJoCo elliptic cones, condim 4 on pads and cubes, pad
 friction 1.5, ~20 N grip from the finger position drives); there is no weld or
 attachment assist. `impratio` stays 1: at 100 the pinched cube was squeezed upward
-out of the pads.
+out of the pads. MuJoCo's no-slip pass (5 iterations) runs after each solve: without it,
+the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s on MuJoCo C and on
+mujoco-warp's CPU device; on the H200 only 17% of finished goal3 towers still stood 5 s
+later), and the pass removes it on both (tests/test_sim.py).
 """
 
 import time
@@ -85,6 +88,7 @@ class SimConfig:
     solver_iterations: int = 20
     solver_ls_iterations: int = 20
     impratio: float = 1.0
+    noslip_iterations: int = 5  # MuJoCo's no-slip pass after the main solver (0: off)
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
@@ -232,6 +236,7 @@ class ArmWorlds:
                 **opts,
             )
             self._world_solvers = []
+            self._set_noslip(self.solver)
             return
         if self.is_cuda:
             raise SimError("solver 'mujoco_cpu' needs device 'cpu'")
@@ -244,8 +249,18 @@ class ArmWorlds:
             self._world_solvers.append(
                 newton.solvers.SolverMuJoCo(self._world_model, use_mujoco_cpu=True, **opts)
             )
+            self._set_noslip(self._world_solvers[-1])
             self._world_states.append((self._world_model.state(), self._world_model.state()))
             self._world_controls.append(self._world_model.control())
+
+    def _set_noslip(self, solver) -> None:
+        # Newton 1.8 has no argument for it; both MuJoCo models read it at every step.
+        n = int(self.config.noslip_iterations)
+        if n <= 0:
+            return
+        for model in (getattr(solver, "mj_model", None), getattr(solver, "mjw_model", None)):
+            if model is not None:
+                model.opt.noslip_iterations = n
 
     def _setup_controller(self) -> None:
         c = self.config
