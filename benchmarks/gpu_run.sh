@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# GPU measurements on the lent machine after `.gpu/install setup` (see ../shared/gpu/README.md).
+# GPU measurements on the lent machine after `.gpu/install setup` or `.gpu2/install setup 3`
+# (scripts/gpu_bundle.sh; see ../shared/gpu/README.md).
 # PART selects what runs, so each call stays inside the device's 10-minute limit:
 #   pred   predicate kernels (both thread strategies, both layouts) + the naive baseline
 #   sweep  step throughput with and without CUDA graph for SWEEP_WORLDS, frame split
