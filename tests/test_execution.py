@@ -1,6 +1,6 @@
 """The monitor's decisions (Fig. 3), on a kinematic stand-in for the physics and on Newton."""
 
-from dataclasses import dataclass
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
@@ -15,19 +15,10 @@ from batchlfd.pipeline import learn_from_files
 from batchlfd.planning import Planner
 from batchlfd.problem import scenario_goal
 from batchlfd.scenario import load_scenario
+from batchlfd.sim.worlds import Observation
 
 DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
 CARRY = np.array([0.17, 0.0, 0.2])
-
-
-@dataclass
-class Obs:
-    cube_pos_m: np.ndarray
-    cube_quat_xyzw: np.ndarray
-    hand_pos_m: np.ndarray
-    hand_closed: np.ndarray
-    held: np.ndarray
-    finite: np.ndarray
 
 
 class KinematicWorlds:
@@ -80,7 +71,7 @@ class KinematicWorlds:
         if self.glitches > 0:
             self.glitches -= 1
             pos[:, 2, 2] += 0.008
-        return Obs(pos, np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
+        return Observation(pos, np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
                    np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(), np.isfinite(self.pos).all(axis=(1, 2)))
 
 
@@ -253,7 +244,7 @@ class ShowsGoal:
     def noisy(self, obs):
         pos = obs.cube_pos_m.copy()
         pos[:, 2] = [0.6, 0.3, 0.025]
-        return Obs(pos, obs.cube_quat_xyzw, obs.hand_pos_m, obs.hand_closed, obs.held, obs.finite)
+        return replace(obs, cube_pos_m=pos)
 
 
 def test_the_verdict_is_the_true_state_when_the_world_stops(setup):
