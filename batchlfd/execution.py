@@ -208,11 +208,11 @@ class BatchExecutor:
         self.timing["observe"] += time.perf_counter() - t0
         return view
 
-    def _true_goal(self, view: View, w: int, goal: frozenset[Atom]) -> bool:
-        """Does the goal hold in world w's true (noise-free) state of this observation?"""
+    def _true_states(self, view: View, which: list[int]) -> list[State | None]:
+        """The true (noise-free) states of the worlds in `which`, from the same observation."""
         if view.seen is view.true:
-            return goal <= view.states[w]
-        return goal <= self.observer.states(view.true, [w])[w]
+            return view.states
+        return self.observer.states(view.true, which)
 
     def run(
         self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None
@@ -238,13 +238,6 @@ class BatchExecutor:
             logs[w].outcome = outcome
             logs[w].add("stop", outcome=outcome, **data)
 
-        def succeed(w: int) -> None:
-            # The verdict is the true state at the moment the world stops.
-            if self._true_goal(view, w, goal):
-                finish(w, "success")
-            else:
-                finish(w, "goal-not-reached", reason="observed goal, true state differs")
-
         view = self._observe(None)
         while active.any():
             t0 = time.perf_counter()
@@ -254,15 +247,23 @@ class BatchExecutor:
             idle = np.flatnonzero(active & ~busy)
             # Goal check: every time with error handling; open-loop only before the first plan
             # and once the plan is used up.
+            seen_goal = []
             for w in idle:
                 plan_done = plans[w] is not None and step[w] >= len(plans[w])
                 if self.error_handling or plans[w] is None or plan_done:
                     if goal <= view.states[w]:
-                        succeed(int(w))
+                        seen_goal.append(int(w))
                     elif plan_done and not self.error_handling:
                         finish(int(w), "goal-not-reached")
                     elif plan_done:
                         need_plan[w] = True
+            # The verdict is the true state at the moment the world stops.
+            true_states = self._true_states(view, seen_goal) if seen_goal else []
+            for w in seen_goal:
+                if goal <= true_states[w]:
+                    finish(w, "success")
+                else:
+                    finish(w, "goal-not-reached", reason="observed goal, true state differs")
             # Plan, one planner call per distinct observed state.
             for w in np.flatnonzero(active & ~busy & need_plan):
                 if plans[w] is not None:
@@ -353,7 +354,7 @@ class BatchExecutor:
             busy[ended] = False
             self.timing["decide"] += time.perf_counter() - t0
             if self.perturber is not None and ended.any():
-                displaced, pushed = self.perturber.between_actions(ended)
+                displaced, pushed = self.perturber.between_actions(ended, view.true.held)
                 for w in np.flatnonzero(ended & ((displaced >= 0) | (pushed >= 0))):
                     moved = displaced[w] if displaced[w] >= 0 else pushed[w]
                     logs[w].add(

@@ -237,7 +237,7 @@ class ShowsGoal:
     def before_action(self, kind):
         pass
 
-    def between_actions(self, acted):
+    def between_actions(self, acted, held=None):
         n = len(acted)
         return np.full(n, -1), np.full(n, -1)
 

@@ -127,17 +127,20 @@ class Perturber:
             device=w.device,
         )  # fmt: skip
 
-    def between_actions(self, acted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def between_actions(
+        self, acted: np.ndarray | None = None, held: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Displace / push cubes out of reach in the worlds whose action just ended (`acted`
-        (W,) bool, default all); returns the moved cube per world (W,) for each (-1 none),
-        and advances those worlds' action counters."""
+        (W,) bool, default all), never the held cube (`held` (W,) from an observation of the
+        current state; observed here when not given); returns the moved cube per world (W,)
+        for each (-1 none), and advances those worlds' action counters."""
         w = self.worlds
         s = self.spec
         acted = np.ones(w.world_count, bool) if acted is None else np.asarray(acted, bool)
         if acted.shape != (w.world_count,):
             raise ValueError(f"acted must have shape ({w.world_count},), got {acted.shape}")
         acting = wp.array(acted.astype(np.int32), dtype=wp.int32, device=w.device)
-        self._held.assign(w.observe().held)
+        self._held.assign(w.observe().held if held is None else np.asarray(held, np.int32))
         common = [
             w.cube_count,
             w.coords_per_world,
