@@ -39,10 +39,6 @@ def _learned(planner_name: str):
     return scenario, schemas, Planner(build_domain(schemas), scenario.cube_names, planner_name)
 
 
-def wp_is_cuda(device: str) -> bool:
-    return device.startswith("cuda")
-
-
 def _emit(row: dict) -> dict:
     print(json.dumps(row), file=sys.stderr, flush=True)
     return row
@@ -84,7 +80,8 @@ def run_rollout_bench(
             scenario, goal, schemas, w, spec, seed, device, max_replans, planner, sim_worlds=sim,
             modes=modes,
         )  # fmt: skip
-        held = _goal_still_holds(sim, scenario, goal, res, hold_s) if hold_s > 0 else None
+        last = res[modes[-1]]
+        held = _goal_still_holds(sim, scenario, goal, last, hold_s) if hold_s > 0 else None
         for m in res.values():
             row = m.to_json(with_worlds=False)
             events = [e for log in m.logs for e in log.events]
@@ -107,20 +104,19 @@ def run_rollout_bench(
                 "stops": dict(stops.most_common(8)),
                 "failed_literals": dict(literals.most_common(8)),
                 **({"hold_s": hold_s, "goal_holds_after_hold": held}
-                   if held is not None and m is list(res.values())[-1] else {}),
+                   if held is not None and m is last else {}),
             }))  # fmt: skip
         del sim
     return rows
 
 
-def _goal_still_holds(sim, scenario, goal: str, res: dict, hold_s: float) -> int:
+def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> int:
     import numpy as np
 
     from batchlfd.execution import Observer
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
 
-    last = list(res.values())[-1]
     sim.run(max(1, round(hold_s / sim.config.dt_s)), until="steps")
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=sim.device)
     ok = np.flatnonzero([log.success for log in last.logs])
@@ -139,7 +135,7 @@ def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(Tr
     scenario, _, _ = _learned("pyperplan")
     from batchlfd.kernels.evaluator import resolve_device
 
-    if not wp_is_cuda(resolve_device(device)):
+    if not resolve_device(device).startswith("cuda"):
         graphs = (False,)  # CUDA graphs exist on CUDA devices only
     rows = []
     for w in worlds_list:
