@@ -55,10 +55,13 @@ def run_rollout_bench(
     graph: bool = True,
     modes: tuple[str, ...] = ("open-loop", "error-handling"),
     hold_s: float = 5.0,
+    rollouts_per_world: int = 1,
 ) -> list[dict]:
-    """Full rollouts per world count; after the last mode, the worlds are stepped `hold_s`
-    more seconds with the arms at rest, and the row of that mode says in how many of its
-    successful worlds the goal still holds (are finished towers stable?)."""
+    """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
+    world that stops takes the next rollout); after the last mode, the worlds are stepped
+    `hold_s` more seconds with the arms at rest, and the row of that mode says in how many
+    of the successful rollouts still in a world the goal still holds (are finished towers
+    stable?)."""
     from batchlfd.sim.perturbations import PerturbationSpec
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.stats import run_goal
@@ -71,14 +74,16 @@ def run_rollout_bench(
     else:
         known = ", ".join(dict.fromkeys(["none", *scenario.perturbation_presets]))
         raise ValueError(f"unknown perturbation preset {preset!r}; known: {known}")
+    if rollouts_per_world < 1:
+        raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
     rows = []
     for w in worlds_list:
         t0 = time.perf_counter()
         sim = ArmWorlds(scenario.edges_m, w, device=device, config=SimConfig(cuda_graph=graph))
         build_s = time.perf_counter() - t0
         res = run_goal(
-            scenario, goal, schemas, w, spec, seed, device, max_replans, planner, sim_worlds=sim,
-            modes=modes,
+            scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
+            planner, sim_worlds=sim, modes=modes, batch=w,
         )  # fmt: skip
         last = res[modes[-1]]
         held = _goal_still_holds(sim, scenario, goal, last, hold_s) if hold_s > 0 else None
@@ -98,31 +103,32 @@ def run_rollout_bench(
                 "preset": preset,
                 "build_s": round(build_s, 2), **row,
                 "physics_steps": row["world_steps"] // w,
-                "mean_actions": len(steps) / w,
+                "mean_steps_per_rollout": sum(steps) / m.worlds,
+                "mean_actions": len(steps) / m.worlds,
                 "mean_steps_per_action": sum(steps) / max(1, len(steps)),
                 "max_steps_per_action": max(steps, default=0),
                 "stops": dict(stops.most_common(8)),
                 "failed_literals": dict(literals.most_common(8)),
-                **({"hold_s": hold_s, "goal_holds_after_hold": held}
+                **({"hold_s": hold_s, "goal_holds_after_hold": held[0], "hold_of": held[1]}
                    if held is not None and m is last else {}),
             }))  # fmt: skip
         del sim
     return rows
 
 
-def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> int:
-    import numpy as np
-
+def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> tuple[int, int]:
+    """(successful rollouts still in a world whose goal still holds, of how many)."""
     from batchlfd.execution import Observer
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
 
     sim.run(max(1, round(hold_s / sim.config.dt_s)), until="steps")
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=sim.device)
-    ok = np.flatnonzero([log.success for log in last.logs])
+    # The successful rollouts still in a world (with refills, each world's last one).
+    ok = [w for w, r in enumerate(last.slot_rollout) if last.logs[r].success]
     states = Observer(evaluator, scenario.cube_names).states(sim.observe(), ok)
     atoms = scenario_goal(scenario, goal)
-    return int(sum(atoms <= states[w] for w in ok))
+    return int(sum(atoms <= states[w] for w in ok)), len(ok)
 
 
 def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(True, False)) -> list[dict]:
@@ -174,6 +180,7 @@ if __name__ == "__main__":
     ap.add_argument("--preset", default="default", help="a scenario preset, or none")
     ap.add_argument("--planner", default="pyperplan")
     ap.add_argument("--no-graph", action="store_true")
+    ap.add_argument("--rollouts-per-world", type=int, default=1)
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
@@ -187,5 +194,6 @@ if __name__ == "__main__":
         out = run_rollout_bench(
             dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
             graph=not args.no_graph, modes=tuple(args.modes.split(",")),
+            rollouts_per_world=args.rollouts_per_world,
         )  # fmt: skip
     print(json.dumps({"machine": machine, "rows": out}))

@@ -318,6 +318,9 @@ def cmd_stats(args) -> int:
 
     if args.worlds < 1:
         raise BatchLfdError(f"--worlds must be at least 1, got {args.worlds}")
+    if args.batch is not None and args.batch < 1:
+        raise BatchLfdError(f"--batch must be at least 1, got {args.batch}")
+    slots = min(args.batch or args.worlds, args.worlds)
     scenario = load_scenario(args.scenario)
     goals = _goals(args.goal, scenario)
     spec = _perturbations(args.perturb, scenario)
@@ -347,7 +350,7 @@ def cmd_stats(args) -> int:
             if sim is None:
                 from batchlfd.sim.worlds import ArmWorlds
 
-                sim = ArmWorlds(scenario.edges_m, args.worlds, device=device)
+                sim = ArmWorlds(scenario.edges_m, slots, device=device)
             per_goal[goal] = run_goal(
                 scenario,
                 goal,
@@ -361,11 +364,13 @@ def cmd_stats(args) -> int:
                 sim_worlds=sim,
                 progress=report,
                 jitter_m=args.start_jitter_m,
+                batch=slots,
             )
             if args.out:
                 write_results(args, scenario, device, per_goal)
+    at_once = f" ({slots} at once)" if slots < args.worlds else ""
     header = (
-        f"{scenario.name}: {args.worlds} worlds per goal, perturbations {args.perturb!r}, "
+        f"{scenario.name}: {args.worlds} worlds per goal{at_once}, perturbations {args.perturb!r}, "
         f"seed {args.seed}, device {device}"
     )
     if args.format == "json":
@@ -381,6 +386,7 @@ def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
     return {
         "scenario": scenario.name,
         "worlds": args.worlds,
+        "batch": min(args.batch or args.worlds, args.worlds),
         "perturb": args.perturb,
         "seed": args.seed,
         "device": device,
@@ -436,7 +442,7 @@ def cmd_bench(args) -> int:
             try:
                 rows = run_rollout_bench(
                     device, args.worlds, preset=args.preset, planner_name=args.planner,
-                    graph=not args.no_graph,
+                    graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
                 )  # fmt: skip
             except ValueError as exc:
                 raise BatchLfdError(f"bench rollouts: {exc}") from None
@@ -536,7 +542,13 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--max-replans", type=int, default=5)
         s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
         if name == "stats":
-            s.add_argument("--worlds", type=int, required=True)
+            s.add_argument("--worlds", type=int, required=True, help="rollouts per goal and mode")
+            s.add_argument(
+                "--batch",
+                type=int,
+                help="simulate at most this many worlds at once; a world that stops takes the "
+                "next rollout (default: all at once)",
+            )
             s.add_argument("--format", choices=("human", "json"), default="human")
             s.add_argument("--out", help="write results (per-world outcomes included) as JSON")
             s.add_argument(
@@ -571,6 +583,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
     s.add_argument("--preset", default="default", help="rollouts: a scenario preset, or none")
     s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
+    s.add_argument(
+        "--rollouts-per-world",
+        type=int,
+        default=1,
+        help="rollouts: rollouts per simulated world (> 1: a world that stops takes the next)",
+    )
     s.add_argument(
         "--sweep", action="store_true", help="rollouts: step throughput only, graph and none"
     )

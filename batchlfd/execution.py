@@ -197,8 +197,10 @@ class BatchExecutor:
         self.planner_calls = 0
         # Wall seconds by part: simulate (skills, IK, physics), observe (observation,
         # noise, predicate launch, symbolic states), plan (planner calls, cache included),
-        # decide (goal, pre- and postcondition checks, commands).
-        self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0}
+        # decide (goal, pre- and postcondition checks, commands), reset (refilling stopped
+        # worlds with new rollouts).
+        self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0, "reset": 0.0}
+        self.slot_rollout = np.arange(worlds.world_count)
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -208,6 +210,18 @@ class BatchExecutor:
         self.timing["observe"] += time.perf_counter() - t0
         return view
 
+    def _restart(self, worlds: np.ndarray, rollouts: np.ndarray, starts) -> None:
+        """Reset `worlds` to the start poses of `rollouts`, with those rollouts' streams."""
+        pos = np.zeros((self.worlds.world_count, *starts[0].shape[1:]), np.float32)
+        quat = np.zeros((self.worlds.world_count, *starts[1].shape[1:]), np.float32)
+        quat[..., 3] = 1.0
+        pos[worlds], quat[worlds] = starts[0][rollouts], starts[1][rollouts]
+        mask = np.zeros(self.worlds.world_count, bool)
+        mask[worlds] = True
+        self.worlds.reset(pos, quat, mask)
+        if self.perturber is not None:
+            self.perturber.restart(worlds, rollouts)
+
     def _true_states(self, view: View, which: list[int]) -> list[State | None]:
         """The true (noise-free) states of the worlds in `which`, from the same observation."""
         if view.seen is view.true:
@@ -215,14 +229,29 @@ class BatchExecutor:
         return self.observer.states(view.true, which)
 
     def run(
-        self, goal: frozenset[Atom], progress: Callable[[int, int], None] | None = None
+        self,
+        goal: frozenset[Atom],
+        progress: Callable[[int, int], None] | None = None,
+        starts: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> list[WorldLog]:
         """Run every world until it stops; each world's next action starts as soon as its
-        last one ends (worlds at different actions of different plans share each step)."""
+        last one ends (worlds at different actions of different plans share each step).
+
+        With `starts` (cube positions (R, n, 3) and quaternions (R, n, 4) of R rollouts, R >=
+        world count), the worlds are slots for R rollouts: world w starts with rollout w (the
+        caller has reset it to starts[w]), and when a world stops it is reset to the next
+        rollout not yet begun, so no world idles while rollouts remain. Returns one log per
+        rollout; `slot_rollout` then says which rollout each world ran last."""
         from batchlfd.kernels.skills import SkillStatus
 
         w_count = self.worlds.world_count
-        logs = [WorldLog(w, listener=self.on_event) for w in range(w_count)]
+        r_count = w_count if starts is None else len(starts[0])
+        if r_count < w_count:
+            raise ValueError(f"{r_count} rollouts for {w_count} worlds: need at least one per world")
+        logs = [WorldLog(r, listener=self.on_event) for r in range(r_count)]
+        slot = np.arange(w_count)  # the rollout each world runs
+        self.slot_rollout = slot
+        begun = w_count  # rollouts started so far
         active = np.ones(w_count, bool)
         busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
         started = np.zeros(w_count, np.int64)  # step count at its command
@@ -232,14 +261,31 @@ class BatchExecutor:
         unsolvable_seen = np.zeros(w_count, int)
         calls_before = self.planner.calls
 
+        def log(w) -> WorldLog:
+            return logs[slot[w]]
+
         def finish(w: int, outcome: str, **data) -> None:
             active[w] = False
             busy[w] = False
-            logs[w].outcome = outcome
-            logs[w].add("stop", outcome=outcome, **data)
+            log(w).outcome = outcome
+            log(w).add("stop", outcome=outcome, **data)
 
         view = self._observe(None)
-        while active.any():
+        while active.any() or begun < r_count:
+            if begun < r_count and not active.all():
+                # Refill: each stopped world starts the next rollout from its start pose.
+                t0 = time.perf_counter()
+                free = np.flatnonzero(~active)[: r_count - begun]
+                ids = np.arange(begun, begun + len(free))
+                begun += len(free)
+                self._restart(free, ids, starts)
+                slot[free] = ids
+                active[free], busy[free], need_plan[free] = True, False, True
+                step[free], unsolvable_seen[free] = 0, 0
+                for w in free:
+                    plans[w] = None
+                self.timing["reset"] += time.perf_counter() - t0
+                view = self._observe(np.flatnonzero(active & ~busy))
             t0 = time.perf_counter()
             planned_s = self.timing["plan"]
             for w in np.flatnonzero(active & ~view.true.finite):
@@ -267,14 +313,14 @@ class BatchExecutor:
             # Plan, one planner call per distinct observed state.
             for w in np.flatnonzero(active & ~busy & need_plan):
                 if plans[w] is not None:
-                    logs[w].replans += 1
-                    if logs[w].replans > self.max_replans:
-                        finish(int(w), "replan-budget", replans=logs[w].replans - 1)
+                    log(w).replans += 1
+                    if log(w).replans > self.max_replans:
+                        finish(int(w), "replan-budget", replans=log(w).replans - 1)
                         continue
                 t_plan = time.perf_counter()
                 out = self.planner.plan(view.states[w], goal)
                 self.timing["plan"] += time.perf_counter() - t_plan
-                logs[w].add(
+                log(w).add(
                     "plan",
                     status=out.status,
                     plan=[s.text() for s in out.plan],
@@ -298,13 +344,13 @@ class BatchExecutor:
             cube_b = np.zeros(w_count, np.int32)
             place = np.zeros((w_count, 2), np.float32)
             for w in np.flatnonzero(active & ~busy & ~need_plan):
-                if logs[w].actions >= self.max_actions:
+                if log(w).actions >= self.max_actions:
                     finish(int(w), "action-limit")
                     continue
                 s = plans[w][step[w]]
                 schema = self.schemas[s.action]
                 if self.error_handling and not check(
-                    logs[w], "pre", s, preconditions(schema, s.args), view.states[w]
+                    log(w), "pre", s, preconditions(schema, s.args), view.states[w]
                 ):
                     need_plan[w] = True
                     continue
@@ -322,6 +368,8 @@ class BatchExecutor:
                 started[new] = self.worlds.step_count
             # (planning time has its own entry)
             self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
+            if begun < r_count and not active.all():
+                continue  # refill the worlds that stopped before stepping on
             if not busy.any():
                 if active.any():
                     # Nothing runs: re-observe, and replan from what is seen.
@@ -338,15 +386,15 @@ class BatchExecutor:
             t0 = time.perf_counter()
             for w in np.flatnonzero(ended):
                 s = plans[w][step[w]]
-                logs[w].actions += 1
-                logs[w].add(
+                log(w).actions += 1
+                log(w).add(
                     "action",
                     action=s.text(),
                     status=self.status_name[int(status[w])],
                     steps=int(elapsed[w]),
                 )
                 if self.error_handling and not check(
-                    logs[w], "post", s, effects(self.schemas[s.action], s.args), view.states[w]
+                    log(w), "post", s, effects(self.schemas[s.action], s.args), view.states[w]
                 ):
                     need_plan[w] = True
                     continue
@@ -357,7 +405,7 @@ class BatchExecutor:
                 displaced, pushed = self.perturber.between_actions(ended, view.true.held)
                 for w in np.flatnonzero(ended & ((displaced >= 0) | (pushed >= 0))):
                     moved = displaced[w] if displaced[w] >= 0 else pushed[w]
-                    logs[w].add(
+                    log(w).add(
                         "perturbation",
                         cube=self.planner.cube_names[moved],
                         what="displaced" if displaced[w] >= 0 else "pushed out of reach",
@@ -365,8 +413,8 @@ class BatchExecutor:
                 if (displaced >= 0).any() or (pushed >= 0).any():
                     view = self._observe(np.flatnonzero(ended | (active & ~busy)))
             if progress is not None:
-                progress(int((~active).sum()), w_count)
+                progress(begun - int(active.sum()), r_count)
         if progress is not None:
-            progress(w_count, w_count)
+            progress(r_count, r_count)
         self.planner_calls += self.planner.calls - calls_before
         return logs

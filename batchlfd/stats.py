@@ -43,6 +43,8 @@ class ModeResult:
     world_steps: int
     logs: list
     timing: dict = field(default_factory=dict)  # wall seconds by part (BatchExecutor.timing)
+    slots: int = 0  # worlds simulated at once (0: one per rollout)
+    slot_rollout: list = field(default_factory=list)  # the rollout each world ran last
 
     @property
     def rate(self) -> float:
@@ -61,6 +63,7 @@ class ModeResult:
             "cache_hits": self.cache_hits,
             "failures": self.failures,
             "wall_s": self.wall_s,
+            "slots": self.slots or self.worlds,
             "world_steps": self.world_steps,
             "world_steps_per_s": self.world_steps / self.wall_s if self.wall_s > 0 else 0.0,
             "rollouts_per_min": 60.0 * self.worlds / self.wall_s if self.wall_s > 0 else 0.0,
@@ -102,10 +105,12 @@ def run_goal(
     jitter_m: float = 0.0,
     modes: Sequence[str] = ("open-loop", "error-handling"),
     on_event: Callable[[str, int, dict], None] | None = None,
+    batch: int | None = None,
 ) -> dict:
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
     "error-handling": ModeResult}. `on_event(mode, world, event)` sees each event as it
-    happens."""
+    happens. With `batch` < `worlds`, only `batch` worlds are simulated at once and each
+    one that stops takes the next rollout (`sim_worlds`, if given, has `batch` worlds)."""
     from batchlfd.execution import BatchExecutor
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
@@ -113,13 +118,16 @@ def run_goal(
     from batchlfd.sim.worlds import ArmWorlds
 
     goal_atoms = scenario_goal(scenario, goal)
-    sim = sim_worlds or ArmWorlds(scenario.edges_m, worlds, device=device)
+    slots = min(batch or worlds, worlds)
+    sim = sim_worlds or ArmWorlds(scenario.edges_m, slots, device=device)
+    if sim.world_count != slots:
+        raise ValueError(f"the simulation has {sim.world_count} worlds, expected {slots}")
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
     pos, quat = start_poses(scenario, worlds, jitter_m, seed)
     results = {}
     for mode in modes:
         eh = {"open-loop": False, "error-handling": True}[mode]
-        sim.reset(pos, quat)
+        sim.reset(pos[:slots], quat[:slots])
         perturber = Perturber(sim, spec, seed=seed)
         hits0, calls0 = planner.cache.hits, planner.calls
         steps0 = sim.step_count
@@ -133,6 +141,7 @@ def run_goal(
             progress=(lambda done, total, m=mode: progress(goal, m, done, total))
             if progress
             else None,
+            starts=(pos, quat) if slots < worlds else None,
         )
         wall = time.perf_counter() - t0
         results[mode] = ModeResult(
@@ -144,9 +153,11 @@ def run_goal(
             cache_hits=planner.cache.hits - hits0,
             failures=dict(Counter(log.outcome for log in logs if not log.success)),
             wall_s=wall,
-            world_steps=(sim.step_count - steps0) * worlds,
+            world_steps=(sim.step_count - steps0) * slots,
             logs=logs,
             timing={k: round(v, 3) for k, v in ex.timing.items()},
+            slots=slots,
+            slot_rollout=[int(r) for r in ex.slot_rollout],
         )
     return results
 

@@ -1,8 +1,10 @@
 """Perturbation kernels: seeded per world, so the same seed gives the same run.
 
-Every kernel draws from `wp.rand_init(seed + EVENT_STRIDE * event, world)` where `event`
-counts the actions (or observations) of that world, so each world and each action has
-its own reproducible stream regardless of how many worlds run together.
+Every kernel draws from `wp.rand_init(seed + EVENT_STRIDE * event, rollout)` where `event`
+counts the actions (or observations) of that world's current rollout and `rollout` is the
+rollout the world runs (its index, unless finished worlds are refilled with new rollouts),
+so each rollout and each action has its own reproducible stream regardless of how many
+worlds run together.
 
 Cube free-joint coordinates are (px, py, pz, qx, qy, qz, qw) starting at
 `world * coords_per_world + cube_coord_start + 7 * cube`; their six velocity
@@ -22,8 +24,8 @@ STREAM_NOISE = wp.constant(7)
 
 
 @wp.func
-def world_rng(seed: int, stream: int, event: int, world: int) -> wp.uint32:
-    return wp.rand_init(seed + stream + EVENT_STRIDE * event, world)
+def world_rng(seed: int, stream: int, event: int, rollout: int) -> wp.uint32:
+    return wp.rand_init(seed + stream + EVENT_STRIDE * event, rollout)
 
 
 @wp.kernel(enable_backward=False)
@@ -36,6 +38,7 @@ def sample_action_faults_kernel(
     placement_magnitude_m: float,
     # Data in:
     event_in: wp.array[wp.int32],
+    rollout_in: wp.array[wp.int32],
     kind_in: wp.array[wp.int32],
     # Data out:
     fault_out: wp.array[wp.int32],
@@ -51,7 +54,7 @@ def sample_action_faults_kernel(
     kind = kind_in[world]
     if kind == SkillKind.NONE:
         return
-    rng = world_rng(seed, STREAM_FAULT, event_in[world], world)
+    rng = world_rng(seed, STREAM_FAULT, event_in[world], rollout_in[world])
     grasps = kind == SkillKind.PICK or kind == SkillKind.UNSTACK
     places = kind == SkillKind.STACK or kind == SkillKind.RELEASE
     fault = int(0)  # noqa: RUF046, UP018 (Warp: a dynamic variable, mutated below)
@@ -101,6 +104,7 @@ def displace_cube_kernel(
     cube_dof_start: int,
     # Data in:
     event_in: wp.array[wp.int32],
+    rollout_in: wp.array[wp.int32],
     held_in: wp.array[wp.int32],
     acting_in: wp.array[wp.int32],
     # Data out:
@@ -112,7 +116,7 @@ def displace_cube_kernel(
     random cube (not the held one) by `magnitude_m` horizontally in a uniform direction;
     `moved_out` gets its index or -1."""
     world = wp.tid()
-    rng = world_rng(seed, STREAM_DISPLACE, event_in[world], world)
+    rng = world_rng(seed, STREAM_DISPLACE, event_in[world], rollout_in[world])
     u = wp.randf(rng)
     angle = wp.randf(rng) * 2.0 * wp.pi
     c = pick_free_cube(rng, cube_count, held_in[world])
@@ -140,6 +144,7 @@ def push_out_of_reach_kernel(
     cube_edge_m: wp.array[float],
     # Data in:
     event_in: wp.array[wp.int32],
+    rollout_in: wp.array[wp.int32],
     held_in: wp.array[wp.int32],
     acting_in: wp.array[wp.int32],
     # Data out:
@@ -151,7 +156,7 @@ def push_out_of_reach_kernel(
     the held one) onto the table at `radius_m` from the robot base, keeping its azimuth,
     upright; `moved_out` as above."""
     world = wp.tid()
-    rng = world_rng(seed, STREAM_REACH, event_in[world], world)
+    rng = world_rng(seed, STREAM_REACH, event_in[world], rollout_in[world])
     u = wp.randf(rng)
     c = pick_free_cube(rng, cube_count, held_in[world])
     moved_out[world] = -1
@@ -179,6 +184,7 @@ def observation_noise_kernel(
     std_m: float,
     # Data in:
     event_in: wp.array[wp.int32],
+    rollout_in: wp.array[wp.int32],
     cube_pos_in: wp.array2d[wp.vec3],
     # Data out:
     cube_pos_out: wp.array2d[wp.vec3],
@@ -186,9 +192,11 @@ def observation_noise_kernel(
     """Copy of the cube positions (world_count, cube_count) with Gaussian noise of std
     `std_m` on each axis, in the worlds whose observation is noisy (probability `rate`)."""
     world, i = wp.tid()
-    rng = world_rng(seed, STREAM_NOISE, event_in[world], world)
+    rng = world_rng(seed, STREAM_NOISE, event_in[world], rollout_in[world])
     noisy = wp.randf(rng) < rate
-    rng_i = wp.rand_init(seed + STREAM_NOISE + EVENT_STRIDE * event_in[world], world * 4096 + 1 + i)
+    rng_i = wp.rand_init(
+        seed + STREAM_NOISE + EVENT_STRIDE * event_in[world], rollout_in[world] * 4096 + 1 + i
+    )
     p = cube_pos_in[world, i]
     if noisy:
         p = p + std_m * wp.vec3(wp.randn(rng_i), wp.randn(rng_i), wp.randn(rng_i))

@@ -80,6 +80,12 @@ def test_bad_inputs_give_one_line_errors(tmp_path, capsys, domain_dir):
     one_line_error(capsys, 1, ["plan", "--domain", str(notpddl), "--goal", "goal1"], "not a readable PDDL domain")
     one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "0"], "--worlds must be at least 1")
     one_line_error(capsys, 1, ["stats", "--goal", "goal7", "--worlds", "2"], "unknown goal 'goal7'")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--batch", "0"],
+                   "--batch must be at least 1")
+    one_line_error(capsys, 1, ["bench", "rollouts", "--preset", "gentle"],
+                   "unknown perturbation preset 'gentle'")
+    one_line_error(capsys, 1, ["bench", "rollouts", "--rollouts-per-world", "0"],
+                   "rollouts per world must be at least 1")
     one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "drop=1.5"],
                    "outside [0, 1]")
     one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "wobble=0.1"],

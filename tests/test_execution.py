@@ -34,10 +34,17 @@ class KinematicWorlds:
         self.faults = faults or {}
         self.step_count = 0
         self.commands = []
+        self.resets = []  # the worlds of every reset
         self.glitches = glitches  # the first observations show blue 8 mm above red (tracking error)
 
     def command(self, kind, a, b, xy):
         self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
+
+    def reset(self, pos, quat, mask):
+        self.pos[mask] = pos[mask]
+        self.held[mask] = -1
+        self.actions[mask] = 0
+        self.resets.append(np.flatnonzero(mask).tolist())
 
     def run(self, max_steps, until="all"):
         kind, a, b, xy = self.pending
@@ -101,6 +108,12 @@ class TimedWorlds(KinematicWorlds):
             self.apply(w, *self.current[w])
         status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
         return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
+
+    def reset(self, pos, quat, mask):
+        super().reset(pos, quat, mask)
+        self.remaining[mask] = 0
+        for w in np.flatnonzero(mask):
+            self.current[w] = None
 
 
 @pytest.fixture(scope="module")
@@ -280,3 +293,74 @@ def test_events_are_reported_as_they_happen(setup):
     for w in range(2):
         assert [ev for v, ev in seen if v == w] == logs[w].events
     assert seen[-1][1]["kind"] == "stop"
+
+
+def robot_starts(scenario, count):
+    pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], count, 0)
+    return pos, np.tile([0, 0, 0, 1.0], (count, len(scenario.cube_names), 1))
+
+
+def test_a_world_that_stops_takes_the_next_rollout_at_once(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [100, 300])
+    ex = BatchExecutor(worlds, planner, schemas, evaluator)
+    logs = ex.run(scenario_goal(scenario, "goal3"), starts=robot_starts(scenario, 5))
+    assert [log.world for log in logs] == [0, 1, 2, 3, 4]
+    assert all(log.outcome == "success" and log.actions == 6 for log in logs)
+    # The fast world never idles: rollouts 0, 2, 3 back to back, then 4 (it is the first
+    # free world when both stop at step 1800); the slow one runs rollout 1 only.
+    assert [t for t, w in worlds.starts if w == 0] == [100 * k for k in range(24)]
+    assert [t for t, w in worlds.starts if w == 1] == [300 * k for k in range(6)]
+    assert worlds.resets == [[0], [0], [0]]
+    assert ex.slot_rollout.tolist() == [4, 1]
+
+
+def test_a_refilled_world_starts_from_its_rollouts_start_pose(setup):
+    scenario, schemas, planner, evaluator = setup
+    goal = scenario_goal(scenario, "goal3")
+    done = KinematicWorlds(scenario, 1)
+    BatchExecutor(done, planner, schemas, evaluator).run(goal)
+    pos, quat = robot_starts(scenario, 3)
+    pos[1] = done.pos[0]  # rollout 1 starts with goal3 already built
+    logs = BatchExecutor(KinematicWorlds(scenario, 1), planner, schemas, evaluator).run(
+        goal, starts=(pos, quat)
+    )
+    assert [log.outcome for log in logs] == ["success"] * 3
+    assert [log.actions for log in logs] == [6, 0, 6]
+
+
+def test_fewer_rollouts_than_worlds_is_an_error(setup):
+    scenario, schemas, planner, evaluator = setup
+    with pytest.raises(ValueError, match="1 rollouts for 2 worlds"):
+        BatchExecutor(KinematicWorlds(scenario, 2), planner, schemas, evaluator).run(
+            scenario_goal(scenario, "goal3"), starts=robot_starts(scenario, 1)
+        )
+
+
+class FaultArrays:
+    """The part of ArmWorlds a Perturber's `before_action` writes to."""
+
+    def __init__(self, world_count):
+        import warp as wp
+
+        self.world_count, self.cube_count, self.device = world_count, 4, "cpu"
+        self.fault = wp.zeros(world_count, dtype=wp.int32, device="cpu")
+        self.place_offset_m = wp.zeros(world_count, dtype=wp.vec2, device="cpu")
+
+
+def test_a_rollouts_perturbations_do_not_depend_on_the_world_running_it():
+    from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+
+    spec = PerturbationSpec(placement_error=(0.5, 0.02), grasp_failure=(0.5, 0.0))
+    kinds = np.array([SkillKind.STACK, SkillKind.PICK] * 16, np.int32)
+    by_world = Perturber(FaultArrays(32), spec, seed=3)
+    by_world.before_action(kinds)
+    swapped = FaultArrays(32)
+    p = Perturber(swapped, spec, seed=3)
+    order = (np.arange(32) + 2) % 32  # each world runs the rollout of a world with its kind
+    p.restart(np.arange(32), order)
+    p.before_action(kinds)
+    ref_fault, ref_off = by_world.worlds.fault.numpy(), by_world.worlds.place_offset_m.numpy()
+    assert np.array_equal(swapped.fault.numpy(), ref_fault[order])
+    assert np.array_equal(swapped.place_offset_m.numpy(), ref_off[order])
+    assert (ref_fault != 0).any() and (np.abs(ref_off) > 0).any()  # something was drawn

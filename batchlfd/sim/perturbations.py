@@ -111,6 +111,18 @@ class Perturber:
         self._moved = wp.zeros(worlds.world_count, dtype=wp.int32, device=d)
         self._held = wp.zeros(worlds.world_count, dtype=wp.int32, device=d)
         self._noisy = wp.zeros((worlds.world_count, worlds.cube_count), dtype=wp.vec3, device=d)
+        # The rollout each world runs: its random streams are the rollout's, not the world's.
+        self._rollout = wp.array(np.arange(worlds.world_count, dtype=np.int32), device=d)
+
+    def restart(self, worlds: np.ndarray, rollouts: np.ndarray) -> None:
+        """Worlds `worlds` (indices) start rollouts `rollouts` (ids, same length): their
+        action and observation counters go back to zero and they draw from those rollouts'
+        streams, so a rollout's perturbations do not depend on the world that runs it."""
+        worlds = np.asarray(worlds, dtype=np.int64)
+        for arr, value in ((self._rollout, rollouts), (self._action, 0), (self._observation, 0)):
+            a = arr.numpy()
+            a[worlds] = value
+            arr.assign(a)
 
     def before_action(self, kind: np.ndarray) -> None:
         """Sample the grasp failure / drop / placement error of the action each world starts
@@ -122,7 +134,7 @@ class Perturber:
             perturb.sample_action_faults_kernel,
             dim=w.world_count,
             inputs=[self.seed, s.grasp_failure[0], s.drop[0], s.placement_error[0], s.placement_error[1],
-                    self._action, kind_wp],
+                    self._action, self._rollout, kind_wp],
             outputs=[w.fault, w.place_offset_m],
             device=w.device,
         )  # fmt: skip
@@ -155,8 +167,8 @@ class Perturber:
             wp.launch(
                 perturb.displace_cube_kernel,
                 dim=w.world_count,
-                inputs=[self.seed, s.displace[0], s.displace[1], *common, self._action, self._held,
-                        acting],
+                inputs=[self.seed, s.displace[0], s.displace[1], *common, self._action,
+                        self._rollout, self._held, acting],
                 outputs=outputs,
                 device=w.device,
             )
@@ -166,7 +178,7 @@ class Perturber:
                 perturb.push_out_of_reach_kernel,
                 dim=w.world_count,
                 inputs=[self.seed, s.out_of_reach[0], REACH_M + s.out_of_reach[1], *common, w.cube_edges,
-                        self._action, self._held, acting],
+                        self._action, self._rollout, self._held, acting],
                 outputs=outputs,
                 device=w.device,
             )  # fmt: skip
@@ -190,7 +202,7 @@ class Perturber:
         wp.launch(
             perturb.observation_noise_kernel,
             dim=(w.world_count, w.cube_count),
-            inputs=[self.seed, rate, std, self._observation, clean],
+            inputs=[self.seed, rate, std, self._observation, self._rollout, clean],
             outputs=[self._noisy],
             device=w.device,
         )

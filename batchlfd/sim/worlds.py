@@ -117,6 +117,13 @@ class Observation:
     skill_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
 
 
+def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vector v (3,) rotated by each unit quaternion of q_xyzw (k, 4)."""
+    u, w = q_xyzw[:, :3], q_xyzw[:, 3:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
 def _solver_options(config: SimConfig) -> dict:
     return {
         "solver": "newton",
@@ -395,7 +402,7 @@ class ArmWorlds:
             a = arr.numpy()
             a[mask] = value
             arr.assign(a)
-        tcp = np.array([wp.transform_point(wp.transform(*h), self.tcp_offset) for h in hand])
+        tcp = hand[:, :3] + _rotate(hand[:, 3:], np.asarray(self.layout.tcp_offset_m, np.float32))
         for arr, value in ((self.tcp_target, tcp), (self.rot_target, hand[:, 3:]),
                            (self.place_offset_m, np.zeros((w, 2)))):  # fmt: skip
             a = arr.numpy()
