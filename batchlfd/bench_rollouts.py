@@ -56,6 +56,8 @@ def run_rollout_bench(
     modes: tuple[str, ...] = ("open-loop", "error-handling"),
     hold_s: float = 5.0,
     rollouts_per_world: int = 1,
+    dt_s: float = 0.002,
+    overrides: dict | None = None,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
@@ -76,10 +78,11 @@ def run_rollout_bench(
         raise ValueError(f"unknown perturbation preset {preset!r}; known: {known}")
     if rollouts_per_world < 1:
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
+    config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
     rows = []
     for w in worlds_list:
         t0 = time.perf_counter()
-        sim = ArmWorlds(scenario.edges_m, w, device=device, config=SimConfig(cuda_graph=graph))
+        sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
         build_s = time.perf_counter() - t0
         res = run_goal(
             scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
@@ -100,7 +103,7 @@ def run_rollout_bench(
             )  # fmt: skip
             rows.append(_emit({
                 "part": "rollouts", "worlds": w, "graph": graph and sim.is_cuda, "goal": goal,
-                "preset": preset,
+                "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
                 "build_s": round(build_s, 2), **row,
                 "physics_steps": row["world_steps"] // w,
                 "mean_steps_per_rollout": sum(steps) / m.worlds,
@@ -131,7 +134,34 @@ def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> tuple[in
     return int(sum(atoms <= states[w] for w in ok)), len(ok)
 
 
-def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(True, False)) -> list[dict]:
+def sim_overrides(items: list[str]) -> dict:
+    """`SimConfig` field overrides from `name=value` items (e.g. noslip_iterations=0), each
+    value converted to the field's type."""
+    from dataclasses import fields
+
+    from batchlfd.sim.worlds import SimConfig
+
+    types = {f.name: type(getattr(SimConfig(), f.name)) for f in fields(SimConfig)}
+    out = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        settable = name in types and types[name] in (int, float, bool)
+        if not settable or name in ("dt_s", "substeps", "cuda_graph") or not value:
+            raise ValueError(f"--set {item!r}: expected name=value for a numeric SimConfig field "
+                "(not dt_s, substeps or cuda_graph, which have their own options)")
+        kind = types[name]
+        out[name] = value.lower() in ("1", "true") if kind is bool else kind(value)
+    return out
+
+
+def step_sweep(
+    device: str,
+    worlds_list: list[int],
+    frames: int = 50,
+    graphs=(True, False),
+    dt_s: float = 0.002,
+    overrides: dict | None = None,
+) -> list[dict]:
     import numpy as np
 
     from batchlfd.kernels.skills import SkillKind
@@ -147,7 +177,8 @@ def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(Tr
     for w in worlds_list:
         for graph in graphs:
             t0 = time.perf_counter()
-            sim = ArmWorlds(scenario.edges_m, w, device=device, config=SimConfig(cuda_graph=graph))
+            config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
+            sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
             build_s = time.perf_counter() - t0
             pos, quat = start_poses(scenario, w, 0.0, 0)
             sim.reset(pos, quat)
@@ -160,7 +191,9 @@ def step_sweep(device: str, worlds_list: list[int], frames: int = 50, graphs=(Tr
             wall = time.perf_counter() - t0
             split = sim.profile_frame(5)
             rows.append(_emit({
-                "part": "steps", "worlds": w, "graph": graph, "build_s": round(build_s, 2),
+                "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
+                "overrides": overrides or {},
+                "build_s": round(build_s, 2),
                 "frames": frames, "ms_per_step": 1e3 * wall / steps,
                 "world_steps_per_s": w * steps / wall,
                 "frame_split_ms": {k: round(1e3 * v, 3) for k, v in split.items()},
@@ -181,6 +214,9 @@ if __name__ == "__main__":
     ap.add_argument("--planner", default="pyperplan")
     ap.add_argument("--no-graph", action="store_true")
     ap.add_argument("--rollouts-per-world", type=int, default=1)
+    ap.add_argument("--dt-ms", type=float, default=2.0, help="physics step (ms)")
+    ap.add_argument("--set", action="append", default=[], help="SimConfig override name=value")
+    ap.add_argument("--graph-only", action="store_true", help="sweep: CUDA graph rows only")
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
@@ -189,11 +225,15 @@ if __name__ == "__main__":
     machine = machine_description(dev)
     print("machine:", machine, file=sys.stderr, flush=True)
     if args.sweep:
-        out = step_sweep(dev, args.worlds, args.frames)
+        out = step_sweep(
+            dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
+            dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set),
+        )  # fmt: skip
     else:
         out = run_rollout_bench(
             dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
             graph=not args.no_graph, modes=tuple(args.modes.split(",")),
-            rollouts_per_world=args.rollouts_per_world,
+            rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
+            overrides=sim_overrides(args.set),
         )  # fmt: skip
     print(json.dumps({"machine": machine, "rows": out}))

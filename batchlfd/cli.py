@@ -309,6 +309,15 @@ def cmd_run(args) -> int:
     return 0 if result["error-handling"].logs[0].success else 5
 
 
+def _sim_config(dt_ms: float):
+    from batchlfd.sim.worlds import SimConfig, SimError
+
+    try:
+        return SimConfig.with_step(dt_ms / 1e3)
+    except SimError as exc:
+        raise BatchLfdError(f"--dt-ms: {exc}") from None
+
+
 def cmd_stats(args) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -321,6 +330,7 @@ def cmd_stats(args) -> int:
     if args.batch is not None and args.batch < 1:
         raise BatchLfdError(f"--batch must be at least 1, got {args.batch}")
     slots = min(args.batch or args.worlds, args.worlds)
+    config = _sim_config(args.dt_ms)
     scenario = load_scenario(args.scenario)
     goals = _goals(args.goal, scenario)
     spec = _perturbations(args.perturb, scenario)
@@ -350,7 +360,7 @@ def cmd_stats(args) -> int:
             if sim is None:
                 from batchlfd.sim.worlds import ArmWorlds
 
-                sim = ArmWorlds(scenario.edges_m, slots, device=device)
+                sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
             per_goal[goal] = run_goal(
                 scenario,
                 goal,
@@ -392,6 +402,7 @@ def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
         "device": device,
         "max_replans": args.max_replans,
         "start_jitter_m": args.start_jitter_m,
+        "dt_ms": args.dt_ms,
         "goals": {
             g: {m: r.to_json(with_worlds) for m, r in modes.items()}
             for g, modes in per_goal.items()
@@ -436,13 +447,15 @@ def cmd_bench(args) -> int:
     if args.what == "rollouts":
         from batchlfd.bench_rollouts import run_rollout_bench, step_sweep
 
+        _sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
         if args.sweep:
-            rows = step_sweep(device, args.worlds)
+            rows = step_sweep(device, args.worlds, dt_s=args.dt_ms / 1e3)
         else:
             try:
                 rows = run_rollout_bench(
                     device, args.worlds, preset=args.preset, planner_name=args.planner,
                     graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
+                    dt_s=args.dt_ms / 1e3,
                 )  # fmt: skip
             except ValueError as exc:
                 raise BatchLfdError(f"bench rollouts: {exc}") from None
@@ -552,6 +565,12 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--format", choices=("human", "json"), default="human")
             s.add_argument("--out", help="write results (per-world outcomes included) as JSON")
             s.add_argument(
+                "--dt-ms",
+                type=_positive_float,
+                default=2.0,
+                help="physics step (ms); must divide the 20 ms control frame",
+            )
+            s.add_argument(
                 "--start-jitter-m",
                 type=_nonneg_float,
                 default=0.0,
@@ -583,6 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
     s.add_argument("--preset", default="default", help="rollouts: a scenario preset, or none")
     s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
+    s.add_argument(
+        "--dt-ms", type=_positive_float, default=2.0, help="rollouts: physics step (ms)"
+    )
     s.add_argument(
         "--rollouts-per-world",
         type=int,

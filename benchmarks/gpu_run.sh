@@ -2,10 +2,13 @@
 # GPU measurements on the lent machine after `.gpu/install setup` or `.gpu2/install setup 3`
 # (scripts/gpu_bundle.sh; see ../shared/gpu/README.md).
 # PART selects what runs, so each call stays inside the device's 10-minute limit:
-#   pred   predicate kernels (both thread strategies, both layouts) + the naive baseline
-#   sweep  step throughput with and without CUDA graph for SWEEP_WORLDS, frame split
-#   roll   full goal3 rollouts: WORLDS, PRESET (default|none), MODES, GRAPH (1|0)
-# Results go to $OUT.
+#   pred   predicate kernels (every method of bench_predicates) + the naive baseline
+#   sweep  step throughput for SWEEP_WORLDS and each of VARIANTS ("DT_MS:name=value,..."),
+#          CUDA graph only unless BOTH=1, with the frame split
+#   roll   full goal3 rollouts: WORLDS, PRESET (default|none), MODES, GRAPH (1|0), DT_MS,
+#          RPW (rollouts per world: > 1 refills stopped worlds), SETS ("name=value,...")
+#   arm    the shared bare arm + 4 cubes mujoco-warp baseline at ARM_WORLDS
+# Results go to $OUT, each file name ending in TAG.
 set -u
 # The installed package maps batchlfd.kernels/tui/scenarios onto top-level folders; with only
 # PYTHONPATH there, links give the same layout.
@@ -14,24 +17,34 @@ ln -sfn ../tui batchlfd/tui
 ln -sfn ../scenarios batchlfd/scenarios
 export PYTHONUNBUFFERED=1
 nvidia-smi -L | tee "$OUT/gpu.txt"
+tag=${TAG:-}
+sets_args() { local IFS=,; for kv in $1; do [ -n "$kv" ] && printf -- '--set %s ' "$kv"; done; }
 case "${PART:-pred}" in
   pred)
-    timeout 300 python3 -m batchlfd.bench_predicates --device cuda:0 --batches ${PRED_BATCHES:-10000 100000 1000000 4000000} \
-      --cubes 4 8 16 --no-python --numpy-max-batch ${NUMPY_MAX:-100000} --repeat 10 --format json > "$OUT/pred.json" 2> "$OUT/pred.err"
+    timeout ${PRED_S:-300} python3 -m batchlfd.bench_predicates --device cuda:0 --batches ${PRED_BATCHES:-10000 100000 1000000 4000000} \
+      --cubes 4 8 16 --no-python --numpy-max-batch ${NUMPY_MAX:-100000} --repeat 10 --format json > "$OUT/pred$tag.json" 2> "$OUT/pred$tag.err"
     echo "predicates rc $?"
-    timeout ${BASE_S:-90} python3 .gpu/baselines/naive_predicates_and_xpbd.py 16384 > "$OUT/baseline.txt" 2>&1
+    timeout ${BASE_S:-90} python3 .gpu/baselines/naive_predicates_and_xpbd.py 16384 > "$OUT/baseline$tag.txt" 2>&1
     echo "baseline rc $?"
-    grep preds "$OUT/baseline.txt" ;;
+    grep preds "$OUT/baseline$tag.txt" ;;
   sweep)
-    for w in ${SWEEP_WORLDS:-1024 4096 16384}; do
-      timeout ${SWEEP_S:-400} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds $w --sweep --frames ${FRAMES:-20} \
-        > "$OUT/sweep_$w.json" 2> "$OUT/sweep_$w.err"
-      echo "sweep $w rc $?"; grep '"part"' "$OUT/sweep_$w.err"
+    both="--graph-only"; [ "${BOTH:-0}" = 1 ] && both=""
+    for w in ${SWEEP_WORLDS:-4096}; do
+      for v in ${VARIANTS:-2:}; do
+        dt=${v%%:*}; sets=$(sets_args "${v#*:}"); name="sweep_${w}_$(echo "$v" | tr ':=,' '_-+')$tag"
+        timeout ${SWEEP_S:-300} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds $w --sweep $both \
+          --frames ${FRAMES:-20} --dt-ms $dt $sets > "$OUT/$name.json" 2> "$OUT/$name.err"
+        echo "sweep $w $v rc $?"; grep '"part"' "$OUT/$name.err"
+      done
     done ;;
   roll)
     graph=""; [ "${GRAPH:-1}" = 0 ] && graph="--no-graph"
     timeout ${ROLL_S:-540} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds ${WORLDS:-1024} $graph \
-      --preset ${PRESET:-default} --modes ${MODES:-open-loop,error-handling} > "$OUT/roll.json" 2> "$OUT/roll.err"
+      --preset ${PRESET:-default} --modes ${MODES:-open-loop,error-handling} --dt-ms ${DT_MS:-2} \
+      --rollouts-per-world ${RPW:-1} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
     echo "rollouts rc $?"
-    grep -v -i "linesearch\|warn_overflow" "$OUT/roll.err" | tail -n 12 ;;
+    grep -v -i "linesearch\|warn_overflow" "$OUT/roll$tag.err" | tail -n 12 ;;
+  arm)
+    timeout ${ARM_S:-200} python3 .gpu/baselines/arm_mujoco_warp.py ${ARM_WORLDS:-16384} > "$OUT/arm$tag.txt" 2>&1
+    echo "arm baseline rc $?"; grep -v -i "linesearch\|warn_overflow" "$OUT/arm$tag.txt" | tail -n 6 ;;
 esac

@@ -82,6 +82,8 @@ def test_bad_inputs_give_one_line_errors(tmp_path, capsys, domain_dir):
     one_line_error(capsys, 1, ["stats", "--goal", "goal7", "--worlds", "2"], "unknown goal 'goal7'")
     one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--batch", "0"],
                    "--batch must be at least 1")
+    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--dt-ms", "3"],
+                   "--dt-ms: physics step 3 ms must divide the 20 ms control frame")
     one_line_error(capsys, 1, ["bench", "rollouts", "--preset", "gentle"],
                    "unknown perturbation preset 'gentle'")
     one_line_error(capsys, 1, ["bench", "rollouts", "--rollouts-per-world", "0"],

@@ -98,6 +98,19 @@ class SimConfig:
     def frame_dt_s(self) -> float:
         return self.dt_s * self.substeps
 
+    @classmethod
+    def with_step(cls, dt_s: float, **changes) -> "SimConfig":
+        """The default config with physics step `dt_s`, keeping its control frame (the
+        phase machine and IK run once per frame): substeps = frame / dt_s, which must be
+        a whole number."""
+        frame = cls().frame_dt_s
+        substeps = round(frame / dt_s) if dt_s > 0 else 0
+        if substeps < 1 or abs(substeps * dt_s - frame) > 1e-9:
+            raise SimError(
+                f"physics step {dt_s * 1e3:g} ms must divide the {frame * 1e3:g} ms control frame"
+            )
+        return cls(dt_s=dt_s, substeps=substeps, **changes)
+
 
 @dataclass(frozen=True)
 class Observation:
