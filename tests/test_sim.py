@@ -234,16 +234,32 @@ def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
 
 
 @pytest.mark.slow
-def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
-    """Four cubes stacked a little off-centre and turned stay put (MuJoCo's soft contacts
-    let a stack slide about 0.3 mm per 5 s without the no-slip pass)."""
+def tower_drift_m(worlds: ArmWorlds, settle_s: float = 1.0, hold_s: float = 4.0) -> float:
+    """Largest cube displacement [m] of a four-cube tower, stacked a little off-centre and
+    turned, over `hold_s` after settling."""
     pos, quat = scene(2, yaw_rad=(0.05, -0.08))
     base = TABLE_POS_M[YELLOW]
     for level, (cube, dx) in enumerate(((YELLOW, 0.0), (GREEN, 0.003), (BLUE, -0.002), (RED, 0.003))):
         pos[:, cube] = base + np.array([dx, 0.002 * level, EDGE_M * level + 0.002 * (level > 0)])
     worlds.reset(pos, quat)
-    worlds.run(500, until="steps")  # settle
+    dt = worlds.config.dt_s
+    worlds.run(round(settle_s / dt), until="steps")
     settled = worlds.observe().cube_pos_m
-    worlds.run(2000, until="steps")
-    drift = np.linalg.norm(worlds.observe().cube_pos_m - settled, axis=2)
-    assert drift.max() < 2e-5, f"tower crept by {drift.max() * 1e3:.3f} mm"
+    worlds.run(round(hold_s / dt), until="steps")
+    return float(np.linalg.norm(worlds.observe().cube_pos_m - settled, axis=2).max())
+
+
+def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
+    """MuJoCo's soft contacts let a stack slide about 0.3 mm per 5 s without the no-slip pass."""
+    drift = tower_drift_m(worlds)
+    assert drift < 2e-5, f"tower crept by {drift * 1e3:.3f} mm"
+
+
+@pytest.mark.slow
+def test_a_tower_at_rest_does_not_creep_with_a_4_ms_step():
+    from batchlfd.sim.worlds import SimConfig
+
+    worlds = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", config=SimConfig.with_step(0.004))
+    assert worlds.config.substeps == 5 and worlds.config.frame_dt_s == pytest.approx(0.02)
+    drift = tower_drift_m(worlds)
+    assert drift < 2e-5, f"tower crept by {drift * 1e3:.3f} mm"
