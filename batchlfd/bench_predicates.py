@@ -40,6 +40,11 @@ PYTHON_MAX_CONFIGS = 2000
 # (layout, threads) of the Warp kernels timed: packed bit masks with one thread per
 # configuration (the default up to 16 cubes) or per cube, and bytes with one per cube.
 WARP_VARIANTS = (("packed", "config"), ("packed", "cube"), ("bytes", "cube"))
+# Experimental packed kernels, not selectable in PredicateEvaluator (see VariantEvaluator):
+# "tile", one thread per row with the configuration's AABBs in shared memory (one launch),
+# and "rows", one thread per row after a pass that writes every AABB to a scratch array.
+NEW_WARP_VARIANTS = (("packed", "tile"), ("packed", "rows"))
+ALL_WARP_VARIANTS = WARP_VARIANTS + NEW_WARP_VARIANTS
 
 
 def config_bytes(cube_count: int, layout: str = "bytes") -> int:
@@ -111,17 +116,157 @@ def _row(method, device, batch, cube_count, seconds, note="", layout="bytes"):
     }
 
 
-def time_warp(
-    configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed",
-    threads: str = "auto",
-) -> float:  # fmt: skip
-    """Median seconds of one synchronised launch on device-resident arrays."""
+def make_evaluator(edges_m, device: str, layout: str = "packed", threads: str = "auto", **kwargs):
+    """A PredicateEvaluator, or a VariantEvaluator for the threads of NEW_WARP_VARIANTS."""
     from batchlfd.kernels.evaluator import PredicateEvaluator
 
-    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout, threads=threads)
+    if (layout, threads) in NEW_WARP_VARIANTS:
+        return variant_evaluator_class()(edges_m, device=device, threads=threads, **kwargs)
+    return PredicateEvaluator(edges_m, device=device, layout=layout, threads=threads, **kwargs)
+
+
+def time_warp(
+    configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed",
+    threads: str = "auto", resources: dict | None = None,
+) -> float:  # fmt: skip
+    """Median seconds of one synchronised launch on device-resident arrays. With a dict
+    for `resources`, also fills it with :func:`launch_resources` of the launched kernels."""
+    ev = make_evaluator(configs["edges_m"], device, layout, threads)
     inputs = ev.upload(configs["cube_pos_m"], configs["cube_quat_xyzw"], configs["hand_pos_m"],
                        configs["hand_closed"], configs["held"])
-    return statistics.median(ev.time_launch(inputs, repeat))
+    seconds = statistics.median(ev.time_launch(inputs, repeat))
+    if resources is not None:
+        resources.update(launch_resources(ev))
+    return seconds
+
+
+_VARIANT_EVALUATOR = None
+
+
+def variant_evaluator_class():
+    """:class:`PredicateEvaluator` for the experimental packed kernels (built on first use,
+    so that importing this module does not import Warp).
+
+    ``VariantEvaluator(edges_m, robot_base_m, thresholds, device, threads="tile" | "rows",
+    tile_rows=TILE_ROWS, block_dim=None)``: the packed layout, the same buffers, parameters,
+    :meth:`upload`, :meth:`time_launch` and :meth:`tables`; only :meth:`launch` differs.
+    ``block_dim`` (tile only) defaults to ``tile_rows``; the CPU runs one lane per block
+    unless ``wp.config.enable_cpu_blocks`` is set.
+    """
+    global _VARIANT_EVALUATOR
+    if _VARIANT_EVALUATOR is not None:
+        return _VARIANT_EVALUATOR
+    from batchlfd.config import DEFAULT_THRESHOLDS
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.kernels.predicates import TILE_ROWS, launch_rows_packed, launch_tiled_packed
+
+    class VariantEvaluator(PredicateEvaluator):
+        def __init__(self, edges_m, robot_base_m=(0.0, 0.0, 0.0), thresholds=DEFAULT_THRESHOLDS,
+                     device="cpu", threads="tile", tile_rows=TILE_ROWS, block_dim=None):  # fmt: skip
+            if threads not in ("tile", "rows"):
+                raise ValueError(f"threads {threads!r} is not an experimental kernel")
+            if len(edges_m) > 32:
+                raise ValueError(f"the packed layout takes up to 32 cubes, not {len(edges_m)}")
+            super().__init__(edges_m, robot_base_m, thresholds, device, "packed", "cube")
+            self.threads = threads
+            self.tile_rows = tile_rows
+            self.block_dim = block_dim
+            self._scratch = None
+
+        def launch(self, cube_pos, cube_quat, hand_pos, hand_closed, held) -> None:
+            batch = cube_pos.shape[0]
+            if batch != self._batch:
+                self._allocate(batch)
+            model = (self._half, *self._params)
+            inputs = (cube_pos, cube_quat, hand_pos, hand_closed, held)
+            if self.threads == "tile":
+                launch_tiled_packed(model, inputs, self.out_packed, self.device,
+                                    self.tile_rows, self.block_dim)  # fmt: skip
+            else:
+                self._scratch = launch_rows_packed(
+                    model, inputs, self.out_packed, self.device, self._scratch
+                )
+
+    _VARIANT_EVALUATOR = VariantEvaluator
+    return VariantEvaluator
+
+
+def evaluator_kernels(ev) -> list[tuple[str, object, int | None]]:
+    """(name, Warp kernel, block_dim or None for the module default) of each launch that
+    ``ev.launch`` makes, in order."""
+    from batchlfd.kernels import predicates as k
+
+    if ev.threads == "tile":
+        block = ev.tile_rows if ev.block_dim is None else ev.block_dim
+        return [("tile", k.tiled_kernel(ev.tile_rows), block)]
+    if ev.threads == "rows":
+        return [("aabb", k.aabb_half_extents, None), ("rows", k.evaluate_predicates_rows, None)]
+    if ev.threads == "config":
+        return [("config", k.per_config_kernel(ev.cube_count), None)]
+    if ev.layout == "packed":
+        return [("cube", k.evaluate_predicates_packed, None)]
+    return [("cube", k.evaluate_predicates, None)]
+
+
+def kernel_resources_or_reason(kernel, device: str, block_dim: int | None = None) -> dict | str:
+    """Registers per thread and local memory bytes per thread of a CUDA kernel, or why not.
+
+    Source: ``wp.get_cuda_kernel_properties`` (Warp >= 1.19), which loads the kernel's
+    module for ``device`` and ``block_dim`` (None: the module's default, what ``wp.launch``
+    uses without a block_dim) and asks the CUDA driver, ``cuFuncGetAttribute`` with
+    ``CU_FUNC_ATTRIBUTE_NUM_REGS`` and ``CU_FUNC_ATTRIBUTE_LOCAL_SIZE_BYTES``, about the
+    loaded forward kernel. These are the figures of the code that runs (after the driver's
+    JIT when Warp loaded PTX). ``local_bytes`` is the per-thread local memory: register
+    spills plus any stack frame (arrays indexed at run time); 0 means no spilling. Returns a
+    short reason string instead on the CPU, without the query function, or on any error.
+    """
+    try:
+        import warp as wp
+
+        dev = wp.get_device(device)
+        if not dev.is_cuda:
+            return f"{dev} is not a CUDA device"
+        query = getattr(wp, "get_cuda_kernel_properties", None)
+        if query is None:
+            return f"Warp {getattr(wp, '__version__', '?')} has no get_cuda_kernel_properties"
+        props = query(kernel, dev, block_dim)
+        return {"registers": int(props["register_count"]),
+                "local_bytes": int(props["local_memory_size"])}  # fmt: skip
+    except Exception as exc:  # never let a diagnostic break the benchmark
+        return f"query failed: {type(exc).__name__}: {exc}"
+
+
+def kernel_resources(kernel, device: str, block_dim: int | None = None) -> dict | None:
+    """``{"registers": int, "local_bytes": int}`` of a CUDA kernel, None on the CPU or when
+    the query is unavailable (:func:`kernel_resources_or_reason` says why and where the
+    figures come from)."""
+    res = kernel_resources_or_reason(kernel, device, block_dim)
+    return res if isinstance(res, dict) else None
+
+
+def launch_resources(ev) -> dict:
+    """Per launch of ``ev``: ``{"kernel_resources": {name: {"registers", "local_bytes"}}}``
+    on CUDA, or ``{"kernel_resources": None, "kernel_resources_reason": str}``."""
+    out, reasons = {}, []
+    try:
+        kernels = evaluator_kernels(ev)
+    except Exception as exc:
+        kernels, reasons = [], [f"{type(exc).__name__}: {exc}"]
+    for name, kernel, block_dim in kernels:
+        res = kernel_resources_or_reason(kernel, ev.device, block_dim)
+        if isinstance(res, dict):
+            out[name] = res
+        else:
+            reasons.append(f"{name}: {res}")
+    if reasons or not out:
+        return {"kernel_resources": out or None, "kernel_resources_reason": "; ".join(reasons)}
+    return {"kernel_resources": out}
+
+
+def resources_note(resources: dict) -> str:
+    """Registers and local bytes of each launch, joined with " + "; "" when unknown."""
+    per = resources.get("kernel_resources") or {}
+    return " + ".join(f"{v['registers']} regs, local {v['local_bytes']} B" for v in per.values())
 
 
 def time_numpy(configs: dict[str, np.ndarray], repeat: int) -> float:
@@ -156,13 +301,17 @@ def run_predicate_bench(
     python_max_configs: int = PYTHON_MAX_CONFIGS,
     numpy_max_batch: int | None = None,
     seed: int = 0,
+    variants=WARP_VARIANTS,
 ) -> list[dict]:
     """Time the three evaluators; one row per (method, batch, cube_count).
 
-    Rows: ``method`` (warp, numpy, python), ``device``, ``batch``, ``cube_count``,
-    ``seconds`` (for the whole batch), ``configs_per_s``, ``gb_per_s`` (effective, see
-    :func:`config_bytes`), ``note``. NumPy is left out for batches above
-    ``numpy_max_batch`` (None: never). Raises DeviceError for an absent device.
+    Rows: ``method`` (warp-LAYOUT-THREADS for each of ``variants``, numpy, python),
+    ``device``, ``batch``, ``cube_count``, ``seconds`` (for the whole batch),
+    ``configs_per_s``, ``gb_per_s`` (effective, see :func:`config_bytes`), ``note``; Warp
+    rows also carry ``kernel_resources`` (registers and local bytes per launch on CUDA, see
+    :func:`launch_resources`). ``variants`` defaults to WARP_VARIANTS; ALL_WARP_VARIANTS adds
+    the experimental kernels. NumPy is left out for batches above ``numpy_max_batch``
+    (None: never). Raises DeviceError for an absent device.
     """
     from batchlfd.kernels.evaluator import CONFIG_CAPACITIES, resolve_device
 
@@ -172,13 +321,18 @@ def run_predicate_bench(
     for n in cube_counts:
         for batch in batches:
             configs = random_configs(batch, n, seed)
-            for layout, threads in WARP_VARIANTS:
+            for layout, threads in variants:
                 if threads == "config" and n > CONFIG_CAPACITIES[-1]:
                     continue
-                seconds = time_warp(configs, device, repeat, layout, threads)
-                rows.append(
-                    _row(f"warp-{layout}-{threads}", device, batch, n, seconds, layout=layout)
-                )
+                if layout == "packed" and n > 32:
+                    continue
+                resources: dict = {}
+                seconds = time_warp(configs, device, repeat, layout, threads, resources)
+                note = resources_note(resources)
+                if threads == "rows":
+                    note = ("2 launches, AABB scratch not counted; " + note).rstrip("; ")
+                row = _row(f"warp-{layout}-{threads}", device, batch, n, seconds, note, layout)
+                rows.append(row | resources)
             if numpy_max_batch is None or batch <= numpy_max_batch:
                 chunk = numpy_chunk(n)
                 note = f"in chunks of {chunk} configs" if batch > chunk else ""
@@ -269,6 +423,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-python", action="store_true", help="leave out the Python loop")
     parser.add_argument("--numpy-max-batch", type=int, default=None)
     parser.add_argument("--format", choices=("human", "json"), default="human")
+    names = [f"{layout}-{threads}" for layout, threads in ALL_WARP_VARIANTS]
+    parser.add_argument(
+        "--warp", nargs="+", choices=names, default=names,
+        help="Warp kernels to time (default: all, the experimental tile and rows included)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     rows = run_predicate_bench(
         args.device,
@@ -277,6 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         args.repeat,
         not args.no_python,
         numpy_max_batch=args.numpy_max_batch,
+        variants=[v for v in ALL_WARP_VARIANTS if "-".join(v) in args.warp],
     )
     machine = machine_description(rows[0]["device"] if rows else args.device)
     if args.format == "json":

@@ -35,7 +35,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from batchlfd.config import Thresholds
+from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.kernels import evaluator
 from batchlfd.kernels.evaluator import evaluate
 from batchlfd.reference import (
@@ -174,9 +174,9 @@ QUATS = st.one_of(st.just(IDENTITY), st.sampled_from(TILTS), quantised_quats())
 
 
 @st.composite
-def grid_configs(draw, max_batch: int = 4, max_cubes: int = 16) -> Configs:
+def grid_configs(draw, max_batch: int = 4, max_cubes: int = 16, min_cubes: int = 4) -> Configs:
     """Clutter drawn value by value (shrinks well): dense, so contacts and stacks are common."""
-    n = draw(st.integers(4, max_cubes))
+    n = draw(st.integers(min_cubes, max_cubes))
     batch = draw(st.integers(1, max_batch))
     edges = draw(st.lists(st.integers(21, 102), min_size=n, max_size=n))
     spread = draw(st.sampled_from([48, 96, 192, 1024]))
@@ -279,6 +279,101 @@ def test_kernel_equals_reference_on_drawn_clutter(device, threads, c):
 @given(seed=st.integers(0, 2**32 - 1), batch=st.integers(1, 64), n=st.integers(4, 16))
 def test_kernel_equals_reference_on_stacked_clutter(device, threads, seed, batch, n):
     assert_matches_reference(seeded_clutter(seed, batch, n), device, threads)
+
+
+# The experimental packed kernels of the benchmark (batchlfd.bench_predicates.VariantEvaluator):
+# "tile" (AABBs in shared memory) and "rows" (two passes, AABBs in a scratch array). "tile" as
+# launched on the CPU runs one lane per block, which then takes every row itself; "tile-32" and
+# "tile-128" run 32 or 128 lanes per block (wp.config.enable_cpu_blocks on the CPU), so a
+# block's rows are split between lanes as on CUDA (128: one row per lane, the CUDA default;
+# 32: four rows per lane).
+VARIANTS = pytest.mark.parametrize("variant", ["tile", "tile-32", "tile-128", "rows"])
+VARIANT_CUBES = pytest.mark.parametrize("n", [4, 8, 16])
+
+
+def variant_evaluate(args: dict, device: str, variant: str) -> PredicateTables:
+    """evaluate(**args) with the experimental kernel named by `variant`."""
+    import warp as wp
+
+    from batchlfd.bench_predicates import variant_evaluator_class
+
+    threads, _, lanes = variant.partition("-")
+    block_dim = int(lanes) if lanes else None
+    a = {"robot_base_m": (0.0, 0.0, 0.0), **args}
+    ev = variant_evaluator_class()(
+        a["edges_m"], a["robot_base_m"], a.get("thresholds", THRESHOLDS), device, threads,
+        block_dim=block_dim,
+    )  # fmt: skip
+    saved = wp.config.enable_cpu_blocks
+    wp.config.enable_cpu_blocks = block_dim is not None
+    try:
+        return ev.evaluate(
+            a["cube_pos_m"], a["cube_quat_xyzw"], a["hand_pos_m"], a["hand_closed"], a["held"]
+        )
+    finally:
+        wp.config.enable_cpu_blocks = saved
+
+
+def variant_kernel(c: Configs, device: str, variant: str) -> PredicateTables:
+    return variant_evaluate(c.args(), device, variant)
+
+
+@VARIANTS
+@VARIANT_CUBES
+@EXAMPLES
+@given(data=st.data())
+def test_variant_kernel_equals_reference_on_drawn_clutter(device, variant, n, data):
+    c = data.draw(grid_configs(min_cubes=n, max_cubes=n))
+    assert_tables_equal(variant_kernel(c, device, variant), evaluate_reference(**c.args()), c)
+
+
+@VARIANTS
+@VARIANT_CUBES
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), batch=st.integers(1, 64))
+def test_variant_kernel_equals_reference_on_stacked_clutter(device, variant, n, seed, batch):
+    c = seeded_clutter(seed, batch, n)
+    assert_tables_equal(variant_kernel(c, device, variant), evaluate_reference(**c.args()), c)
+
+
+@VARIANTS
+@pytest.mark.parametrize("n", [5, 13, 16])
+def test_variant_kernel_equals_per_config_kernel_on_realistic_scenes(device, variant, n):
+    """The bench's configurations (not on the grids; 5 and 13 cubes leave lanes of a block
+    idle, 300 configurations a partly filled last block): same tables as the default kernel."""
+    from batchlfd.bench_predicates import random_configs
+
+    cfg = random_configs(300, n, seed=n)
+    expected = evaluate(**cfg, device=device, threads="config")
+    actual = variant_evaluate(cfg | {"thresholds": DEFAULT_THRESHOLDS}, device, variant)
+    assert actual.above.any() and actual.in_touch.any() and not actual.interactable.all()
+    for field in TABLE_FIELDS:
+        assert np.array_equal(getattr(actual, field), getattr(expected, field)), field
+
+
+def test_kernel_resources(device):
+    """Registers and local bytes on CUDA (from the driver), None on the CPU."""
+    from batchlfd.bench_predicates import kernel_resources, kernel_resources_or_reason
+    from batchlfd.kernels.predicates import per_config_kernel
+
+    kernel = per_config_kernel(16)
+    res = kernel_resources(kernel, device)
+    if device == "cpu":
+        assert res is None
+        assert "not a CUDA device" in kernel_resources_or_reason(kernel, device)
+    else:
+        assert set(res) == {"registers", "local_bytes"}
+        assert res["registers"] > 0 and res["local_bytes"] >= 0
+
+
+def test_bench_times_the_variant_kernels():
+    from batchlfd.bench_predicates import NEW_WARP_VARIANTS, config_bytes, run_predicate_bench
+
+    rows = run_predicate_bench("cpu", [100], [8], 1, False, variants=NEW_WARP_VARIANTS)
+    assert [r["method"] for r in rows] == ["warp-packed-tile", "warp-packed-rows", "numpy"]
+    for r in rows[:2]:
+        assert r["gb_per_s"] == pytest.approx(100 * config_bytes(8, "packed") / r["seconds"] / 1e9)
+        assert r["kernel_resources"] is None  # CPU
 
 
 @EXAMPLES
