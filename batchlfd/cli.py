@@ -437,8 +437,9 @@ def cmd_bench(args) -> int:
     machine = bench_predicates.machine_description(device)
     if args.what == "predicates":
         rows = bench_predicates.run_predicate_bench(
-            device, args.batches, args.cubes, args.repeat, include_python=not args.no_python
-        )
+            device, args.batches, args.cubes, args.repeat, include_python=not args.no_python,
+            variants=bench_predicates.ALL_WARP_VARIANTS,
+        )  # fmt: skip
         if args.format == "json":
             print(json.dumps({"machine": machine, "rows": rows}))
         else:

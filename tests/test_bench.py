@@ -4,7 +4,12 @@ import numpy as np
 
 from batchlfd.bench_learn import long_recording
 from batchlfd.bench_planner import cache_effect, learned_schemas, padded
-from batchlfd.bench_predicates import config_bytes, random_configs, run_predicate_bench
+from batchlfd.bench_predicates import (
+    ALL_WARP_VARIANTS,
+    config_bytes,
+    random_configs,
+    run_predicate_bench,
+)
 from batchlfd.kernels.evaluator import evaluate
 from batchlfd.pipeline import analyse
 
@@ -14,6 +19,8 @@ def test_predicate_bench_rows_and_bytes():
     assert {r["method"] for r in rows} == {
         "warp-packed-config", "warp-packed-cube", "warp-bytes-cube", "numpy", "python"
     }
+    rows = run_predicate_bench("cpu", [200], [4], 1, False, variants=ALL_WARP_VARIANTS)
+    assert {"warp-packed-tile", "warp-packed-rows"} <= {r["method"] for r in rows}
     assert all(r["configs_per_s"] > 0 for r in rows)
     assert config_bytes(4, "packed") < config_bytes(4, "bytes")
 
