@@ -58,6 +58,7 @@ def run_rollout_bench(
     rollouts_per_world: int = 1,
     dt_s: float = 0.002,
     overrides: dict | None = None,
+    jitter_m: float = 0.0,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
@@ -86,7 +87,7 @@ def run_rollout_bench(
         build_s = time.perf_counter() - t0
         res = run_goal(
             scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
-            planner, sim_worlds=sim, modes=modes, batch=w,
+            planner, sim_worlds=sim, modes=modes, batch=w, jitter_m=jitter_m,
         )  # fmt: skip
         last = res[modes[-1]]
         held = _goal_still_holds(sim, scenario, goal, last, hold_s) if hold_s > 0 else None
@@ -104,6 +105,7 @@ def run_rollout_bench(
             rows.append(_emit({
                 "part": "rollouts", "worlds": w, "graph": graph and sim.is_cuda, "goal": goal,
                 "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
+                "start_jitter_m": jitter_m,
                 "build_s": round(build_s, 2), **row,
                 "physics_steps": row["world_steps"] // w,
                 "mean_steps_per_rollout": sum(steps) / m.worlds,
@@ -217,6 +219,7 @@ if __name__ == "__main__":
     ap.add_argument("--dt-ms", type=float, default=2.0, help="physics step (ms)")
     ap.add_argument("--set", action="append", default=[], help="SimConfig override name=value")
     ap.add_argument("--graph-only", action="store_true", help="sweep: CUDA graph rows only")
+    ap.add_argument("--start-jitter-m", type=float, default=0.0, help="per-world tower xy shift")
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
@@ -234,6 +237,6 @@ if __name__ == "__main__":
             dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
             graph=not args.no_graph, modes=tuple(args.modes.split(",")),
             rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
-            overrides=sim_overrides(args.set),
+            overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m,
         )  # fmt: skip
     print(json.dumps({"machine": machine, "rows": out}))

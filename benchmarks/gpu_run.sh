@@ -6,7 +6,8 @@
 #   sweep  step throughput for SWEEP_WORLDS and each of VARIANTS ("DT_MS:name=value,..."),
 #          CUDA graph only unless BOTH=1, with the frame split
 #   roll   full goal3 rollouts: WORLDS, PRESET (default|none), MODES, GRAPH (1|0), DT_MS,
-#          RPW (rollouts per world: > 1 refills stopped worlds), SETS ("name=value,...")
+#          RPW (rollouts per world: > 1 refills stopped worlds), SETS ("name=value,..."),
+#          JITTER (per-world random xy shift of the start towers, m)
 #   arm    the shared bare arm + 4 cubes mujoco-warp baseline at ARM_WORLDS
 # Results go to $OUT, each file name ending in TAG.
 set -u
@@ -41,7 +42,7 @@ case "${PART:-pred}" in
     graph=""; [ "${GRAPH:-1}" = 0 ] && graph="--no-graph"
     timeout ${ROLL_S:-540} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds ${WORLDS:-1024} $graph \
       --preset ${PRESET:-default} --modes ${MODES:-open-loop,error-handling} --dt-ms ${DT_MS:-2} \
-      --rollouts-per-world ${RPW:-1} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
+      --rollouts-per-world ${RPW:-1} --start-jitter-m ${JITTER:-0} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
     echo "rollouts rc $?"
     grep -v -i "linesearch\|warn_overflow" "$OUT/roll$tag.err" | tail -n 12 ;;
   arm)
