@@ -59,12 +59,15 @@ def run_rollout_bench(
     dt_s: float = 0.002,
     overrides: dict | None = None,
     jitter_m: float = 0.0,
+    progress_s: float = 15.0,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
-    `hold_s` more seconds with the arms at rest, and the row of that mode says in how many
-    of the successful rollouts still in a world the goal still holds (are finished towers
-    stable?)."""
+    `hold_s` more seconds with the arms at rest, and a "hold" row says in how many of the
+    successful rollouts still in a world the goal still holds (are finished towers stable?).
+    Each mode's row is emitted (stderr, JSON line) as soon as it ends, and a "progress" row
+    at most every `progress_s` while it runs, so a run cut short still leaves its rate. The
+    kernels are compiled (and the graph captured) before any timing starts."""
     from batchlfd.sim.perturbations import PerturbationSpec
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.stats import run_goal
@@ -85,40 +88,89 @@ def run_rollout_bench(
         t0 = time.perf_counter()
         sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
         build_s = time.perf_counter() - t0
-        res = run_goal(
-            scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
-            planner, sim_worlds=sim, modes=modes, batch=w, jitter_m=jitter_m,
-        )  # fmt: skip
-        last = res[modes[-1]]
-        held = _goal_still_holds(sim, scenario, goal, last, hold_s) if hold_s > 0 else None
-        for m in res.values():
-            row = m.to_json(with_worlds=False)
-            events = [e for log in m.logs for e in log.events]
-            steps = [e["steps"] for e in events if e["kind"] == "action"]
-            stops = Counter(
-                f"{e['outcome']}: {e.get('reason', '')}" for e in events if e["kind"] == "stop"
-            )
-            literals = Counter(
-                f"{e['check']} {lit}" for e in events if e["kind"] == "check" and not e["ok"]
-                for lit in e["failed"]
+        t0 = time.perf_counter()
+        _warm_up(sim, scenario)  # kernel compilation and graph capture, outside the timings
+        warmup_s = time.perf_counter() - t0
+        common = {
+            "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
+            "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
+            "start_jitter_m": jitter_m, "build_s": round(build_s, 2),
+            "warmup_s": round(warmup_s, 2),
+        }  # fmt: skip
+        for mode in modes:
+            # One line at most every `progress_s`: what a run cut short still tells.
+            report = _progress_reporter(common, mode, sim, progress_s)
+            res = run_goal(
+                scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
+                planner, sim_worlds=sim, modes=(mode,), batch=w, jitter_m=jitter_m,
+                progress=report,
             )  # fmt: skip
-            rows.append(_emit({
-                "part": "rollouts", "worlds": w, "graph": graph and sim.is_cuda, "goal": goal,
-                "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
-                "start_jitter_m": jitter_m,
-                "build_s": round(build_s, 2), **row,
-                "physics_steps": row["world_steps"] // w,
-                "mean_steps_per_rollout": sum(steps) / m.worlds,
-                "mean_actions": len(steps) / m.worlds,
-                "mean_steps_per_action": sum(steps) / max(1, len(steps)),
-                "max_steps_per_action": max(steps, default=0),
-                "stops": dict(stops.most_common(8)),
-                "failed_literals": dict(literals.most_common(8)),
-                **({"hold_s": hold_s, "goal_holds_after_hold": held[0], "hold_of": held[1]}
-                   if held is not None and m is last else {}),
-            }))  # fmt: skip
+            m = res[mode]
+            rows.append(_emit(common | _mode_row(m, w)))
+        if hold_s > 0:
+            held, of = _goal_still_holds(sim, scenario, goal, m, hold_s)
+            rows.append(_emit(common | {"part": "hold", "mode": modes[-1], "hold_s": hold_s,
+                                        "goal_holds_after_hold": held, "hold_of": of}))  # fmt: skip
         del sim
     return rows
+
+
+def _mode_row(m, slots: int) -> dict:
+    row = m.to_json(with_worlds=False)
+    events = [e for log in m.logs for e in log.events]
+    steps = [e["steps"] for e in events if e["kind"] == "action"]
+    stops = Counter(f"{e['outcome']}: {e.get('reason', '')}" for e in events if e["kind"] == "stop")
+    literals = Counter(
+        f"{e['check']} {lit}" for e in events if e["kind"] == "check" and not e["ok"]
+        for lit in e["failed"]
+    )  # fmt: skip
+    return row | {
+        "physics_steps": row["world_steps"] // slots,
+        "mean_steps_per_rollout": sum(steps) / m.worlds,
+        "mean_actions": len(steps) / m.worlds,
+        "mean_steps_per_action": sum(steps) / max(1, len(steps)),
+        "max_steps_per_action": max(steps, default=0),
+        "stops": dict(stops.most_common(8)),
+        "failed_literals": dict(literals.most_common(8)),
+    }
+
+
+def _warm_up(sim, scenario) -> None:
+    """Two frames of a PICK in every world (compiles the kernels, captures the graph)."""
+    import numpy as np
+
+    from batchlfd.kernels.skills import SkillKind
+    from batchlfd.stats import start_poses
+
+    w = sim.world_count
+    pos, quat = start_poses(scenario, w, 0.0, 0)
+    sim.reset(pos, quat)
+    green = scenario.cube_names.index("green")
+    sim.command(np.full(w, SkillKind.PICK), np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
+    sim.run(2 * sim.config.substeps, until="steps")
+    sim.observe()
+
+
+def _progress_reporter(common: dict, mode: str, sim, every_s: float):
+    """A run_goal progress callback that emits a "progress" row at most every `every_s`."""
+    t0 = time.perf_counter()
+    steps0 = sim.step_count
+    last = [t0]
+
+    def report(goal, _mode, done, total) -> None:
+        now = time.perf_counter()
+        if now - last[0] < every_s and done < total:
+            return
+        last[0] = now
+        wall = now - t0
+        _emit(common | {
+            "part": "progress", "mode": mode, "done": done, "total": total,
+            "elapsed_s": round(wall, 2), "physics_steps": sim.step_count - steps0,
+            "rollouts_per_min": 60.0 * done / wall if wall > 0 else 0.0,
+            "world_steps_per_s": (sim.step_count - steps0) * sim.world_count / wall if wall > 0 else 0.0,
+        })  # fmt: skip
+
+    return report
 
 
 def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> tuple[int, int]:
@@ -164,14 +216,10 @@ def step_sweep(
     dt_s: float = 0.002,
     overrides: dict | None = None,
 ) -> list[dict]:
-    import numpy as np
-
-    from batchlfd.kernels.skills import SkillKind
+    from batchlfd.kernels.evaluator import resolve_device
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
-    from batchlfd.stats import start_poses
 
     scenario, _, _ = _learned("pyperplan")
-    from batchlfd.kernels.evaluator import resolve_device
 
     if not resolve_device(device).startswith("cuda"):
         graphs = (False,)  # CUDA graphs exist on CUDA devices only
@@ -182,14 +230,10 @@ def step_sweep(
             config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
             sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
             build_s = time.perf_counter() - t0
-            pos, quat = start_poses(scenario, w, 0.0, 0)
-            sim.reset(pos, quat)
-            green = scenario.cube_names.index("green")
-            sim.command(np.full(w, SkillKind.PICK), np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
-            sim.run(2 * sim.config.substeps)  # warm-up: module loads, graph capture
+            _warm_up(sim, scenario)  # every world now runs a PICK (about 2,000 steps long)
             steps = frames * sim.config.substeps
             t0 = time.perf_counter()
-            sim.run(steps)
+            sim.run(steps, until="steps")
             wall = time.perf_counter() - t0
             split = sim.profile_frame(5)
             rows.append(_emit({
