@@ -89,7 +89,7 @@ def run_rollout_bench(
         sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
         build_s = time.perf_counter() - t0
         t0 = time.perf_counter()
-        _warm_up(sim, scenario)  # kernel compilation and graph capture, outside the timings
+        _warm_up(sim, scenario, monitor=True)  # compilation and graph capture, not timed
         warmup_s = time.perf_counter() - t0
         common = {
             "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
@@ -135,8 +135,10 @@ def _mode_row(m, slots: int) -> dict:
     }
 
 
-def _warm_up(sim, scenario) -> None:
-    """Two frames of a PICK in every world (compiles the kernels, captures the graph)."""
+def _warm_up(sim, scenario, monitor: bool = False) -> None:
+    """Two frames of a PICK in every world: the step kernels are compiled and the graph
+    captured. With `monitor`, also one launch of every perturbation kernel and of the
+    predicate kernel (what the executor launches besides the step)."""
     import numpy as np
 
     from batchlfd.kernels.skills import SkillKind
@@ -145,8 +147,21 @@ def _warm_up(sim, scenario) -> None:
     w = sim.world_count
     pos, quat = start_poses(scenario, w, 0.0, 0)
     sim.reset(pos, quat)
+    kind = np.full(w, SkillKind.PICK)
     green = scenario.cube_names.index("green")
-    sim.command(np.full(w, SkillKind.PICK), np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
+    if monitor:
+        from batchlfd.execution import Observer
+        from batchlfd.kernels.evaluator import PredicateEvaluator
+        from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+
+        every = dict.fromkeys(PerturbationSpec.names(), 0.5)
+        perturber = Perturber(sim, PerturbationSpec.from_mapping(every))
+        perturber.before_action(kind)
+        evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=sim.device)
+        Observer(evaluator, scenario.cube_names).states(perturber.noisy(sim.observe()), [0])
+        perturber.between_actions()
+        sim.reset(pos, quat)
+    sim.command(kind, np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
     sim.run(2 * sim.config.substeps, until="steps")
     sim.observe()
 
@@ -204,7 +219,13 @@ def sim_overrides(items: list[str]) -> dict:
             raise ValueError(f"--set {item!r}: expected name=value for a numeric SimConfig field "
                 "(not dt_s, substeps or cuda_graph, which have their own options)")
         kind = types[name]
-        out[name] = value.lower() in ("1", "true") if kind is bool else kind(value)
+        try:
+            if kind is bool:
+                out[name] = {"1": True, "true": True, "0": False, "false": False}[value.lower()]
+            else:
+                out[name] = kind(value)
+        except (KeyError, ValueError):
+            raise ValueError(f"--set {item!r}: {value!r} is not a {kind.__name__}") from None
     return out
 
 
@@ -268,19 +289,27 @@ if __name__ == "__main__":
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
     args = ap.parse_args()
+    if args.start_jitter_m < 0:
+        ap.error(f"--start-jitter-m must be >= 0, got {args.start_jitter_m}")
     dev = resolve_device(args.device)
     machine = machine_description(dev)
     print("machine:", machine, file=sys.stderr, flush=True)
-    if args.sweep:
-        out = step_sweep(
-            dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
-            dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set),
-        )  # fmt: skip
-    else:
-        out = run_rollout_bench(
-            dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
-            graph=not args.no_graph, modes=tuple(args.modes.split(",")),
-            rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
-            overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m,
-        )  # fmt: skip
+    from batchlfd.sim.worlds import SimError
+
+    try:
+        if args.sweep:
+            out = step_sweep(
+                dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
+                dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set),
+            )  # fmt: skip
+        else:
+            out = run_rollout_bench(
+                dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
+                graph=not args.no_graph, modes=tuple(args.modes.split(",")),
+                rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
+                overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m,
+            )  # fmt: skip
+    except (ValueError, SimError) as exc:
+        print(f"bench_rollouts: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     print(json.dumps({"machine": machine, "rows": out}))

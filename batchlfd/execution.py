@@ -205,7 +205,7 @@ class BatchExecutor:
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
         obs_true = self.worlds.observe()
-        obs = self.perturber.noisy(obs_true) if self.perturber is not None else obs_true
+        obs = self.perturber.noisy(obs_true, which) if self.perturber is not None else obs_true
         view = View(obs_true, obs, self.observer.states(obs, which))
         self.timing["observe"] += time.perf_counter() - t0
         return view

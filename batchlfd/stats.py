@@ -18,6 +18,9 @@ import numpy as np
 from batchlfd.learning import ActionSchema
 from batchlfd.scene import Scenario
 
+# Simulated seconds an action may run before it is judged (4,000 steps of 2 ms).
+ACTION_BUDGET_S = 8.0
+
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval of a binomial proportion."""
@@ -134,6 +137,7 @@ def run_goal(
         t0 = time.perf_counter()
         ex = BatchExecutor(
             sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
+            steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),
             on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
         )  # fmt: skip
         logs = ex.run(

@@ -21,6 +21,7 @@ STREAM_FAULT = wp.constant(0)
 STREAM_DISPLACE = wp.constant(3)
 STREAM_REACH = wp.constant(5)
 STREAM_NOISE = wp.constant(7)
+STREAM_NOISE_CUBE = wp.constant(11)  # per-cube Gaussian draws, keyed by (rollout, cube)
 
 
 @wp.func
@@ -195,7 +196,8 @@ def observation_noise_kernel(
     rng = world_rng(seed, STREAM_NOISE, event_in[world], rollout_in[world])
     noisy = wp.randf(rng) < rate
     rng_i = wp.rand_init(
-        seed + STREAM_NOISE + EVENT_STRIDE * event_in[world], rollout_in[world] * 4096 + 1 + i
+        seed + STREAM_NOISE_CUBE + EVENT_STRIDE * event_in[world],
+        rollout_in[world] * cube_pos_in.shape[1] + i,
     )
     p = cube_pos_in[world, i]
     if noisy:

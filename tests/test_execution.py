@@ -254,7 +254,7 @@ class ShowsGoal:
         n = len(acted)
         return np.full(n, -1), np.full(n, -1)
 
-    def noisy(self, obs):
+    def noisy(self, obs, which=None):
         pos = obs.cube_pos_m.copy()
         pos[:, 2] = [0.6, 0.3, 0.025]
         return replace(obs, cube_pos_m=pos)
@@ -364,3 +364,16 @@ def test_a_rollouts_perturbations_do_not_depend_on_the_world_running_it():
     assert np.array_equal(swapped.fault.numpy(), ref_fault[order])
     assert np.array_equal(swapped.place_offset_m.numpy(), ref_off[order])
     assert (ref_fault != 0).any() and (np.abs(ref_off) > 0).any()  # something was drawn
+
+
+def test_only_the_worlds_whose_observation_is_used_draw_new_noise():
+    from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+
+    p = Perturber(FaultArrays(2), PerturbationSpec(observation_noise=(1.0, 0.01)), seed=1)
+    obs = Observation(np.zeros((2, 4, 3)), np.tile([0, 0, 0, 1.0], (2, 4, 1)), np.zeros((2, 3)),
+                      np.zeros(2, bool), np.full(2, -1), np.ones(2, bool))  # fmt: skip
+    first = p.noisy(obs, which=[1]).cube_pos_m
+    second = p.noisy(obs).cube_pos_m
+    assert np.abs(first).max() > 0
+    assert np.array_equal(first[0], second[0])  # world 0's counter did not advance
+    assert not np.array_equal(first[1], second[1])

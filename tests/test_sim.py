@@ -233,7 +233,6 @@ def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
     assert (obs.cube_pos_m[:, RED, 2] < 0.03).all()
 
 
-@pytest.mark.slow
 def tower_drift_m(worlds: ArmWorlds, settle_s: float = 1.0, hold_s: float = 4.0) -> float:
     """Largest cube displacement [m] of a four-cube tower, stacked a little off-centre and
     turned, over `hold_s` after settling."""
@@ -249,6 +248,7 @@ def tower_drift_m(worlds: ArmWorlds, settle_s: float = 1.0, hold_s: float = 4.0)
     return float(np.linalg.norm(worlds.observe().cube_pos_m - settled, axis=2).max())
 
 
+@pytest.mark.slow
 def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
     """MuJoCo's soft contacts let a stack slide about 0.3 mm per 5 s without the no-slip pass."""
     drift = tower_drift_m(worlds)

@@ -192,8 +192,10 @@ class Perturber:
         """`ArmWorlds.observe()` with observation noise on the cube positions."""
         return self.noisy(self.worlds.observe())
 
-    def noisy(self, obs: Observation) -> Observation:
-        """A copy of `obs` (a true observation) with observation noise on the cube positions."""
+    def noisy(self, obs: Observation, which=None) -> Observation:
+        """A copy of `obs` (a true observation) with observation noise on the cube positions.
+        Only the worlds in `which` (indices, default all: the ones whose observation is used)
+        advance their observation counters, so a rollout's noise depends on its own history."""
         rate, std = self.spec.observation_noise
         if rate <= 0.0 or std <= 0.0:
             return obs
@@ -206,5 +208,10 @@ class Perturber:
             outputs=[self._noisy],
             device=w.device,
         )
-        self._observation.assign(self._observation.numpy() + 1)
+        counts = self._observation.numpy()
+        if which is None:
+            counts += 1
+        else:
+            counts[np.asarray(which, dtype=np.int64)] += 1
+        self._observation.assign(counts)
         return replace(obs, cube_pos_m=self._noisy.numpy().astype(np.float64))
