@@ -456,7 +456,7 @@ def cmd_bench(args) -> int:
                 rows = run_rollout_bench(
                     device, args.worlds, preset=args.preset, planner_name=args.planner,
                     graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
-                    dt_s=args.dt_ms / 1e3,
+                    dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m,
                 )  # fmt: skip
             except ValueError as exc:
                 raise BatchLfdError(f"bench rollouts: {exc}") from None
@@ -605,6 +605,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
     s.add_argument(
         "--dt-ms", type=_positive_float, default=2.0, help="rollouts: physics step (ms)"
+    )
+    s.add_argument(
+        "--start-jitter-m",
+        type=_nonneg_float,
+        default=0.0,
+        help="rollouts: per-world random xy shift of each start tower, up to this (m)",
     )
     s.add_argument(
         "--rollouts-per-world",
