@@ -10,6 +10,10 @@
 #          JITTER (per-world random xy shift of the start towers, m)
 #   arm    the shared bare arm + 4 cubes mujoco-warp baseline at ARM_WORLDS
 # Results go to $OUT, each file name ending in TAG.
+# Plan learned the hard way: the first mujoco-warp use compiles for about 3 minutes, and a
+# machine can be taken back mid-call. Compile in a short first call (PART=sweep with one small
+# variant), then run rollouts with ROLL_S well inside the call; `bench_rollouts` prints a
+# progress row every 15 s, so a run cut short still leaves its rate in roll$TAG.err.
 set -u
 # The installed package maps batchlfd.kernels/tui/scenarios onto top-level folders; with only
 # PYTHONPATH there, links give the same layout.
