@@ -40,9 +40,9 @@ PYTHON_MAX_CONFIGS = 2000
 # (layout, threads) of the Warp kernels timed: packed bit masks with one thread per
 # configuration (the default up to 16 cubes) or per cube, and bytes with one per cube.
 WARP_VARIANTS = (("packed", "config"), ("packed", "cube"), ("bytes", "cube"))
-# Experimental packed kernels, not selectable in PredicateEvaluator (see VariantEvaluator):
-# "tile", one thread per row with the configuration's AABBs in shared memory (one launch),
-# and "rows", one thread per row after a pass that writes every AABB to a scratch array.
+# Experimental packed kernels (PredicateEvaluator threads, never chosen by "auto"): "tile",
+# one thread per row with the configuration's AABBs in shared memory (one launch), and
+# "rows", one thread per row after a pass that writes every AABB to a scratch array.
 NEW_WARP_VARIANTS = (("packed", "tile"), ("packed", "rows"))
 ALL_WARP_VARIANTS = WARP_VARIANTS + NEW_WARP_VARIANTS
 
@@ -116,96 +116,21 @@ def _row(method, device, batch, cube_count, seconds, note="", layout="bytes"):
     }
 
 
-def make_evaluator(edges_m, device: str, layout: str = "packed", threads: str = "auto", **kwargs):
-    """A PredicateEvaluator, or a VariantEvaluator for the threads of NEW_WARP_VARIANTS."""
-    from batchlfd.kernels.evaluator import PredicateEvaluator
-
-    if (layout, threads) in NEW_WARP_VARIANTS:
-        return variant_evaluator_class()(edges_m, device=device, threads=threads, **kwargs)
-    return PredicateEvaluator(edges_m, device=device, layout=layout, threads=threads, **kwargs)
-
-
 def time_warp(
     configs: dict[str, np.ndarray], device: str, repeat: int, layout: str = "packed",
     threads: str = "auto", resources: dict | None = None,
 ) -> float:  # fmt: skip
     """Median seconds of one synchronised launch on device-resident arrays. With a dict
     for `resources`, also fills it with :func:`launch_resources` of the launched kernels."""
-    ev = make_evaluator(configs["edges_m"], device, layout, threads)
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+
+    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout, threads=threads)
     inputs = ev.upload(configs["cube_pos_m"], configs["cube_quat_xyzw"], configs["hand_pos_m"],
                        configs["hand_closed"], configs["held"])
     seconds = statistics.median(ev.time_launch(inputs, repeat))
     if resources is not None:
         resources.update(launch_resources(ev))
     return seconds
-
-
-_VARIANT_EVALUATOR = None
-
-
-def variant_evaluator_class():
-    """:class:`PredicateEvaluator` for the experimental packed kernels (built on first use,
-    so that importing this module does not import Warp).
-
-    ``VariantEvaluator(edges_m, robot_base_m, thresholds, device, threads="tile" | "rows",
-    tile_rows=TILE_ROWS, block_dim=None)``: the packed layout, the same buffers, parameters,
-    :meth:`upload`, :meth:`time_launch` and :meth:`tables`; only :meth:`launch` differs.
-    ``block_dim`` (tile only) defaults to ``tile_rows``; the CPU runs one lane per block
-    unless ``wp.config.enable_cpu_blocks`` is set.
-    """
-    global _VARIANT_EVALUATOR
-    if _VARIANT_EVALUATOR is not None:
-        return _VARIANT_EVALUATOR
-    from batchlfd.config import DEFAULT_THRESHOLDS
-    from batchlfd.kernels.evaluator import PredicateEvaluator
-    from batchlfd.kernels.predicates import TILE_ROWS, launch_rows_packed, launch_tiled_packed
-
-    class VariantEvaluator(PredicateEvaluator):
-        def __init__(self, edges_m, robot_base_m=(0.0, 0.0, 0.0), thresholds=DEFAULT_THRESHOLDS,
-                     device="cpu", threads="tile", tile_rows=TILE_ROWS, block_dim=None):  # fmt: skip
-            if threads not in ("tile", "rows"):
-                raise ValueError(f"threads {threads!r} is not an experimental kernel")
-            if len(edges_m) > 32:
-                raise ValueError(f"the packed layout takes up to 32 cubes, not {len(edges_m)}")
-            super().__init__(edges_m, robot_base_m, thresholds, device, "packed", "cube")
-            self.threads = threads
-            self.tile_rows = tile_rows
-            self.block_dim = block_dim
-            self._scratch = None
-
-        def launch(self, cube_pos, cube_quat, hand_pos, hand_closed, held) -> None:
-            batch = cube_pos.shape[0]
-            if batch != self._batch:
-                self._allocate(batch)
-            model = (self._half, *self._params)
-            inputs = (cube_pos, cube_quat, hand_pos, hand_closed, held)
-            if self.threads == "tile":
-                launch_tiled_packed(model, inputs, self.out_packed, self.device,
-                                    self.tile_rows, self.block_dim)  # fmt: skip
-            else:
-                self._scratch = launch_rows_packed(
-                    model, inputs, self.out_packed, self.device, self._scratch
-                )
-
-    _VARIANT_EVALUATOR = VariantEvaluator
-    return VariantEvaluator
-
-
-def evaluator_kernels(ev) -> list[tuple[str, object, int | None]]:
-    """(name, Warp kernel, block_dim or None for the module default) of each launch that
-    ``ev.launch`` makes, in order."""
-    from batchlfd.kernels import predicates as k
-
-    if ev.threads == "tile":
-        block = ev.tile_rows if ev.block_dim is None else ev.block_dim
-        return [("tile", k.tiled_kernel(ev.tile_rows), block)]
-    if ev.threads == "rows":
-        return [("aabb", k.aabb_half_extents, None), ("rows", k.evaluate_predicates_rows, None)]
-    if ev.threads == "config":
-        return [("config", k.per_config_kernel(ev.cube_count), None)]
-    if ev.layout == "packed":
-        return [("cube", k.evaluate_predicates_packed, None)]
-    return [("cube", k.evaluate_predicates, None)]
 
 
 def kernel_resources_or_reason(kernel, device: str, block_dim: int | None = None) -> dict | str:
@@ -249,7 +174,7 @@ def launch_resources(ev) -> dict:
     on CUDA, or ``{"kernel_resources": None, "kernel_resources_reason": str}``."""
     out, reasons = {}, []
     try:
-        kernels = evaluator_kernels(ev)
+        kernels = ev.kernels()
     except Exception as exc:
         kernels, reasons = [], [f"{type(exc).__name__}: {exc}"]
     for name, kernel, block_dim in kernels:

@@ -10,14 +10,20 @@ from batchlfd.kernels.predicates import (
     CONFIG_CAPACITIES,
     HELD_NONE,
     HELD_UNKNOWN,
+    TILE_ROWS,
+    aabb_half_extents,
     evaluate_predicates,
     evaluate_predicates_packed,
+    evaluate_predicates_rows,
+    launch_rows_packed,
+    launch_tiled_packed,
     per_config_kernel,
+    tiled_kernel,
 )
 from batchlfd.symbols import TABLE_FIELDS, PredicateTables
 
 LAYOUTS = ("packed", "bytes")
-THREADS = ("config", "cube")
+THREADS = ("config", "cube", "tile", "rows")
 
 __all__ = [
     "CONFIG_CAPACITIES",
@@ -62,7 +68,12 @@ class PredicateEvaluator:
             32 cubes.
         threads: "config" (one thread per configuration; packed layout, up to 16 cubes) or
             "cube" (one thread per cube and configuration); "auto": config where it applies,
-            on CUDA only up to 8 cubes.
+            on CUDA only up to 8 cubes. Experimental, packed layout only, never chosen by
+            "auto": "tile" (one thread per cube and configuration, `tile_rows // n` whole
+            configurations per block, their AABBs in shared memory; `block_dim` defaults to
+            `tile_rows`, and the CPU runs one lane per block unless
+            ``wp.config.enable_cpu_blocks`` is set) and "rows" (a pass that writes every
+            AABB to a scratch array, then one thread per row).
     """
 
     def __init__(
@@ -73,6 +84,8 @@ class PredicateEvaluator:
         device: str | None = "cpu",
         layout: str = "auto",
         threads: str = "auto",
+        tile_rows: int = TILE_ROWS,
+        block_dim: int | None = None,
     ) -> None:
         self.device = resolve_device(device)
         self.cube_count = len(edges_m)
@@ -87,12 +100,16 @@ class PredicateEvaluator:
             # is 14% slower than one thread per cube.
             on_gpu = wp.get_device(self.device).is_cuda
             threads = "config" if fits and (not on_gpu or self.cube_count <= 8) else "cube"
-        if threads not in THREADS or (threads == "config" and not fits):
+        packed_only = threads in ("tile", "rows") and layout != "packed"
+        if threads not in THREADS or (threads == "config" and not fits) or packed_only:
             raise ValueError(
                 f"threads {threads!r} is not available for layout {layout!r} and "
                 f"{self.cube_count} cubes"
             )
         self.threads = threads
+        self.tile_rows = tile_rows
+        self.block_dim = block_dim
+        self._scratch = None  # the "rows" kernels' AABB array
         # "packed": bit masks, 9 bytes written per cube; "bytes": one uint8 per atom.
         self.layout = layout
         self.thresholds = thresholds
@@ -135,6 +152,16 @@ class PredicateEvaluator:
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
+        inputs = (cube_pos, cube_quat, hand_pos, hand_closed, held)
+        if self.threads == "tile":
+            launch_tiled_packed((self._half, *self._params), inputs, self.out_packed,
+                                self.device, self.tile_rows, self.block_dim)  # fmt: skip
+            return
+        if self.threads == "rows":
+            self._scratch = launch_rows_packed(
+                (self._half, *self._params), inputs, self.out_packed, self.device, self._scratch
+            )
+            return
         if self.threads == "config":
             wp.launch(
                 per_config_kernel(self.cube_count),
@@ -168,6 +195,20 @@ class PredicateEvaluator:
             ],
             device=self.device,
         )
+
+    def kernels(self) -> list[tuple[str, object, int | None]]:
+        """(name, Warp kernel, block_dim or None for the module default) of each launch
+        that :meth:`launch` makes, in order."""
+        if self.threads == "tile":
+            block = self.tile_rows if self.block_dim is None else self.block_dim
+            return [("tile", tiled_kernel(self.tile_rows), block)]
+        if self.threads == "rows":
+            return [("aabb", aabb_half_extents, None), ("rows", evaluate_predicates_rows, None)]
+        if self.threads == "config":
+            return [("config", per_config_kernel(self.cube_count), None)]
+        if self.layout == "packed":
+            return [("cube", evaluate_predicates_packed, None)]
+        return [("cube", evaluate_predicates, None)]
 
     def evaluate(
         self,

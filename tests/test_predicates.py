@@ -37,7 +37,7 @@ from hypothesis import strategies as st
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.kernels import evaluator
-from batchlfd.kernels.evaluator import evaluate
+from batchlfd.kernels.evaluator import PredicateEvaluator, evaluate
 from batchlfd.reference import (
     HELD_NONE,
     HELD_UNKNOWN,
@@ -281,7 +281,7 @@ def test_kernel_equals_reference_on_stacked_clutter(device, threads, seed, batch
     assert_matches_reference(seeded_clutter(seed, batch, n), device, threads)
 
 
-# The experimental packed kernels of the benchmark (batchlfd.bench_predicates.VariantEvaluator):
+# The experimental packed kernels (PredicateEvaluator threads "tile" and "rows"):
 # "tile" (AABBs in shared memory) and "rows" (two passes, AABBs in a scratch array). "tile" as
 # launched on the CPU runs one lane per block, which then takes every row itself; "tile-32" and
 # "tile-128" run 32 or 128 lanes per block (wp.config.enable_cpu_blocks on the CPU), so a
@@ -295,14 +295,12 @@ def variant_evaluate(args: dict, device: str, variant: str) -> PredicateTables:
     """evaluate(**args) with the experimental kernel named by `variant`."""
     import warp as wp
 
-    from batchlfd.bench_predicates import variant_evaluator_class
-
     threads, _, lanes = variant.partition("-")
     block_dim = int(lanes) if lanes else None
     a = {"robot_base_m": (0.0, 0.0, 0.0), **args}
-    ev = variant_evaluator_class()(
-        a["edges_m"], a["robot_base_m"], a.get("thresholds", THRESHOLDS), device, threads,
-        block_dim=block_dim,
+    ev = PredicateEvaluator(
+        a["edges_m"], a["robot_base_m"], a.get("thresholds", THRESHOLDS), device,
+        threads=threads, block_dim=block_dim,
     )  # fmt: skip
     saved = wp.config.enable_cpu_blocks
     wp.config.enable_cpu_blocks = block_dim is not None
@@ -705,3 +703,8 @@ def test_python_loop_equals_kernel_on_separated_scenes(device):
     assert fast.in_touch[0, 0, 3]
     assert not fast.in_touch[0, 3, 4]
     assert fast.reachable[1].tolist() == [True, True, True, True, False]
+
+
+def test_experimental_threads_need_the_packed_layout():
+    with pytest.raises(ValueError, match="threads 'tile' is not available for layout 'bytes'"):
+        PredicateEvaluator(np.full(4, 0.05), layout="bytes", threads="tile")
