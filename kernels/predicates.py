@@ -391,20 +391,11 @@ def _config_kernel(capacity: int):
                             between = cand_row[i] & cand_col[j] & ~(bit_i | bit_j)
                             if between == wp.uint32(0):
                                 above = above | bit_j
-                dx = x[i] - robot_base[0]
-                dy = y[i] - robot_base[1]
-                dz = z[i] - robot_base[2]
-                rsq = dx * dx + dy * dy + dz * dz
-                unary = int(0)
-                if (rested & bit_i) == wp.uint32(0):
-                    unary = unary | BIT_INTERACTABLE
-                if grasp == i:
-                    unary = unary | BIT_GRASPED
-                if rsq <= reach_sq and rsq >= min_reach_sq:
-                    unary = unary | BIT_REACHABLE
-                if wp.abs(z[i] - hz[i]) <= contact_tol:
-                    unary = unary | BIT_ON_TABLE
-                unary_out[b, i] = wp.uint8(unary)
+                unary_out[b, i] = unary_bits(
+                    i, wp.vec3(x[i], y[i], z[i]), wp.vec3(hx[i], hy[i], hz[i]), grasp,
+                    (rested & bit_i) != wp.uint32(0), robot_base, reach_sq, min_reach_sq,
+                    contact_tol,
+                )  # fmt: skip
                 above_out[b, i] = above
                 in_touch_out[b, i] = touch[i]
 
