@@ -212,13 +212,7 @@ class BatchExecutor:
 
     def _restart(self, worlds: np.ndarray, rollouts: np.ndarray, starts) -> None:
         """Reset `worlds` to the start poses of `rollouts`, with those rollouts' streams."""
-        pos = np.zeros((self.worlds.world_count, *starts[0].shape[1:]), np.float32)
-        quat = np.zeros((self.worlds.world_count, *starts[1].shape[1:]), np.float32)
-        quat[..., 3] = 1.0
-        pos[worlds], quat[worlds] = starts[0][rollouts], starts[1][rollouts]
-        mask = np.zeros(self.worlds.world_count, bool)
-        mask[worlds] = True
-        self.worlds.reset(pos, quat, mask)
+        self.worlds.reset_worlds(worlds, starts[0][rollouts], starts[1][rollouts])
         if self.perturber is not None:
             self.perturber.restart(worlds, rollouts)
 

@@ -113,3 +113,74 @@ def gather_cubes_kernel(
     q = wp.transform_get_rotation(x)
     cube_pos_out[world, i] = wp.transform_get_translation(x)
     cube_quat_out[world, i] = wp.vec4(q[0], q[1], q[2], q[3])
+
+
+@wp.kernel(enable_backward=False)
+def reset_worlds_kernel(
+    # Model:
+    coords_per_world: int,
+    dofs_per_world: int,
+    arm_coord_count: int,
+    cube_count: int,
+    arm_q: wp.array[float],
+    finger_open_m: float,
+    kind_none: int,
+    status_idle: int,
+    # Data in:
+    worlds_in: wp.array[wp.int32],
+    cubes_in: wp.array2d[float],
+    # Data out:
+    joint_q_out: wp.array[float],
+    joint_qd_out: wp.array[float],
+    joint_target_q_out: wp.array[float],
+    ik_joint_q_out: wp.array2d[float],
+    skill_kind_out: wp.array[wp.int32],
+    skill_status_out: wp.array[wp.int32],
+    phase_out: wp.array[wp.int32],
+    phase_time_out: wp.array[float],
+    finger_target_out: wp.array[float],
+    fault_out: wp.array[wp.int32],
+    place_offset_out: wp.array[wp.vec2],
+):
+    """Reset world worlds_in[k] (one thread each): arm at arm_q with zero velocity and the same
+    targets, cubes at cubes_in[k] (cube_count x (pos, quat xyzw)), skill idle (kind_none,
+    status_idle), gripper open, no fault."""
+    k = wp.tid()
+    world = worlds_in[k]
+    q0 = world * coords_per_world
+    for j in range(arm_coord_count):
+        joint_q_out[q0 + j] = arm_q[j]
+        joint_target_q_out[q0 + j] = arm_q[j]
+        ik_joint_q_out[world, j] = arm_q[j]
+    for j in range(cube_count * 7):
+        joint_q_out[q0 + arm_coord_count + j] = cubes_in[k, j]
+    for j in range(dofs_per_world):
+        joint_qd_out[world * dofs_per_world + j] = 0.0
+    skill_kind_out[world] = kind_none
+    skill_status_out[world] = status_idle
+    phase_out[world] = 0
+    phase_time_out[world] = 0.0
+    finger_target_out[world] = finger_open_m
+    fault_out[world] = 0
+    place_offset_out[world] = wp.vec2(0.0, 0.0)
+
+
+@wp.kernel(enable_backward=False)
+def reset_targets_kernel(
+    # Model:
+    bodies_per_world: int,
+    hand_body: int,
+    tcp_offset_m: wp.vec3,
+    # Data in:
+    worlds_in: wp.array[wp.int32],
+    body_q_in: wp.array[wp.transform],
+    # Data out:
+    tcp_target_out: wp.array[wp.vec3],
+    rot_target_out: wp.array[wp.vec4],
+):
+    """After forward kinematics of reset worlds: hold the TCP where it is (one thread a world)."""
+    world = worlds_in[wp.tid()]
+    hand = body_q_in[world * bodies_per_world + hand_body]
+    q = wp.transform_get_rotation(hand)
+    tcp_target_out[world] = wp.transform_point(hand, tcp_offset_m)
+    rot_target_out[world] = wp.vec4(q[0], q[1], q[2], q[3])

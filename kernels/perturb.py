@@ -203,3 +203,33 @@ def observation_noise_kernel(
     if noisy:
         p = p + std_m * wp.vec3(wp.randn(rng_i), wp.randn(rng_i), wp.randn(rng_i))
     cube_pos_out[world, i] = p
+
+
+@wp.kernel(enable_backward=False)
+def restart_streams_kernel(
+    # Data in:
+    worlds_in: wp.array[wp.int32],
+    rollouts_in: wp.array[wp.int32],
+    # Data out:
+    rollout_out: wp.array[wp.int32],
+    action_out: wp.array[wp.int32],
+    observation_out: wp.array[wp.int32],
+):
+    """World worlds_in[k] starts rollout rollouts_in[k]: its counters go back to zero."""
+    k = wp.tid()
+    world = worlds_in[k]
+    rollout_out[world] = rollouts_in[k]
+    action_out[world] = 0
+    observation_out[world] = 0
+
+
+@wp.kernel(enable_backward=False)
+def advance_counter_kernel(
+    # Data in:
+    worlds_in: wp.array[wp.int32],
+    # Data out:
+    counter_out: wp.array[wp.int32],
+):
+    """counter_out[worlds_in[k]] += 1 (distinct worlds, one thread each)."""
+    world = worlds_in[wp.tid()]
+    counter_out[world] = counter_out[world] + 1

@@ -40,11 +40,11 @@ class KinematicWorlds:
     def command(self, kind, a, b, xy):
         self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
 
-    def reset(self, pos, quat, mask):
-        self.pos[mask] = pos[mask]
-        self.held[mask] = -1
-        self.actions[mask] = 0
-        self.resets.append(np.flatnonzero(mask).tolist())
+    def reset_worlds(self, worlds, pos, quat):
+        self.pos[worlds] = pos
+        self.held[worlds] = -1
+        self.actions[worlds] = 0
+        self.resets.append(sorted(int(w) for w in worlds))
 
     def run(self, max_steps, until="all"):
         kind, a, b, xy = self.pending
@@ -109,10 +109,10 @@ class TimedWorlds(KinematicWorlds):
         status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
         return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
 
-    def reset(self, pos, quat, mask):
-        super().reset(pos, quat, mask)
-        self.remaining[mask] = 0
-        for w in np.flatnonzero(mask):
+    def reset_worlds(self, worlds, pos, quat):
+        super().reset_worlds(worlds, pos, quat)
+        self.remaining[worlds] = 0
+        for w in worlds:
             self.current[w] = None
 
 

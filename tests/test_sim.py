@@ -71,6 +71,31 @@ def test_reset_rejects_wrong_shapes(worlds: ArmWorlds):
         worlds.reset(np.zeros((2, 3, 3)), np.zeros((2, 3, 4)))
 
 
+def test_reset_worlds_resets_only_those_worlds(worlds: ArmWorlds):
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    w = worlds.world_count
+    worlds.command(np.full(w, SkillKind.PICK), np.zeros(w), np.full(w, -1), np.zeros((w, 2)))
+    assert worlds.run(40, until="steps").tolist() == [SkillStatus.RUNNING] * 2
+    before = worlds.observe()
+    moved = TABLE_POS_M[::-1].copy()
+    worlds.reset_worlds(np.array([1]), moved[None], np.tile(yaw_quat(0.2), (1, 4, 1)))
+    after = worlds.observe()
+    # world 0 is untouched, mid-pick; world 1 is back home, idle, with the new cubes
+    np.testing.assert_allclose(after.hand_pos_m[0], before.hand_pos_m[0], atol=1e-6)
+    np.testing.assert_allclose(after.cube_pos_m[0], before.cube_pos_m[0], atol=1e-6)
+    np.testing.assert_allclose(after.cube_pos_m[1], moved, atol=1e-5)
+    np.testing.assert_allclose(after.hand_pos_m[1], [0.35, 0.0, 0.30], atol=1e-4)
+    assert worlds.skill_status.numpy().tolist() == [SkillStatus.RUNNING, SkillStatus.IDLE]
+    np.testing.assert_allclose(worlds.tcp_target.numpy()[1], [0.35, 0.0, 0.30], atol=1e-4)
+    assert np.abs(worlds.state.joint_qd.numpy().reshape(w, -1)[1]).max() == 0.0
+    # the reset world holds still while world 0's pick goes on
+    assert worlds.run(20, until="steps")[0] == SkillStatus.RUNNING
+    np.testing.assert_allclose(worlds.observe().hand_pos_m[1], [0.35, 0.0, 0.30], atol=2e-3)
+    with pytest.raises(SimError, match="distinct"):
+        worlds.reset_worlds(np.array([1, 1]), np.zeros((2, 4, 3)), np.zeros((2, 4, 4)))
+
+
 def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
     pos, quat = scene(2)
     pos[0, RED, :2] = [0.85, 0.30]  # beyond a top-down grasp's reach

@@ -118,11 +118,20 @@ class Perturber:
         """Worlds `worlds` (indices) start rollouts `rollouts` (ids, same length): their
         action and observation counters go back to zero and they draw from those rollouts'
         streams, so a rollout's perturbations do not depend on the world that runs it."""
-        worlds = np.asarray(worlds, dtype=np.int64)
-        for arr, value in ((self._rollout, rollouts), (self._action, 0), (self._observation, 0)):
-            a = arr.numpy()
-            a[worlds] = value
-            arr.assign(a)
+        worlds = np.asarray(worlds, dtype=np.int32).reshape(-1)
+        rollouts = np.asarray(rollouts, dtype=np.int32).reshape(-1)
+        if worlds.shape != rollouts.shape:
+            raise ValueError(f"restart: {len(worlds)} worlds for {len(rollouts)} rollouts")
+        if len(worlds) == 0:
+            return
+        d = self.worlds.device
+        wp.launch(
+            perturb.restart_streams_kernel,
+            dim=len(worlds),
+            inputs=[wp.array(worlds, dtype=wp.int32, device=d), wp.array(rollouts, dtype=wp.int32, device=d)],
+            outputs=[self._rollout, self._action, self._observation],
+            device=d,
+        )
 
     def before_action(self, kind: np.ndarray) -> None:
         """Sample the grasp failure / drop / placement error of the action each world starts
@@ -208,10 +217,13 @@ class Perturber:
             outputs=[self._noisy],
             device=w.device,
         )
-        counts = self._observation.numpy()
-        if which is None:
-            counts += 1
-        else:
-            counts[np.asarray(which, dtype=np.int64)] += 1
-        self._observation.assign(counts)
+        which = np.arange(w.world_count) if which is None else np.unique(np.asarray(which))
+        if len(which):
+            wp.launch(
+                perturb.advance_counter_kernel,
+                dim=len(which),
+                inputs=[wp.array(which.astype(np.int32), dtype=wp.int32, device=w.device)],
+                outputs=[self._observation],
+                device=w.device,
+            )
         return replace(obs, cube_pos_m=self._noisy.numpy().astype(np.float64))

@@ -130,13 +130,6 @@ class Observation:
     skill_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
 
 
-def _rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Vector v (3,) rotated by each unit quaternion of q_xyzw (k, 4)."""
-    u, w = q_xyzw[:, :3], q_xyzw[:, 3:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def _solver_options(config: SimConfig) -> dict:
     return {
         "solver": "newton",
@@ -301,6 +294,8 @@ class ArmWorlds:
         w, d = self.world_count, self.device
         self.tcp_offset = wp.vec3(*self.layout.tcp_offset_m)
         self.cube_edges = wp.array(self.cube_edges_m, dtype=float, device=d)
+        home = np.concatenate([self._home_q, [c.finger_open_m] * 2]).astype(np.float32)
+        self._arm_q_wp = wp.array(home, dtype=float, device=d)  # arm coordinates at reset
         self.skill_kind = wp.zeros(w, dtype=wp.int32, device=d)
         self.skill_status = wp.zeros(w, dtype=wp.int32, device=d)
         self.phase = wp.zeros(w, dtype=wp.int32, device=d)
@@ -385,46 +380,58 @@ class ArmWorlds:
         mask = np.ones(w, dtype=bool) if world_mask is None else np.asarray(world_mask, dtype=bool)
         if mask.shape != (w,):
             raise SimError(f"world_mask must have shape ({w},), got {mask.shape}")
-        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
-        cpw, dpw = self.coords_per_world, self.dofs_per_world
-        q = self.state_0.joint_q.numpy().reshape(w, cpw)
-        qd = self.state_0.joint_qd.numpy().reshape(w, dpw)
-        target = self.control.joint_target_q.numpy().reshape(w, cpw)
-        arm_q = np.concatenate([self._home_q, [self.config.finger_open_m] * 2]).astype(np.float32)
-        cubes = np.concatenate([pos, quat], axis=-1).reshape(w, n * 7)
-        q[mask, : self.cube_coord_start] = arm_q
-        q[mask, self.cube_coord_start :] = cubes[mask]
-        qd[mask] = 0.0
-        target[mask, : self.cube_coord_start] = arm_q
-        self.state_0.joint_q.assign(q.reshape(-1))
-        self.state_0.joint_qd.assign(qd.reshape(-1))
-        self.control.joint_target_q.assign(target.reshape(-1))
-        ikq = self.ik_joint_q.numpy()
-        ikq[mask] = arm_q
-        self.ik_joint_q.assign(ikq)
-        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        self.reset_worlds(np.flatnonzero(mask), pos[mask], quat[mask])
 
-        hand = self.state_0.body_q.numpy().reshape(w, self.bodies_per_world, 7)[
-            :, self.layout.hand_body
-        ]
-        for name, value in (
-            ("skill_kind", SkillKind.NONE), ("skill_status", SkillStatus.IDLE), ("phase", 0),
-            ("phase_time", 0.0), ("finger_target", self.config.finger_open_m), ("fault", 0),
-        ):  # fmt: skip
-            arr = getattr(self, name)
-            a = arr.numpy()
-            a[mask] = value
-            arr.assign(a)
-        tcp = hand[:, :3] + _rotate(hand[:, 3:], np.asarray(self.layout.tcp_offset_m, np.float32))
-        for arr, value in ((self.tcp_target, tcp), (self.rot_target, hand[:, 3:]),
-                           (self.place_offset_m, np.zeros((w, 2)))):  # fmt: skip
-            a = arr.numpy()
-            a[mask] = value[mask]
-            arr.assign(a)
+    def reset_worlds(
+        self, worlds: np.ndarray, cube_pos_m: np.ndarray, cube_quat_xyzw: np.ndarray
+    ) -> None:
+        """`reset` of the worlds `worlds` (K,) indices only, with their cube poses (K,
+        cube_count, 3 / 4). Kernels write the device state in place: the data sent is the K
+        worlds' poses and a (W,) mask, and nothing is read back, so a refill costs the same
+        whatever the world count."""
+        w, n = self.world_count, self.cube_count
+        idx = np.asarray(worlds, dtype=np.int32).reshape(-1)
+        k = len(idx)
+        pos = np.asarray(cube_pos_m, dtype=np.float32)
+        quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
+        if pos.shape != (k, n, 3) or quat.shape != (k, n, 4):
+            raise SimError(
+                f"reset_worlds expects cube poses of shape ({k}, {n}, 3) and ({k}, {n}, 4) for "
+                f"{k} worlds, got {pos.shape} and {quat.shape}"
+            )
+        if k and (idx.min() < 0 or idx.max() >= w or len(np.unique(idx)) != k):
+            raise SimError(f"reset_worlds: world indices must be distinct and in [0, {w}), got {idx.tolist()}")
+        if k == 0:
+            return
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        d = self.device
+        idx_wp = wp.array(idx, dtype=wp.int32, device=d)
+        cubes = wp.array(np.concatenate([pos, quat], axis=-1).reshape(k, n * 7), dtype=float, device=d)
+        wp.launch(
+            arm_state.reset_worlds_kernel,
+            dim=k,
+            inputs=[self.coords_per_world, self.dofs_per_world, self.cube_coord_start, n,
+                    self._arm_q_wp, self.config.finger_open_m, int(SkillKind.NONE),
+                    int(SkillStatus.IDLE), idx_wp, cubes],
+            outputs=[self.state_0.joint_q, self.state_0.joint_qd, self.control.joint_target_q,
+                     self.ik_joint_q, self.skill_kind, self.skill_status, self.phase,
+                     self.phase_time, self.finger_target, self.fault, self.place_offset_m],
+            device=d,
+        )  # fmt: skip
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        wp.launch(
+            arm_state.reset_targets_kernel,
+            dim=k,
+            inputs=[self.bodies_per_world, self.layout.hand_body, self.tcp_offset, idx_wp,
+                    self.state_0.body_q],
+            outputs=[self.tcp_target, self.rot_target],
+            device=d,
+        )  # fmt: skip
         if self.solver is not None:
-            mask_wp = wp.array(np.append(mask, False), dtype=wp.bool, device=self.device)
-            self.solver.reset(self.state_0, world_mask=mask_wp, flags=0)
-        for i in np.flatnonzero(mask) if self._world_solvers else []:
+            mask = np.zeros(w + 1, dtype=bool)
+            mask[idx] = True
+            self.solver.reset(self.state_0, world_mask=wp.array(mask, dtype=wp.bool, device=d), flags=0)
+        for i in idx if self._world_solvers else []:
             self._world_solvers[i].reset(self._world_states[i][0], flags=0)
         self._dirty = True
 
