@@ -188,6 +188,7 @@ class ArmWorlds:
         self.cube_body_start = self.layout.body_start + self.layout.body_count
         self.cube_coord_start = self.layout.coord_count
         self.cube_dof_start = self.layout.coord_count
+        self._articulation_world = self.model.articulation_world.numpy()
 
         self.state_0 = self.model.state()
         self.state_1 = self.model.state()
@@ -418,7 +419,9 @@ class ArmWorlds:
                      self.phase_time, self.finger_target, self.fault, self.place_offset_m],
             device=d,
         )  # fmt: skip
-        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0)
+        fk_mask = np.isin(self._articulation_world, idx)  # the reset worlds' articulations
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
+                       mask=wp.array(fk_mask, dtype=wp.bool, device=d))  # fmt: skip
         wp.launch(
             arm_state.reset_targets_kernel,
             dim=k,
