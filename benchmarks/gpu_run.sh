@@ -14,6 +14,11 @@
 # machine can be taken back mid-call. Compile in a short first call (PART=sweep with one small
 # variant), then run rollouts with ROLL_S well inside the call; `bench_rollouts` prints a
 # progress row every 15 s, so a run cut short still leaves its rate in roll$TAG.err.
+# Calls of more than about a minute were taken back again and again (session 10), so run long
+# parts in the background and fetch with short calls while the machine is held:
+#   setsid nohup bash -c '. /tmp/gpuenv; export OUT=/tmp/res; mkdir -p $OUT; PART=... bash
+#     benchmarks/gpu_run.sh' > /tmp/job.log 2>&1 < /dev/null &
+#   then every ~20 s (idle release is 30 s): tail -n 5 /tmp/job.log; cp /tmp/res/* "$OUT"/
 set -u
 # The installed package maps batchlfd.kernels/tui/scenarios onto top-level folders; with only
 # PYTHONPATH there, links give the same layout.
@@ -27,7 +32,7 @@ sets_args() { local IFS=,; for kv in $1; do [ -n "$kv" ] && printf -- '--set %s 
 case "${PART:-pred}" in
   pred)
     timeout ${PRED_S:-300} python3 -m batchlfd.bench_predicates --device cuda:0 --batches ${PRED_BATCHES:-10000 100000 1000000 4000000} \
-      --cubes 4 8 16 --no-python --numpy-max-batch ${NUMPY_MAX:-100000} --repeat 10 --format json > "$OUT/pred$tag.json" 2> "$OUT/pred$tag.err"
+      --cubes ${PRED_CUBES:-4 8 16} --no-python --numpy-max-batch ${NUMPY_MAX:-100000} --repeat 10 --format json > "$OUT/pred$tag.json" 2> "$OUT/pred$tag.err"
     echo "predicates rc $?"
     timeout ${BASE_S:-90} python3 .gpu/baselines/naive_predicates_and_xpbd.py 16384 > "$OUT/baseline$tag.txt" 2>&1
     echo "baseline rc $?"
