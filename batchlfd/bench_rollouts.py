@@ -94,7 +94,7 @@ def run_rollout_bench(
         common = {
             "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
-            "start_jitter_m": jitter_m, "build_s": round(build_s, 2),
+            "start_jitter_m": jitter_m, "seed": seed, "build_s": round(build_s, 2),
             "warmup_s": round(warmup_s, 2),
         }  # fmt: skip
         for mode in modes:
@@ -285,6 +285,7 @@ if __name__ == "__main__":
     ap.add_argument("--set", action="append", default=[], help="SimConfig override name=value")
     ap.add_argument("--graph-only", action="store_true", help="sweep: CUDA graph rows only")
     ap.add_argument("--start-jitter-m", type=float, default=0.0, help="per-world tower xy shift")
+    ap.add_argument("--seed", type=int, default=0, help="perturbation and start-jitter seed")
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
@@ -307,7 +308,7 @@ if __name__ == "__main__":
                 dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
                 graph=not args.no_graph, modes=tuple(args.modes.split(",")),
                 rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
-                overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m,
+                overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
             )  # fmt: skip
     except (ValueError, SimError) as exc:
         print(f"bench_rollouts: error: {exc}", file=sys.stderr)
