@@ -71,29 +71,79 @@ def test_reset_rejects_wrong_shapes(worlds: ArmWorlds):
         worlds.reset(np.zeros((2, 3, 3)), np.zeros((2, 3, 4)))
 
 
-def test_reset_worlds_resets_only_those_worlds(worlds: ArmWorlds):
-    pos, quat = scene(2)
-    worlds.reset(pos, quat)
+RESET_ARRAYS = (
+    "state.joint_q", "state.joint_qd", "state.body_q", "state.body_qd", "control.joint_target_q",
+    "ik_joint_q", "skill_kind", "skill_status", "phase", "phase_time", "finger_target", "fault",
+    "tcp_target", "rot_target", "place_offset_m",
+)  # fmt: skip
+
+
+def per_world(worlds: ArmWorlds) -> dict[str, np.ndarray]:
+    """Every array `reset_worlds` may write, as (world_count, -1)."""
+    out = {}
+    for name in RESET_ARRAYS:
+        obj = worlds
+        for part in name.split("."):
+            obj = getattr(obj, part)
+        out[name] = obj.numpy().reshape(worlds.world_count, -1).copy()
+    return out
+
+
+def check_reset_worlds(worlds: ArmWorlds, target: int) -> None:
+    """Reset world `target` mid-pick: every other world is bit-for-bit unchanged, and every
+    field of `target` has its reset value."""
     w = worlds.world_count
+    pos, quat = scene(w)
+    worlds.reset(pos, quat)
     worlds.command(np.full(w, SkillKind.PICK), np.zeros(w), np.full(w, -1), np.zeros((w, 2)))
-    assert worlds.run(40, until="steps").tolist() == [SkillStatus.RUNNING] * 2
-    before = worlds.observe()
+    assert (worlds.run(40, until="steps") == SkillStatus.RUNNING).all()
+    worlds.fault.assign(np.full(w, 1, np.int32))
+    worlds.place_offset_m.assign(np.full((w, 2), 0.01, np.float32))
+    before = per_world(worlds)
     moved = TABLE_POS_M[::-1].copy()
-    worlds.reset_worlds(np.array([1]), moved[None], np.tile(yaw_quat(0.2), (1, 4, 1)))
-    after = worlds.observe()
-    # world 0 is untouched, mid-pick; world 1 is back home, idle, with the new cubes
-    np.testing.assert_allclose(after.hand_pos_m[0], before.hand_pos_m[0], atol=1e-6)
-    np.testing.assert_allclose(after.cube_pos_m[0], before.cube_pos_m[0], atol=1e-6)
-    np.testing.assert_allclose(after.cube_pos_m[1], moved, atol=1e-5)
-    np.testing.assert_allclose(after.hand_pos_m[1], [0.35, 0.0, 0.30], atol=1e-4)
-    assert worlds.skill_status.numpy().tolist() == [SkillStatus.RUNNING, SkillStatus.IDLE]
-    np.testing.assert_allclose(worlds.tcp_target.numpy()[1], [0.35, 0.0, 0.30], atol=1e-4)
-    assert np.abs(worlds.state.joint_qd.numpy().reshape(w, -1)[1]).max() == 0.0
-    # the reset world holds still while world 0's pick goes on
-    assert worlds.run(20, until="steps")[0] == SkillStatus.RUNNING
-    np.testing.assert_allclose(worlds.observe().hand_pos_m[1], [0.35, 0.0, 0.30], atol=2e-3)
-    with pytest.raises(SimError, match="distinct"):
-        worlds.reset_worlds(np.array([1, 1]), np.zeros((2, 4, 3)), np.zeros((2, 4, 4)))
+    q = np.array([0.0, 0.0, 0.2, 0.4])  # not normalised: reset normalises it
+    worlds.reset_worlds(np.array([target]), moved[None], np.tile(q, (1, 4, 1)))
+    after = per_world(worlds)
+    others = np.arange(w) != target
+    for name in RESET_ARRAYS:
+        assert np.array_equal(after[name][others], before[name][others]), name
+    home = worlds._arm_q_wp.numpy()
+    arm = worlds.cube_coord_start
+    got = {name: v[target] for name, v in after.items()}
+    np.testing.assert_array_equal(got["state.joint_q"][:arm], home)
+    cubes = np.concatenate([moved, np.tile(q / np.linalg.norm(q), (4, 1))], axis=1).reshape(-1)
+    np.testing.assert_allclose(got["state.joint_q"][arm:], cubes, atol=1e-6)
+    assert not got["state.joint_qd"].any()
+    np.testing.assert_array_equal(got["control.joint_target_q"][:arm], home)
+    np.testing.assert_array_equal(got["ik_joint_q"], home)
+    assert got["skill_kind"][0] == SkillKind.NONE and got["skill_status"][0] == SkillStatus.IDLE
+    assert got["phase"][0] == 0 and got["phase_time"][0] == 0.0 and got["fault"][0] == 0
+    assert got["finger_target"][0] == worlds.config.finger_open_m
+    assert not got["place_offset_m"].any()
+    np.testing.assert_allclose(got["tcp_target"], [0.35, 0.0, 0.30], atol=1e-4)
+    hand = got["state.body_q"].reshape(-1, 7)[worlds.layout.hand_body]
+    np.testing.assert_allclose(got["rot_target"], hand[3:], atol=1e-6)
+    obs = worlds.observe()
+    np.testing.assert_allclose(obs.cube_pos_m[target], moved, atol=1e-5)
+    np.testing.assert_allclose(obs.hand_pos_m[target], [0.35, 0.0, 0.30], atol=1e-4)
+    # the reset world holds still while the others' picks go on
+    status = worlds.run(20, until="steps")
+    assert (status[others] == SkillStatus.RUNNING).all() and status[target] == SkillStatus.IDLE
+    np.testing.assert_allclose(worlds.observe().hand_pos_m[target], [0.35, 0.0, 0.30], atol=2e-3)
+
+
+def test_reset_worlds_resets_only_those_worlds(worlds: ArmWorlds):
+    check_reset_worlds(worlds, target=1)
+    for bad in (np.array([1, 1]), np.array([2]), np.array([True, False])):
+        with pytest.raises(SimError, match="reset_worlds"):
+            worlds.reset_worlds(bad, np.zeros((len(bad), 4, 3)), np.zeros((len(bad), 4, 4)))
+
+
+@pytest.mark.slow
+def test_reset_worlds_on_mujoco_warp():
+    """The GPU path (one batched mujoco-warp model, the solver's masked reset), here on Warp's
+    CPU device."""
+    check_reset_worlds(ArmWorlds(np.full(4, EDGE_M), 3, device="cpu", solver="mujoco_warp"), target=1)
 
 
 def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):

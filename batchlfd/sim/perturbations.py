@@ -23,7 +23,7 @@ import numpy as np
 import warp as wp
 
 from batchlfd.kernels import perturb
-from batchlfd.sim.worlds import ArmWorlds, Observation
+from batchlfd.sim.worlds import ArmWorlds, Observation, world_indices
 
 REACH_M = 0.9
 
@@ -118,7 +118,7 @@ class Perturber:
         """Worlds `worlds` (indices) start rollouts `rollouts` (ids, same length): their
         action and observation counters go back to zero and they draw from those rollouts'
         streams, so a rollout's perturbations do not depend on the world that runs it."""
-        worlds = np.asarray(worlds, dtype=np.int32).reshape(-1)
+        worlds = world_indices(worlds, self.worlds.world_count, "restart")
         rollouts = np.asarray(rollouts, dtype=np.int32).reshape(-1)
         if worlds.shape != rollouts.shape:
             raise ValueError(f"restart: {len(worlds)} worlds for {len(rollouts)} rollouts")
@@ -218,6 +218,7 @@ class Perturber:
             device=w.device,
         )
         which = np.arange(w.world_count) if which is None else np.unique(np.asarray(which))
+        which = world_indices(which, w.world_count, "noisy")
         if len(which):
             wp.launch(
                 perturb.advance_counter_kernel,

@@ -130,6 +130,18 @@ class Observation:
     skill_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
 
 
+def world_indices(worlds, world_count: int, what: str) -> np.ndarray:
+    """`worlds` as distinct int32 world indices in [0, world_count); a SimError naming `what`
+    otherwise (a bool mask is refused: it would read as indices 0 and 1)."""
+    arr = np.asarray(worlds)
+    if arr.dtype == bool or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise SimError(f"{what}: world indices must be integers, got dtype {arr.dtype}")
+    idx = arr.astype(np.int32).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= world_count or len(np.unique(idx)) != idx.size):
+        raise SimError(f"{what}: world indices must be distinct and in [0, {world_count}), got {idx.tolist()}")
+    return idx
+
+
 def _solver_options(config: SimConfig) -> dict:
     return {
         "solver": "newton",
@@ -391,7 +403,7 @@ class ArmWorlds:
         worlds' poses and a (W,) mask, and nothing is read back, so a refill costs the same
         whatever the world count."""
         w, n = self.world_count, self.cube_count
-        idx = np.asarray(worlds, dtype=np.int32).reshape(-1)
+        idx = world_indices(worlds, w, "reset_worlds")
         k = len(idx)
         pos = np.asarray(cube_pos_m, dtype=np.float32)
         quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
@@ -400,8 +412,6 @@ class ArmWorlds:
                 f"reset_worlds expects cube poses of shape ({k}, {n}, 3) and ({k}, {n}, 4) for "
                 f"{k} worlds, got {pos.shape} and {quat.shape}"
             )
-        if k and (idx.min() < 0 or idx.max() >= w or len(np.unique(idx)) != k):
-            raise SimError(f"reset_worlds: world indices must be distinct and in [0, {w}), got {idx.tolist()}")
         if k == 0:
             return
         quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
