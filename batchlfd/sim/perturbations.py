@@ -194,7 +194,14 @@ class Perturber:
             pushed = self._moved.numpy().copy()
         if np.any(displaced >= 0) or np.any(pushed >= 0):
             w.notify_state_changed()
-        self._action.assign(self._action.numpy() + acted)
+        if acted.any():
+            wp.launch(
+                perturb.advance_counter_kernel,
+                dim=int(acted.sum()),
+                inputs=[wp.array(np.flatnonzero(acted).astype(np.int32), dtype=wp.int32, device=w.device)],
+                outputs=[self._action],
+                device=w.device,
+            )
         return displaced, pushed
 
     def observe(self) -> Observation:
