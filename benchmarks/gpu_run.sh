@@ -14,11 +14,8 @@
 # machine can be taken back mid-call. Compile in a short first call (PART=sweep with one small
 # variant), then run rollouts with ROLL_S well inside the call; `bench_rollouts` prints a
 # progress row every 15 s, so a run cut short still leaves its rate in roll$TAG.err.
-# Calls of more than about a minute were taken back again and again (session 10), so run long
-# parts in the background and fetch with short calls while the machine is held:
-#   setsid nohup bash -c '. /tmp/gpuenv; export OUT=/tmp/res; mkdir -p $OUT; PART=... bash
-#     benchmarks/gpu_run.sh' > /tmp/job.log 2>&1 < /dev/null &
-#   then every ~20 s (idle release is 30 s): tail -n 5 /tmp/job.log; cp /tmp/res/* "$OUT"/
+# Calls of more than about a minute were taken back again and again (session 10): run long
+# parts detached with benchmarks/gpu_bg.sh and fetch them with short calls.
 set -u
 # The installed package maps batchlfd.kernels/tui/scenarios onto top-level folders; with only
 # PYTHONPATH there, links give the same layout.
