@@ -382,14 +382,8 @@ class ArmWorlds:
     ) -> None:
         """Put cubes at the given poses (world_count, cube_count, 3 / 4), arm at home, gripper
         open, skills IDLE, faults cleared, in the worlds selected by `world_mask` (W,) bool."""
-        w, n = self.world_count, self.cube_count
-        pos = np.asarray(cube_pos_m, dtype=np.float32)
-        quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
-        if pos.shape != (w, n, 3) or quat.shape != (w, n, 4):
-            raise SimError(
-                f"reset expects cube poses of shape ({w}, {n}, 3) and ({w}, {n}, 4), "
-                f"got {pos.shape} and {quat.shape}"
-            )
+        w = self.world_count
+        pos, quat = self._cube_poses(cube_pos_m, cube_quat_xyzw, w, "reset")
         mask = np.ones(w, dtype=bool) if world_mask is None else np.asarray(world_mask, dtype=bool)
         if mask.shape != (w,):
             raise SimError(f"world_mask must have shape ({w},), got {mask.shape}")
@@ -399,19 +393,13 @@ class ArmWorlds:
         self, worlds: np.ndarray, cube_pos_m: np.ndarray, cube_quat_xyzw: np.ndarray
     ) -> None:
         """`reset` of the worlds `worlds` (K,) indices only, with their cube poses (K,
-        cube_count, 3 / 4). Kernels write the device state in place: the data sent is the K
-        worlds' poses and a (W,) mask, and nothing is read back, so a refill costs the same
-        whatever the world count."""
+        cube_count, 3 / 4). Kernels write the device state in place: what is sent is the K
+        worlds' poses and indices and two masks (worlds, articulations), and nothing is read
+        back, so no whole state array crosses to the host."""
         w, n = self.world_count, self.cube_count
         idx = world_indices(worlds, w, "reset_worlds")
         k = len(idx)
-        pos = np.asarray(cube_pos_m, dtype=np.float32)
-        quat = np.asarray(cube_quat_xyzw, dtype=np.float32)
-        if pos.shape != (k, n, 3) or quat.shape != (k, n, 4):
-            raise SimError(
-                f"reset_worlds expects cube poses of shape ({k}, {n}, 3) and ({k}, {n}, 4) for "
-                f"{k} worlds, got {pos.shape} and {quat.shape}"
-            )
+        pos, quat = self._cube_poses(cube_pos_m, cube_quat_xyzw, k, "reset_worlds")
         if k == 0:
             return
         quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
@@ -447,6 +435,18 @@ class ArmWorlds:
         for i in idx if self._world_solvers else []:
             self._world_solvers[i].reset(self._world_states[i][0], flags=0)
         self._dirty = True
+
+    def _cube_poses(self, pos, quat, k: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """Cube positions (k, cube_count, 3) and quaternions (k, cube_count, 4) as float32."""
+        n = self.cube_count
+        pos = np.asarray(pos, dtype=np.float32)
+        quat = np.asarray(quat, dtype=np.float32)
+        if pos.shape != (k, n, 3) or quat.shape != (k, n, 4):
+            raise SimError(
+                f"{what} expects cube poses of shape ({k}, {n}, 3) and ({k}, {n}, 4), "
+                f"got {pos.shape} and {quat.shape}"
+            )
+        return pos, quat
 
     def command(
         self, kind: np.ndarray, cube_a: np.ndarray, cube_b: np.ndarray, place_xy_m: np.ndarray
