@@ -4,14 +4,19 @@ Usage (repo root): python benchmarks/reset_cost.py DEVICE K W [W ...]
 Runs the current `reset_worlds`, or on code before it (commit b00b76d and older) the masked
 `reset` with full-size pose arrays that refills used then. Prints the machine first.
 """
-import platform, sys, time
+import platform
+import sys
+import time
+
 import numpy as np
 import warp as wp
+
 from batchlfd.sim import ArmWorlds
 
 device, k = sys.argv[1], int(sys.argv[2])
 wp.init()
-cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.machine())
+with open("/proc/cpuinfo") as f:
+    cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), platform.machine())
 print("machine:", wp.get_device(device).name if wp.get_device(device).is_cuda else f"CPU {cpu}, Warp CPU device")
 for w in map(int, sys.argv[3:]):
     t0 = time.perf_counter()
@@ -21,16 +26,18 @@ for w in map(int, sys.argv[3:]):
     pos, quat = obs.cube_pos_m, obs.cube_quat_xyzw
     rng = np.random.default_rng(0)
     times = []
-    for rep in range(12):
+    for _ in range(12):
         idx = np.sort(rng.choice(w, size=min(k, w), replace=False))
         wp.synchronize_device(device)
         t = time.perf_counter()
         if hasattr(worlds, "reset_worlds"):
             worlds.reset_worlds(idx, pos[idx], quat[idx])
         else:  # the full-array API of b00b76d and before
-            p = np.zeros_like(pos); q = np.zeros_like(quat); q[..., 3] = 1.0
+            p, q = np.zeros_like(pos), np.zeros_like(quat)
+            q[..., 3] = 1.0
             p[idx], q[idx] = pos[idx], quat[idx]
-            mask = np.zeros(w, bool); mask[idx] = True
+            mask = np.zeros(w, bool)
+            mask[idx] = True
             worlds.reset(p, q, mask)
         wp.synchronize_device(device)
         times.append(time.perf_counter() - t)

@@ -4,9 +4,11 @@ Usage (repo root): python benchmarks/step_cost_dt.py DEVICE WORLDS FRAMES
 Times `ArmWorlds.profile_frame` (no CUDA graph, a sync around each part) over FRAMES control
 frames from the start of a PICK, at 2 and 4 ms; prints ms per physics step and per frame.
 """
-import platform, sys
+import sys
+
 import numpy as np
 import warp as wp
+
 from batchlfd.bench_predicates import machine_description
 from batchlfd.sim import ArmWorlds, SkillKind
 from batchlfd.sim.worlds import SimConfig
