@@ -194,15 +194,20 @@ class Perturber:
             pushed = self._moved.numpy().copy()
         if np.any(displaced >= 0) or np.any(pushed >= 0):
             w.notify_state_changed()
-        if acted.any():
+        self._advance(self._action, np.flatnonzero(acted))
+        return displaced, pushed
+
+    def _advance(self, counter: wp.array, worlds: np.ndarray) -> None:
+        """counter[w] += 1 for the distinct world indices `worlds`, on the device."""
+        if len(worlds):
+            d = self.worlds.device
             wp.launch(
                 perturb.advance_counter_kernel,
-                dim=int(acted.sum()),
-                inputs=[wp.array(np.flatnonzero(acted).astype(np.int32), dtype=wp.int32, device=w.device)],
-                outputs=[self._action],
-                device=w.device,
+                dim=len(worlds),
+                inputs=[wp.array(np.asarray(worlds, np.int32), dtype=wp.int32, device=d)],
+                outputs=[counter],
+                device=d,
             )
-        return displaced, pushed
 
     def observe(self) -> Observation:
         """`ArmWorlds.observe()` with observation noise on the cube positions."""
@@ -225,13 +230,5 @@ class Perturber:
             device=w.device,
         )
         which = np.arange(w.world_count) if which is None else np.unique(np.asarray(which))
-        which = world_indices(which, w.world_count, "noisy")
-        if len(which):
-            wp.launch(
-                perturb.advance_counter_kernel,
-                dim=len(which),
-                inputs=[wp.array(which.astype(np.int32), dtype=wp.int32, device=w.device)],
-                outputs=[self._observation],
-                device=w.device,
-            )
+        self._advance(self._observation, world_indices(which, w.world_count, "noisy"))
         return replace(obs, cube_pos_m=self._noisy.numpy().astype(np.float64))
