@@ -1,5 +1,5 @@
 import sys
 
-from batchlfd.cli import main
+from batchlfd.cli import entry
 
-sys.exit(main())
+sys.exit(entry())

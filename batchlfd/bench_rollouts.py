@@ -24,6 +24,8 @@ from collections import Counter
 from importlib import resources
 from pathlib import Path
 
+from batchlfd.streams import native_prints_to_stderr
+
 
 def _learned(planner_name: str):
     from batchlfd.domain import build_domain
@@ -290,6 +292,7 @@ if __name__ == "__main__":
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
     args = ap.parse_args()
+    native_prints_to_stderr()  # mujoco-warp's device printf stays out of the JSON on stdout
     if args.start_jitter_m < 0:
         ap.error(f"--start-jitter-m must be >= 0, got {args.start_jitter_m}")
     dev = resolve_device(args.device)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from batchlfd import streams
 from batchlfd.errors import BatchLfdError
 
 console = Console(highlight=False)
@@ -632,12 +633,17 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, native_prints_to_stderr: bool = False) -> int:
+    """Run one command. `native_prints_to_stderr` (the console entry point sets it) keeps
+    native code's prints, mujoco-warp's solver warnings among them, off stdout; not for the
+    TUI, which draws on the terminal itself."""
     warnings.filterwarnings("ignore", category=UserWarning, module=r"unified_planning|up_pyperplan")
     # Newton 1.8 declares mujoco ~=3.17; the 4.0 wheels this project pins are what it was tested with.
     warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch")
     parser = build_parser()
     args = parser.parse_args(argv)
+    if native_prints_to_stderr and args.command != "tui":
+        streams.native_prints_to_stderr()
     try:
         return args.func(args)
     except BatchLfdError as exc:
@@ -649,5 +655,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> int:
+    """The `batchlfd` console script."""
+    return main(native_prints_to_stderr=True)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())
