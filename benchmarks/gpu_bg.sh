@@ -6,7 +6,7 @@
 #   . /tmp/gpuenv && bash benchmarks/gpu_bg.sh poll            # every ~20 s: idle release is 30 s
 # `start` runs benchmarks/gpu_run.sh detached, once per line of PLAN (each line: NAME=VALUE
 # settings for one part, shell-quoted; '#' starts a comment), or once with the given settings, writing to
-# /tmp/res. `poll` prints the log's tail and the latest result rows, and packs /tmp/res into
+# /tmp/res, from a copy of the tree in /tmp/repo. `poll` prints the log's tail and the latest result rows, and packs /tmp/res into
 # $OUT/res.tgz (at most 8 files come back from a call, so one archive carries them all).
 set -u
 res=/tmp/res
@@ -19,6 +19,13 @@ case "${1:-poll}" in
     else
       echo "$*" > "$res/plan.txt"
     fi
+    # Each call re-sends the working tree and drops what it does not know (the batchlfd/kernels
+    # links of gpu_run.sh among them): a kernel built lazily then finds no source file (session
+    # 11). The job runs from its own copy of the tree.
+    rm -rf /tmp/repo && mkdir -p /tmp/repo
+    tar -c --exclude=./.git --exclude='./.gpu2/part.*' . | tar -x -C /tmp/repo
+    cd /tmp/repo
+    export PYTHONPATH="/tmp/site:/tmp/repo"
     setsid nohup bash -c '
       grep -v "^\s*\(#\|$\)" "$0/plan.txt" | while read -r line; do
         echo "== $(date +%T) $line"

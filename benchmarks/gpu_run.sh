@@ -38,7 +38,7 @@ case "${PART:-pred}" in
     both="--graph-only"; [ "${BOTH:-0}" = 1 ] && both=""
     for w in ${SWEEP_WORLDS:-4096}; do
       for v in ${VARIANTS:-2:}; do
-        dt=${v%%:*}; sets=$(sets_args "${v#*:}"); name="sweep_${w}_$(echo "$v" | tr ':=,' '_-+')$tag"
+        dt=${v%%:*}; sets=$(sets_args "${v#*:}"); name="sweep_${w}_$(echo "$v" | sed 's/:/_/g; s/=/-/g; s/,/+/g')$tag"
         timeout ${SWEEP_S:-300} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds $w --sweep $both \
           --frames ${FRAMES:-20} --dt-ms $dt $sets > "$OUT/$name.json" 2> "$OUT/$name.err"
         echo "sweep $w $v rc $?"; grep '"part"' "$OUT/$name.err"
