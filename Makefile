@@ -20,7 +20,7 @@ run: $(STAMP)
 		--perturb default --seed 0 --out out/stats.json
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check batchlfd kernels tui tests
+	$(VENV)/bin/ruff check batchlfd kernels tui tests benchmarks
 	$(PY) -m pytest
 
 clean:

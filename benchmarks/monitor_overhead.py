@@ -3,9 +3,14 @@ physics (tests/test_execution.py TimedWorlds: each world's actions take 1,000-1,
 
 Usage (repo root): python benchmarks/monitor_overhead.py WORLDS ROLLOUTS
 """
-import sys, time, numpy as np
+import sys
+import time
+
+import numpy as np
+
 sys.path.insert(0, "tests")
-from test_execution import TimedWorlds, robot_starts
+from test_execution import DEMOS, TimedWorlds, robot_starts
+
 from batchlfd.domain import build_domain
 from batchlfd.execution import BatchExecutor
 from batchlfd.kernels.evaluator import PredicateEvaluator
@@ -13,8 +18,9 @@ from batchlfd.pipeline import learn_from_files
 from batchlfd.planning import Planner
 from batchlfd.problem import scenario_goal
 from batchlfd.scenario import load_scenario
-from test_execution import DEMOS
-W = int(sys.argv[1]); R = int(sys.argv[2])
+
+W = int(sys.argv[1])
+R = int(sys.argv[2])
 sc = load_scenario("thesis")
 schemas = learn_from_files(DEMOS)[0].schemas
 planner = Planner(build_domain(schemas), sc.cube_names, "pyperplan")
@@ -27,4 +33,4 @@ t = time.perf_counter()
 logs = ex.run(scenario_goal(sc, "goal3"), starts=robot_starts(sc, R))
 wall = time.perf_counter() - t
 print(W, R, "wall", round(wall, 2), {k: round(v, 2) for k, v in ex.timing.items()}, "steps", worlds.step_count,
-      "ok", sum(l.success for l in logs), "per action ms", round(1e3 * wall / sum(l.actions for l in logs), 3))
+      "ok", sum(log.success for log in logs), "per action ms", round(1e3 * wall / sum(log.actions for log in logs), 3))
