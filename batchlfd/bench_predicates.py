@@ -38,11 +38,12 @@ STACK_FRACTION = 0.3
 NUMPY_TEMP_BYTES = 1 << 30
 PYTHON_MAX_CONFIGS = 2000
 # (layout, threads) of the Warp kernels timed: packed bit masks with one thread per
-# configuration (the default up to 16 cubes) or per cube, and bytes with one per cube.
+# configuration (the default up to 16 cubes on the CPU, 8 on CUDA) or per cube, and bytes
+# with one per cube.
 WARP_VARIANTS = (("packed", "config"), ("packed", "cube"), ("bytes", "cube"))
-# Experimental packed kernels (PredicateEvaluator threads, never chosen by "auto"): "tile",
-# one thread per row with the configuration's AABBs in shared memory (one launch), and
-# "rows", one thread per row after a pass that writes every AABB to a scratch array.
+# Further packed kernels: "tile", one thread per row with the configuration's AABBs in shared
+# memory (one launch; "auto" picks it on CUDA above 8 cubes), and "rows" (experimental), one
+# thread per row after a pass that writes every AABB to a scratch array.
 NEW_WARP_VARIANTS = (("packed", "tile"), ("packed", "rows"))
 ALL_WARP_VARIANTS = WARP_VARIANTS + NEW_WARP_VARIANTS
 
@@ -235,7 +236,7 @@ def run_predicate_bench(
     ``configs_per_s``, ``gb_per_s`` (effective, see :func:`config_bytes`), ``note``; Warp
     rows also carry ``kernel_resources`` (registers and local bytes per launch on CUDA, see
     :func:`launch_resources`). ``variants`` defaults to WARP_VARIANTS; ALL_WARP_VARIANTS adds
-    the experimental kernels. NumPy is left out for batches above ``numpy_max_batch``
+    the tile and rows kernels. NumPy is left out for batches above ``numpy_max_batch``
     (None: never). Raises DeviceError for an absent device.
     """
     from batchlfd.kernels.evaluator import CONFIG_CAPACITIES, resolve_device
@@ -351,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     names = [f"{layout}-{threads}" for layout, threads in ALL_WARP_VARIANTS]
     parser.add_argument(
         "--warp", nargs="+", choices=names, default=names,
-        help="Warp kernels to time (default: all, the experimental tile and rows included)",
+        help="Warp kernels to time (default: all, tile and rows included)",
     )  # fmt: skip
     args = parser.parse_args(argv)
     rows = run_predicate_bench(

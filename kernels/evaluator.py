@@ -30,6 +30,7 @@ __all__ = [
     "HELD_NONE",
     "HELD_UNKNOWN",
     "PredicateEvaluator",
+    "auto_threads",
     "evaluate",
     "resolve_device",
 ]
@@ -56,6 +57,19 @@ def resolve_device(device: str | None) -> str:
         ) from None
 
 
+def auto_threads(cube_count: int, layout: str, on_gpu: bool) -> str:
+    """The kernel that "auto" picks. Measured (BENCHMARKS.md): one thread per configuration
+    is 2.8-4.4x faster than one per cube on the CPU up to 16 cubes; on CUDA it is the fastest
+    up to 8 cubes (at 8 on an H100: 1.74 ms for 4M configurations, the tile kernel 1.82 ms),
+    and at 16 the tile kernel is the fastest, 2.9x the per-cube and 3.5x the per-config
+    kernel (5.1 ms against 15.1 and 18.2 ms for 4M on an H100)."""
+    if layout != "packed":
+        return "cube"
+    if on_gpu:
+        return "config" if cube_count <= 8 else "tile"
+    return "config" if cube_count <= CONFIG_CAPACITIES[-1] else "cube"
+
+
 class PredicateEvaluator:
     """Evaluates predicates for batches of ``cube_count`` cubes on one Warp device.
 
@@ -66,14 +80,14 @@ class PredicateEvaluator:
         device: a Warp device name.
         layout: "packed" (bit masks) or "bytes" (one uint8 per atom); "auto": packed up to
             32 cubes.
-        threads: "config" (one thread per configuration; packed layout, up to 16 cubes) or
-            "cube" (one thread per cube and configuration); "auto": config where it applies,
-            on CUDA only up to 8 cubes. Experimental, packed layout only, never chosen by
-            "auto": "tile" (one thread per cube and configuration, `tile_rows // n` whole
+        threads: "config" (one thread per configuration; packed layout, up to 16 cubes),
+            "cube" (one thread per cube and configuration), "tile" (packed layout, up to
+            32 cubes: one thread per cube and configuration, `tile_rows // n` whole
             configurations per block, their AABBs in shared memory; `block_dim` defaults to
             `tile_rows`, and the CPU runs one lane per block unless
-            ``wp.config.enable_cpu_blocks`` is set) and "rows" (a pass that writes every
-            AABB to a scratch array, then one thread per row).
+            ``wp.config.enable_cpu_blocks`` is set) or "rows" (packed layout: a pass that
+            writes every AABB to a scratch array, then one thread per row); "auto": see
+            :func:`auto_threads`.
     """
 
     def __init__(
@@ -95,11 +109,7 @@ class PredicateEvaluator:
             raise ValueError(f"layout {layout!r} is not available for {self.cube_count} cubes")
         fits = layout == "packed" and self.cube_count <= CONFIG_CAPACITIES[-1]
         if threads == "auto":
-            # Measured (BENCHMARKS.md): one thread per configuration is 2.8-4.4x faster on the
-            # CPU up to 16 cubes, and 1.9-2.3x faster on an H200 up to 8 cubes, where at 16 it
-            # is 14% slower than one thread per cube.
-            on_gpu = wp.get_device(self.device).is_cuda
-            threads = "config" if fits and (not on_gpu or self.cube_count <= 8) else "cube"
+            threads = auto_threads(self.cube_count, layout, wp.get_device(self.device).is_cuda)
         packed_only = threads in ("tile", "rows") and layout != "packed"
         if threads not in THREADS or (threads == "config" and not fits) or packed_only:
             raise ValueError(

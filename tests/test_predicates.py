@@ -705,6 +705,37 @@ def test_python_loop_equals_kernel_on_separated_scenes(device):
     assert fast.reachable[1].tolist() == [True, True, True, True, False]
 
 
-def test_experimental_threads_need_the_packed_layout():
+def test_tile_and_rows_need_the_packed_layout():
     with pytest.raises(ValueError, match="threads 'tile' is not available for layout 'bytes'"):
         PredicateEvaluator(np.full(4, 0.05), layout="bytes", threads="tile")
+
+
+@pytest.mark.parametrize(
+    ("cubes", "layout", "on_gpu", "expected"),
+    [
+        (4, "packed", False, "config"),
+        (16, "packed", False, "config"),
+        (17, "packed", False, "cube"),
+        (8, "packed", True, "config"),
+        (9, "packed", True, "tile"),
+        (16, "packed", True, "tile"),
+        (32, "packed", True, "tile"),
+        (16, "bytes", True, "cube"),
+        (40, "bytes", False, "cube"),
+    ],
+)
+def test_auto_threads_follows_the_measured_choice(cubes, layout, on_gpu, expected):
+    assert evaluator.auto_threads(cubes, layout, on_gpu) == expected
+
+
+def test_auto_on_the_cpu_keeps_one_thread_per_configuration_up_to_16_cubes():
+    assert PredicateEvaluator(np.full(16, 0.05), device="cpu").threads == "config"
+    assert PredicateEvaluator(np.full(17, 0.05), device="cpu").threads == "cube"
+
+
+@pytest.mark.parametrize("n", [24, 32])
+def test_tile_kernel_equals_reference_above_16_cubes(device, n):
+    """On CUDA, "auto" picks the tile kernel up to 32 cubes, past the 16 of the grids above."""
+    for seed in range(3):
+        c = seeded_clutter(seed, 16, n)
+        assert_tables_equal(variant_kernel(c, device, "tile"), evaluate_reference(**c.args()), c)
