@@ -298,31 +298,46 @@ def machine_description(device: str) -> str:
 
 
 def print_table(rows: list[dict], machine: str, console=None) -> None:
-    """A rich table of the rows, with each method's speed relative to NumPy's."""
+    """A rich table of the rows, with each method's speed relative to NumPy's. Notes go
+    under the table as numbered footnotes, so the table fits an 80-column terminal."""
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
     numpy_rate = {
         (r["batch"], r["cube_count"]): r["configs_per_s"] for r in rows if r["method"] == "numpy"
     }
-    table = Table(title=f"Predicate evaluation: {machine}")
-    for name in ("method", "device", "batch", "cubes", "time", "configs/s", "GB/s", "vs NumPy"):
-        table.add_column(name, justify="left" if name in ("method", "device") else "right")
+    notes: list[str] = []
+    table = Table(title=f"Predicate evaluation: {machine}", box=box.SIMPLE_HEAD,
+                  padding=0, show_edge=False)  # the box draws one space between columns
+    for name in ("method", "device", "batch", "cubes", "time", "config/s", "GB/s", "vs NumPy"):
+        justify = "left" if name in ("method", "device") else "right"
+        table.add_column(name, justify=justify, no_wrap=True)
     table.add_column("note", no_wrap=True)
     for r in rows:
         base = numpy_rate.get((r["batch"], r["cube_count"]))
+        if r["note"] and r["note"] not in notes:
+            notes.append(r["note"])
         table.add_row(
-            r["method"],
+            r["method"].removeprefix("warp-"),
             r["device"],
             f"{r['batch']:,}",
             str(r["cube_count"]),
             _seconds_text(r["seconds"]),
             _si_text(r["configs_per_s"]),
-            f"{r['gb_per_s']:.3g}",
+            f"{r['gb_per_s']:,.0f}" if r["gb_per_s"] >= 100 else f"{r['gb_per_s']:.3g}",
             f"{r['configs_per_s'] / base:.2f}x" if base else "",
-            r["note"],
+            f"[{notes.index(r['note']) + 1}]" if r["note"] else "",
         )
-    (console or Console()).print(table)
+    console = console or Console()
+    console.print(table)
+    console.print(
+        "method: output layout (packed bit masks or bytes) and Warp kernel (one thread per"
+        " config, per cube, tile or rows); vs NumPy: speed relative to the NumPy reference",
+        highlight=False,
+    )
+    for i, note in enumerate(notes, 1):
+        console.print(f"[{i}] {note}", markup=False, highlight=False)
 
 
 def _seconds_text(seconds: float) -> str:

@@ -67,3 +67,29 @@ def test_long_recordings_learn_the_same_four_actions():
     a = analyse(demo)
     assert a.recognition.episodes
     assert np.all(np.diff(demo.t_s) > 0)
+
+
+def test_predicate_table_fits_80_columns_with_notes_as_footnotes():
+    from rich.console import Console
+
+    from batchlfd.bench_predicates import print_table
+
+    note = "2 launches, AABB scratch not counted; 24 regs, local 0 B + 48 regs, local 0 B"
+    rows = [
+        {"method": "warp-packed-config", "device": "cuda:0", "batch": 4_000_000, "cube_count": 16,
+         "seconds": 0.01815, "configs_per_s": 2.2e8, "gb_per_s": 1617.2, "note": ""},
+        {"method": "warp-packed-rows", "device": "cuda:0", "batch": 4_000_000, "cube_count": 16,
+         "seconds": 0.00971, "configs_per_s": 4.1e8, "gb_per_s": 252.5, "note": note},
+        {"method": "numpy", "device": "host", "batch": 4_000_000, "cube_count": 16,
+         "seconds": 183.0, "configs_per_s": 2.19e4, "gb_per_s": 0.0229, "note": ""},
+    ]  # fmt: skip
+    console = Console(width=80, record=True)
+    print_table(rows, "NVIDIA H100 80GB HBM3", console)
+    text = console.export_text()
+    table = text.split("method: ")[0]
+    assert "…" not in table
+    assert "packed-config" in table and "4,000,000" in table and "1,617" in table
+    assert "18721.46x" in table  # 4.1e8 / 2.19e4 configs/s: against NumPy's row
+    rows_line = next(line for line in table.splitlines() if line.startswith("packed-rows"))
+    assert rows_line.rstrip().endswith("[1]")
+    assert " ".join(text.split("\n[1] ", 1)[1].split()) == note
