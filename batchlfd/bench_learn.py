@@ -8,6 +8,7 @@ they started), repeated to the wanted length; optional extra cubes stand still f
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import replace
@@ -58,7 +59,7 @@ def run_learn_bench(minutes_list=(1, 10, 60), extra_cubes: int = 4, device: str 
                      "episodes": len(rec.episodes), "actions": len(learned.schemas),
                      "predicates_s": t1 - t0, "recognition_s": t2 - t1, "learning_s": t3 - t2,
                      "total_s": t3 - t0, "frames_per_s": demo.frame_count / (t3 - t0)})
-        print(rows[-1], file=sys.stderr, flush=True)
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
 

@@ -9,6 +9,7 @@ Each padded action is a learned action with one extra cube parameter and the pre
 
 from __future__ import annotations
 
+import json
 import statistics
 import sys
 import time
@@ -69,7 +70,7 @@ def fig7(planners=("enhsp", "fast-downward", "pyperplan"), sizes=(4, 8, 12, 16, 
                          "plan_length": length, "mean_s": statistics.mean(times),
                          "std_s": statistics.stdev(times) if runs > 1 else 0.0,
                          "min_s": min(times), "max_s": max(times)})
-            print(rows[-1], file=sys.stderr, flush=True)
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
 
@@ -91,7 +92,7 @@ def goal_sizes(planners=("enhsp", "fast-downward", "pyperplan"), cube_counts=(4,
             out = solve(domain, cubes, init, goal, planner=planner, timeout_s=timeout_s)
             rows.append({"planner": planner, "cubes": n, "status": out.status, "plan_length": len(out.plan),
                          "time_s": out.time_s})
-            print(rows[-1], file=sys.stderr, flush=True)
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
 
@@ -164,7 +165,6 @@ def chart(rows: list[dict], path: str) -> None:
 
 if __name__ == "__main__":
     import argparse
-    import json
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--planners", nargs="+", default=list(PLANNERS))

@@ -481,10 +481,9 @@ def cmd_bench(args) -> int:
     if args.format == "json":
         print(json.dumps(result))
     else:
-        console.print(f"machine: {machine}")
-        for key, value in result.items():
-            if key != "machine":
-                console.print(key, value)
+        from batchlfd.bench_tables import print_result
+
+        print_result(result, console)
     return 0
 
 

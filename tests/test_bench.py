@@ -93,3 +93,33 @@ def test_predicate_table_fits_80_columns_with_notes_as_footnotes():
     rows_line = next(line for line in table.splitlines() if line.startswith("packed-rows"))
     assert rows_line.rstrip().endswith("[1]")
     assert " ".join(text.split("\n[1] ", 1)[1].split()) == note
+
+
+def test_bench_sections_are_tables_that_fit_80_columns():
+    from rich.console import Console
+
+    from batchlfd.bench_tables import cell_text, print_result
+
+    sweep_row = {"part": "steps", "worlds": 16384, "graph": True, "dt_ms": 4.0,
+                 "overrides": {"noslip_iterations": 0}, "build_s": 6.85, "frames": 20,
+                 "ms_per_step": 12.803224819999741, "world_steps_per_s": 1279677.5992253749,
+                 "frame_split_ms": {"skills": 0.158, "ik": 5.914, "physics": 163.431}}  # fmt: skip
+    goal_rows = [{"planner": "pyperplan", "cubes": n, "status": "solved", "time_s": t}
+                 for n, t in ((4, 0.0476), (20, 16.2))]  # fmt: skip
+    console = Console(width=80, record=True)
+    print_result({"machine": "M", "rows": [sweep_row], "goal_sizes": goal_rows,
+                  "cache": {"worlds": 10000, "cache_hits": 8998}}, console)  # fmt: skip
+    text = console.export_text()
+    assert "…" not in text and max(len(line) for line in text.splitlines()) <= 80
+    lines = text.splitlines()
+    # Ten fields do not fit in a line: one line per field.
+    assert any(line.split()[:2] == ["ms_per_step", "12.8"] for line in lines)
+    assert any(line.split()[:2] == ["world_steps_per_s", "1,279,678"] for line in lines)
+    assert any("overrides" in line and "noslip_iterations=0" in line for line in lines)
+    # Four fields fit: one column per field, one line per row.
+    assert ["planner", "cubes", "status", "time_s"] in [line.split() for line in lines]
+    assert ["pyperplan", "20", "solved", "16.2"] in [line.split() for line in lines]
+    assert ["10,000", "8,998"] in [line.split() for line in lines]
+    assert [cell_text(v) for v in (0.00583, 210426.1, 3, None, [], {})] == [
+        "0.00583", "210,426", "3", "None", "-", "-"
+    ]
