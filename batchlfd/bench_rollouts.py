@@ -174,18 +174,24 @@ def _progress_reporter(common: dict, mode: str, sim, every_s: float):
     steps0 = sim.step_count
     last = [t0]
 
-    def report(goal, _mode, done, total) -> None:
+    def report(goal, _mode, done, total, executor=None) -> None:
         now = time.perf_counter()
         if now - last[0] < every_s and done < total:
             return
         last[0] = now
         wall = now - t0
+        live = {} if executor is None else {
+            # Where the time went so far, and how the stopped rollouts ended: a run cut short
+            # keeps its split (H100 run 5 lost it).
+            "timing_s": {k: round(v, 3) for k, v in executor.timing.items()},
+            "outcomes": dict(executor.outcomes),
+        }  # fmt: skip
         _emit(common | {
             "part": "progress", "mode": mode, "done": done, "total": total,
             "elapsed_s": round(wall, 2), "physics_steps": sim.step_count - steps0,
             "rollouts_per_min": 60.0 * done / wall if wall > 0 else 0.0,
             "world_steps_per_s": (sim.step_count - steps0) * sim.world_count / wall if wall > 0 else 0.0,
-        })  # fmt: skip
+        } | live)  # fmt: skip
 
     return report
 

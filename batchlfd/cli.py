@@ -349,7 +349,7 @@ def cmd_stats(args) -> int:
     )
     tasks = {}
 
-    def report(goal, mode, done, total):
+    def report(goal, mode, done, total, _executor=None):
         key = (goal, mode)
         if key not in tasks:
             tasks[key] = progress.add_task(f"{goal} {mode}", total=total)

@@ -15,6 +15,7 @@ remembers states across rounds and runs).
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -201,6 +202,7 @@ class BatchExecutor:
         # worlds with new rollouts).
         self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0, "reset": 0.0}
         self.slot_rollout = np.arange(worlds.world_count)
+        self.outcomes: Counter = Counter()  # the last run's stopped rollouts by outcome
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -254,11 +256,13 @@ class BatchExecutor:
         need_plan = np.ones(w_count, bool)
         unsolvable_seen = np.zeros(w_count, int)
         calls_before = self.planner.calls
+        self.outcomes = Counter()  # rollouts stopped so far, by outcome
 
         def log(w) -> WorldLog:
             return logs[slot[w]]
 
         def finish(w: int, outcome: str, **data) -> None:
+            self.outcomes[outcome] += 1
             active[w] = False
             busy[w] = False
             log(w).outcome = outcome

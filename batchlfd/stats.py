@@ -113,7 +113,9 @@ def run_goal(
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
     "error-handling": ModeResult}. `on_event(mode, world, event)` sees each event as it
     happens. With `batch` < `worlds`, only `batch` worlds are simulated at once and each
-    one that stops takes the next rollout (`sim_worlds`, if given, has `batch` worlds)."""
+    one that stops takes the next rollout (`sim_worlds`, if given, has `batch` worlds).
+    `progress(goal, mode, done, total, executor)` is called as rollouts stop; the
+    BatchExecutor carries the live `timing` and `outcomes`."""
     from batchlfd.execution import BatchExecutor
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.problem import scenario_goal
@@ -142,7 +144,7 @@ def run_goal(
         )  # fmt: skip
         logs = ex.run(
             goal_atoms,
-            progress=(lambda done, total, m=mode: progress(goal, m, done, total))
+            progress=(lambda done, total, m=mode, ex=ex: progress(goal, m, done, total, ex))
             if progress
             else None,
             starts=(pos, quat) if slots < worlds else None,

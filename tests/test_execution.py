@@ -377,3 +377,26 @@ def test_only_the_worlds_whose_observation_is_used_draw_new_noise():
     assert np.abs(first).max() > 0
     assert np.array_equal(first[0], second[0])  # world 0's counter did not advance
     assert not np.array_equal(first[1], second[1])
+
+
+def test_progress_rows_carry_the_time_split_and_outcomes_so_far(setup, capsys):
+    """A bench run cut short keeps where the time went and how the stopped rollouts ended."""
+    import json
+
+    from batchlfd.bench_rollouts import _progress_reporter
+
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [100, 300])
+    ex = BatchExecutor(worlds, planner, schemas, evaluator)
+    report = _progress_reporter({"part": "rollouts"}, "error-handling", worlds, 0.0)
+    logs = ex.run(
+        scenario_goal(scenario, "goal3"), starts=robot_starts(scenario, 5),
+        progress=lambda done, total: report("goal3", "error-handling", done, total, ex),
+    )  # fmt: skip
+    rows = [json.loads(line) for line in capsys.readouterr().err.splitlines()]
+    assert all(row["part"] == "progress" for row in rows)
+    assert [row["outcomes"].get("success", 0) for row in rows] == [row["done"] for row in rows]
+    assert any(0 < row["done"] < 5 for row in rows)
+    assert rows[-1]["done"] == 5 and rows[-1]["outcomes"] == {"success": 5}
+    assert rows[-1]["timing_s"] == {k: round(v, 3) for k, v in ex.timing.items()}
+    assert dict(ex.outcomes) == {"success": len(logs)}
