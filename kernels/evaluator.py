@@ -57,7 +57,7 @@ def resolve_device(device: str | None) -> str:
         ) from None
 
 
-def auto_threads(cube_count: int, layout: str, on_gpu: bool) -> str:
+def auto_threads(cube_count: int, layout: str, on_gpu: bool, tile_rows: int = TILE_ROWS) -> str:
     """The kernel that "auto" picks. Measured (BENCHMARKS.md): one thread per configuration
     is 2.8-4.4x faster than one per cube on the CPU up to 16 cubes; on CUDA it is the fastest
     up to 8 cubes (at 8 on an H100: 1.74 ms for 4M configurations, the tile kernel 1.82 ms),
@@ -66,7 +66,9 @@ def auto_threads(cube_count: int, layout: str, on_gpu: bool) -> str:
     if layout != "packed":
         return "cube"
     if on_gpu:
-        return "config" if cube_count <= 8 else "tile"
+        if cube_count <= 8:
+            return "config"
+        return "tile" if cube_count <= tile_rows else "cube"
     return "config" if cube_count <= CONFIG_CAPACITIES[-1] else "cube"
 
 
@@ -109,7 +111,8 @@ class PredicateEvaluator:
             raise ValueError(f"layout {layout!r} is not available for {self.cube_count} cubes")
         fits = layout == "packed" and self.cube_count <= CONFIG_CAPACITIES[-1]
         if threads == "auto":
-            threads = auto_threads(self.cube_count, layout, wp.get_device(self.device).is_cuda)
+            on_gpu = wp.get_device(self.device).is_cuda
+            threads = auto_threads(self.cube_count, layout, on_gpu, tile_rows)
         packed_only = threads in ("tile", "rows") and layout != "packed"
         if threads not in THREADS or (threads == "config" and not fits) or packed_only:
             raise ValueError(

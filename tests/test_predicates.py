@@ -728,6 +728,10 @@ def test_auto_threads_follows_the_measured_choice(cubes, layout, on_gpu, expecte
     assert evaluator.auto_threads(cubes, layout, on_gpu) == expected
 
 
+def test_auto_threads_leaves_the_tile_kernel_when_a_block_cannot_hold_a_configuration():
+    assert evaluator.auto_threads(16, "packed", True, tile_rows=8) == "cube"
+
+
 def test_auto_on_the_cpu_keeps_one_thread_per_configuration_up_to_16_cubes():
     assert PredicateEvaluator(np.full(16, 0.05), device="cpu").threads == "config"
     assert PredicateEvaluator(np.full(17, 0.05), device="cpu").threads == "cube"
