@@ -300,16 +300,15 @@ def machine_description(device: str) -> str:
 def print_table(rows: list[dict], machine: str, console=None) -> None:
     """A rich table of the rows, with each method's speed relative to NumPy's. Notes go
     under the table as numbered footnotes, so the table fits an 80-column terminal."""
-    from rich import box
     from rich.console import Console
-    from rich.table import Table
+
+    from batchlfd.bench_tables import compact_table, number_text
 
     numpy_rate = {
         (r["batch"], r["cube_count"]): r["configs_per_s"] for r in rows if r["method"] == "numpy"
     }
     notes: list[str] = []
-    table = Table(title=f"Predicate evaluation: {machine}", box=box.SIMPLE_HEAD,
-                  padding=0, show_edge=False)  # the box draws one space between columns
+    table = compact_table(f"Predicate evaluation: {machine}")
     for name in ("method", "device", "batch", "cubes", "time", "config/s", "GB/s", "vs NumPy"):
         justify = "left" if name in ("method", "device") else "right"
         table.add_column(name, justify=justify, no_wrap=True)
@@ -325,7 +324,7 @@ def print_table(rows: list[dict], machine: str, console=None) -> None:
             str(r["cube_count"]),
             _seconds_text(r["seconds"]),
             _si_text(r["configs_per_s"]),
-            f"{r['gb_per_s']:,.0f}" if r["gb_per_s"] >= 100 else f"{r['gb_per_s']:.3g}",
+            number_text(r["gb_per_s"]),
             f"{r['configs_per_s'] / base:.2f}x" if base else "",
             f"[{notes.index(r['note']) + 1}]" if r["note"] else "",
         )

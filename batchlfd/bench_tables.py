@@ -10,9 +10,16 @@ from rich.console import Console
 from rich.table import Table
 
 
+def compact_table(title: str, **options) -> Table:
+    """The bench tables' style: a rule under the header, one space between columns, no
+    outer border, so they fit an 80-column terminal."""
+    return Table(title=title, box=box.SIMPLE_HEAD, padding=0, show_edge=False, **options)
+
+
 def number_text(value: float) -> str:
-    """Three significant digits, thousands separated from 1,000 up."""
-    if abs(value) >= 1000:
+    """Three significant digits below 100; whole numbers, thousands separated, from 100 up
+    (999.7 is "1,000", not "1e+03")."""
+    if abs(value) >= 100:
         return f"{value:,.0f}"
     return f"{value:.3g}"
 
@@ -36,7 +43,7 @@ def section_table(title: str, rows: Sequence[Mapping], width: int = 80) -> Table
     characters, else one line per field and one column per row."""
     fields = list(dict.fromkeys(key for row in rows for key in row))
     cells = [[cell_text(row.get(field, "")) for field in fields] for row in rows]
-    table = Table(title=title, box=box.SIMPLE_HEAD, padding=0, show_edge=False, title_justify="left")
+    table = compact_table(title, title_justify="left")
     wide = sum(max(len(f), *(len(c[i]) for c in cells)) for i, f in enumerate(fields))
     if wide + len(fields) - 1 <= width:
         for field in fields:

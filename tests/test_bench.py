@@ -120,6 +120,6 @@ def test_bench_sections_are_tables_that_fit_80_columns():
     assert ["planner", "cubes", "status", "time_s"] in [line.split() for line in lines]
     assert ["pyperplan", "20", "solved", "16.2"] in [line.split() for line in lines]
     assert ["10,000", "8,998"] in [line.split() for line in lines]
-    assert [cell_text(v) for v in (0.00583, 210426.1, 3, None, [], {})] == [
-        "0.00583", "210,426", "3", "None", "-", "-"
+    assert [cell_text(v) for v in (0.00583, 210426.1, 3, None, [], {}, 999.7)] == [
+        "0.00583", "210,426", "3", "None", "-", "-", "1,000"
     ]
