@@ -4,20 +4,18 @@ Usage (repo root): python benchmarks/reset_cost.py DEVICE K W [W ...]
 Runs the current `reset_worlds`, or on code before it (commit b00b76d and older) the masked
 `reset` with full-size pose arrays that refills used then. Prints the machine first.
 """
-import platform
 import sys
 import time
 
 import numpy as np
 import warp as wp
 
+from batchlfd.bench_predicates import machine_description
 from batchlfd.sim import ArmWorlds
 
 device, k = sys.argv[1], int(sys.argv[2])
 wp.init()
-with open("/proc/cpuinfo") as f:
-    cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), platform.machine())
-print("machine:", wp.get_device(device).name if wp.get_device(device).is_cuda else f"CPU {cpu}, Warp CPU device")
+print("machine:", machine_description(device))
 for w in map(int, sys.argv[3:]):
     t0 = time.perf_counter()
     worlds = ArmWorlds(np.full(4, 0.05), world_count=w, device=device, solver="mujoco_warp")
