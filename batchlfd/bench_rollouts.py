@@ -10,6 +10,11 @@ Two parts, each row naming the world count and whether the step loop is a CUDA g
   over `frames` frames, and the split of one frame into phase machine, IK and physics
   (`ArmWorlds.profile_frame`, each part synchronised on its own).
 
+With mujoco-warp, both parts also report the solver's load (`SolverLoad`): its iterations per
+world, the slowest world's, constraint rows and contacts, sampled after every `ArmWorlds.run`
+call. On CUDA the solver iterates while any world is still solving, so the slowest world's
+count is what a batched step pays.
+
 Usage: ``python -m batchlfd.bench_rollouts --device cuda:0 --worlds 1024 16384 [--no-graph]
 [--sweep]``; rows go to stderr as JSON lines as they finish, and all rows to stdout.
 """
@@ -39,6 +44,60 @@ def _learned(planner_name: str):
     )
     schemas = learn_from_files(demos)[0].schemas
     return scenario, schemas, Planner(build_domain(schemas), scenario.cube_names, planner_name)
+
+
+class SolverLoad:
+    """Samples of mujoco-warp's load, read after each `sim.run` call while installed (a
+    `with` block): the main solver's iterations in the last physics step (`solver_niter`,
+    per world), the constraint rows per world (`nefc`) and the contacts of all worlds
+    (`nacon`). A no-op for solvers without mujoco-warp data (MuJoCo C). One sample costs
+    three small device-to-host copies, once per executor round (every 10 or more frames)."""
+
+    def __init__(self, sim) -> None:
+        self.sim = sim
+        self.data = getattr(sim.solver, "mjw_data", None)
+        self.iterations: list = []  # (W,) arrays
+        self.rows: list = []
+        self.contacts: list[int] = []
+
+    def __enter__(self) -> SolverLoad:
+        if self.data is not None:
+            plain = self.sim.run
+
+            def sampled_run(*args, **kwargs):
+                status = plain(*args, **kwargs)
+                self.sample()
+                return status
+
+            self.sim.run = sampled_run
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.sim.__dict__.pop("run", None)  # back to the class's method
+
+    def sample(self) -> None:
+        self.iterations.append(self.data.solver_niter.numpy().copy())
+        self.rows.append(self.data.nefc.numpy().copy())
+        self.contacts.append(int(self.data.nacon.numpy()[0]))
+
+    def summary(self) -> dict:
+        """{} without samples; else the means per world and sample, the slowest world's
+        iterations (mean and max over samples) and how often each iteration count occurred."""
+        import numpy as np
+
+        if not self.iterations:
+            return {}
+        it = np.stack(self.iterations)
+        counts = np.unique(it, return_counts=True)
+        return {
+            "samples": len(self.iterations),
+            "iterations_mean": round(float(it.mean()), 3),
+            "slowest_world_iterations_mean": round(float(it.max(axis=1).mean()), 3),
+            "iterations_max": int(it.max()),
+            "iterations_histogram": {int(k): int(c) for k, c in zip(*counts, strict=True)},
+            "constraint_rows_mean": round(float(np.stack(self.rows).mean()), 2),
+            "contacts_per_world_mean": round(float(np.mean(self.contacts)) / it.shape[1], 2),
+        }
 
 
 def _emit(row: dict) -> dict:
@@ -101,14 +160,15 @@ def run_rollout_bench(
         }  # fmt: skip
         for mode in modes:
             # One line at most every `progress_s`: what a run cut short still tells.
-            report = _progress_reporter(common, mode, sim, progress_s)
-            res = run_goal(
-                scenario, goal, schemas, w * rollouts_per_world, spec, seed, device, max_replans,
-                planner, sim_worlds=sim, modes=(mode,), batch=w, jitter_m=jitter_m,
-                progress=report,
-            )  # fmt: skip
+            with SolverLoad(sim) as load:
+                report = _progress_reporter(common, mode, sim, progress_s, load)
+                res = run_goal(
+                    scenario, goal, schemas, w * rollouts_per_world, spec, seed, device,
+                    max_replans, planner, sim_worlds=sim, modes=(mode,), batch=w,
+                    jitter_m=jitter_m, progress=report,
+                )  # fmt: skip
             m = res[mode]
-            rows.append(_emit(common | _mode_row(m, w)))
+            rows.append(_emit(common | _mode_row(m, w) | {"solver_load": load.summary()}))
         if hold_s > 0:
             held, of = _goal_still_holds(sim, scenario, goal, m, hold_s)
             rows.append(_emit(common | {"part": "hold", "mode": modes[-1], "hold_s": hold_s,
@@ -168,8 +228,9 @@ def _warm_up(sim, scenario, monitor: bool = False) -> None:
     sim.observe()
 
 
-def _progress_reporter(common: dict, mode: str, sim, every_s: float):
-    """A run_goal progress callback that emits a "progress" row at most every `every_s`."""
+def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None):
+    """A run_goal progress callback that emits a "progress" row at most every `every_s`
+    (with `load`, a SolverLoad, its summary so far)."""
     t0 = time.perf_counter()
     steps0 = sim.step_count
     last = [t0]
@@ -186,6 +247,8 @@ def _progress_reporter(common: dict, mode: str, sim, every_s: float):
             "timing_s": {k: round(v, 3) for k, v in executor.timing.items()},
             "outcomes": dict(executor.outcomes),
         }  # fmt: skip
+        if load is not None:
+            live["solver_load"] = load.summary()
         _emit(common | {
             "part": "progress", "mode": mode, "done": done, "total": total,
             "elapsed_s": round(wall, 2), "physics_steps": sim.step_count - steps0,
@@ -265,6 +328,9 @@ def step_sweep(
             sim.run(steps, until="steps")
             wall = time.perf_counter() - t0
             split = sim.profile_frame(5)
+            with SolverLoad(sim) as load:
+                for _ in range(10):
+                    sim.run(sim.config.substeps, until="steps")
             rows.append(_emit({
                 "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
                 "overrides": overrides or {},
@@ -272,6 +338,7 @@ def step_sweep(
                 "frames": frames, "ms_per_step": 1e3 * wall / steps,
                 "world_steps_per_s": w * steps / wall,
                 "frame_split_ms": {k: round(1e3 * v, 3) for k, v in split.items()},
+                "solver_load": load.summary(),  # 10 frames after the timed ones
             }))  # fmt: skip
             del sim
     return rows

@@ -22,8 +22,13 @@ case "${1:-poll}" in
     # Each call re-sends the working tree and drops what it does not know (the batchlfd/kernels
     # links of gpu_run.sh among them): a kernel built lazily then finds no source file (session
     # 11). The job runs from its own copy of the tree.
+    # Kernels compiled for sm_90 on the CPU machine (benchmarks/cuda_cache.py), if carried.
+    if [ -f .gpu2/cache.tar.xz ]; then
+      kc="$HOME/.cache/warp/$(python3 -c 'import warp.config as c; print(c.version)')"
+      mkdir -p "$kc" && tar xJf .gpu2/cache.tar.xz -C "$kc" && echo "kernel cache: $(ls "$kc" | wc -l) modules in $kc"
+    fi
     rm -rf /tmp/repo && mkdir -p /tmp/repo
-    tar -c --exclude=./.git --exclude='./.gpu2/part.*' . | tar -x -C /tmp/repo
+    tar -c --exclude=./.git --exclude='./.gpu2/part.*' --exclude=./.gpu2/cache.tar.xz . | tar -x -C /tmp/repo
     cd /tmp/repo
     export PYTHONPATH="/tmp/site:/tmp/repo"
     setsid nohup bash -c '

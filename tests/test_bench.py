@@ -1,5 +1,7 @@
 """Smoke tests of the benchmark helpers (tiny sizes; speed itself is never asserted)."""
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from batchlfd.bench_learn import long_recording
@@ -123,3 +125,58 @@ def test_bench_sections_are_tables_that_fit_80_columns():
     assert [cell_text(v) for v in (0.00583, 210426.1, 3, None, [], {}, 999.7)] == [
         "0.00583", "210,426", "3", "None", "-", "-", "1,000"
     ]
+
+
+class _Counts:
+    def __init__(self, values):
+        self.values = np.asarray(values, np.int32)
+
+    def numpy(self):
+        return self.values
+
+
+class _FakeSim:
+    """Stands for ArmWorlds with mujoco-warp data: each run() sets the next sample."""
+
+    def __init__(self, samples, with_data=True):
+        self.samples = list(samples)
+        data = SimpleNamespace(solver_niter=None, nefc=None, nacon=None)
+        self.solver = SimpleNamespace(mjw_data=data) if with_data else None
+        self.runs = 0
+
+    def run(self, max_steps, until="all"):
+        self.runs += 1
+        if self.solver is not None and self.samples:
+            niter, nefc, nacon = self.samples.pop(0)
+            data = self.solver.mjw_data
+            data.solver_niter, data.nefc, data.nacon = _Counts(niter), _Counts(nefc), _Counts([nacon])
+        return np.zeros(2, np.int32)
+
+
+def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
+    from batchlfd.bench_rollouts import SolverLoad
+
+    sim = _FakeSim([([3, 5], [50, 70], 40), ([4, 10], [60, 100], 80), ([9, 9], [1, 1], 2)])
+    with SolverLoad(sim) as load:
+        sim.run(10)
+        sim.run(10, until="any")
+    assert load.summary() == {
+        "samples": 2,
+        "iterations_mean": 5.5,
+        "slowest_world_iterations_mean": 7.5,  # (5 + 10) / 2: the batch pays the slowest
+        "iterations_max": 10,
+        "iterations_histogram": {3: 1, 4: 1, 5: 1, 10: 1},
+        "constraint_rows_mean": 70.0,
+        "contacts_per_world_mean": 30.0,  # (40 + 80) / 2 contacts over 2 worlds
+    }
+    sim.run(10)  # outside the block: the plain method again, no sample
+    assert sim.runs == 3 and load.summary()["samples"] == 2
+
+
+def test_solver_load_is_empty_without_mujoco_warp_data():
+    from batchlfd.bench_rollouts import SolverLoad
+
+    sim = _FakeSim([], with_data=False)
+    with SolverLoad(sim) as load:
+        sim.run(10)
+    assert load.summary() == {} and sim.runs == 1
