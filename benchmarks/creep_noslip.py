@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_sim import EDGE_M, tower_drift_m  # noqa: E402
+from test_sim import EDGE_M, tower_drift_m
 
-from batchlfd.sim.worlds import ArmWorlds, SimConfig  # noqa: E402
+from batchlfd.sim.worlds import ArmWorlds, SimConfig
 
 solver = sys.argv[1]
 for spec in sys.argv[2:]:
