@@ -142,8 +142,19 @@ def test_reset_worlds_resets_only_those_worlds(worlds: ArmWorlds):
 @pytest.mark.slow
 def test_reset_worlds_on_mujoco_warp():
     """The GPU path (one batched mujoco-warp model, the solver's masked reset), here on Warp's
-    CPU device."""
-    check_reset_worlds(ArmWorlds(np.full(4, EDGE_M), 3, device="cpu", solver="mujoco_warp"), target=1)
+    CPU device; and the bench's solver-load sample of it."""
+    worlds = ArmWorlds(np.full(4, EDGE_M), 3, device="cpu", solver="mujoco_warp")
+    check_reset_worlds(worlds, target=1)
+    # The bench's solver load reads mujoco-warp's own counters of this model.
+    from batchlfd.bench_rollouts import SolverLoad
+
+    with SolverLoad(worlds) as load:
+        worlds.run(worlds.config.substeps, until="steps")
+    summary = load.summary()
+    assert summary["samples"] == 1 and summary["iterations_max"] >= 1
+    assert sum(summary["iterations_histogram"].values()) == 3  # one count per world
+    # four cubes resting on the table touch it at their corners
+    assert summary["contacts_per_world_mean"] >= 4 and summary["constraint_rows_mean"] > 0
 
 
 def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
