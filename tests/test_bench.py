@@ -167,7 +167,9 @@ def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
         "iterations_max": 10,
         "iterations_histogram": {3: 1, 4: 1, 5: 1, 10: 1},
         "constraint_rows_mean": 70.0,
+        "constraint_rows_max": 100,
         "contacts_per_world_mean": 30.0,  # (40 + 80) / 2 contacts over 2 worlds
+        "contacts_per_world_max": 40.0,
     }
     sim.run(10)  # outside the block: the plain method again, no sample
     assert sim.runs == 3 and load.summary()["samples"] == 2
