@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 from collections import Counter
+from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
@@ -116,8 +118,44 @@ class SolverLoad:
         }
 
 
-def _emit(row: dict) -> dict:
+class Rows(list):
+    """The rows a benchmark has finished, and its latest progress row: what a run that is
+    interrupted (Ctrl-C, or the SIGTERM of `timeout`) still writes (`kept()`)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.progress: dict | None = None
+
+    def kept(self) -> list[dict]:
+        """The finished rows, then the latest progress row if it came after them."""
+        return [*self, self.progress] if self.progress is not None else list(self)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def sigterm_interrupts():
+    """Inside the block SIGTERM (what `timeout` sends) raises KeyboardInterrupt, as Ctrl-C
+    does, so a benchmark cut short can still write the rows it has (`Rows.kept()`)."""
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _emit(row: dict, rows: Rows | None = None) -> dict:
+    """Print `row` (a JSON line on stderr) and keep it in `rows`: a finished row is
+    appended, a progress row replaces the previous one."""
     print(json.dumps(row), file=sys.stderr, flush=True)
+    if rows is not None:
+        if row["part"] == "progress":
+            rows.progress = row
+        else:
+            rows.append(row)
+            rows.progress = None
     return row
 
 
@@ -137,6 +175,7 @@ def run_rollout_bench(
     overrides: dict | None = None,
     jitter_m: float = 0.0,
     progress_s: float = 15.0,
+    rows: Rows | None = None,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
@@ -144,7 +183,8 @@ def run_rollout_bench(
     successful rollouts still in a world the goal still holds (are finished towers stable?).
     Each mode's row is emitted (stderr, JSON line) as soon as it ends, and a "progress" row
     at most every `progress_s` while it runs, so a run cut short still leaves its rate. The
-    kernels are compiled (and the graph captured) before any timing starts."""
+    kernels are compiled (and the graph captured) before any timing starts. Rows go into
+    `rows` as they come (a new `Rows` if not given), which is returned."""
     from batchlfd.sim.perturbations import PerturbationSpec
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.stats import run_goal
@@ -160,7 +200,7 @@ def run_rollout_bench(
     if rollouts_per_world < 1:
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
     config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
-    rows = []
+    rows = Rows() if rows is None else rows
     for w in worlds_list:
         t0 = time.perf_counter()
         sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
@@ -177,18 +217,18 @@ def run_rollout_bench(
         for mode in modes:
             # One line at most every `progress_s`: what a run cut short still tells.
             with SolverLoad(sim) as load:
-                report = _progress_reporter(common, mode, sim, progress_s, load)
+                report = _progress_reporter(common, mode, sim, progress_s, load, rows)
                 res = run_goal(
                     scenario, goal, schemas, w * rollouts_per_world, spec, seed, device,
                     max_replans, planner, sim_worlds=sim, modes=(mode,), batch=w,
                     jitter_m=jitter_m, progress=report,
                 )  # fmt: skip
             m = res[mode]
-            rows.append(_emit(common | _mode_row(m, w) | {"solver_load": load.summary()}))
+            _emit(common | _mode_row(m, w) | {"solver_load": load.summary()}, rows)
         if hold_s > 0:
             held, of = _goal_still_holds(sim, scenario, goal, m, hold_s)
-            rows.append(_emit(common | {"part": "hold", "mode": modes[-1], "hold_s": hold_s,
-                                        "goal_holds_after_hold": held, "hold_of": of}))  # fmt: skip
+            _emit(common | {"part": "hold", "mode": modes[-1], "hold_s": hold_s,
+                            "goal_holds_after_hold": held, "hold_of": of}, rows)  # fmt: skip
         del sim
     return rows
 
@@ -244,9 +284,9 @@ def _warm_up(sim, scenario, monitor: bool = False) -> None:
     sim.observe()
 
 
-def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None):
+def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None, rows=None):
     """A run_goal progress callback that emits a "progress" row at most every `every_s`
-    (with `load`, a SolverLoad, its summary so far)."""
+    (with `load`, a SolverLoad, its summary so far), kept as `rows.progress` if given."""
     t0 = time.perf_counter()
     steps0 = sim.step_count
     last = [t0]
@@ -270,7 +310,7 @@ def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None):
             "elapsed_s": round(wall, 2), "physics_steps": sim.step_count - steps0,
             "rollouts_per_min": 60.0 * done / wall if wall > 0 else 0.0,
             "world_steps_per_s": (sim.step_count - steps0) * sim.world_count / wall if wall > 0 else 0.0,
-        } | live)  # fmt: skip
+        } | live, rows)  # fmt: skip
 
     return report
 
@@ -323,7 +363,10 @@ def step_sweep(
     graphs=(True, False),
     dt_s: float = 0.002,
     overrides: dict | None = None,
+    rows: Rows | None = None,
 ) -> list[dict]:
+    """Step throughput of every world running a PICK, per world count and graph setting;
+    rows go into `rows` as they come (a new `Rows` if not given), which is returned."""
     from batchlfd.kernels.evaluator import resolve_device
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
 
@@ -331,7 +374,7 @@ def step_sweep(
 
     if not resolve_device(device).startswith("cuda"):
         graphs = (False,)  # CUDA graphs exist on CUDA devices only
-    rows = []
+    rows = Rows() if rows is None else rows
     for w in worlds_list:
         for graph in graphs:
             t0 = time.perf_counter()
@@ -347,7 +390,7 @@ def step_sweep(
             with SolverLoad(sim) as load:
                 for _ in range(10):
                     sim.run(sim.config.substeps, until="steps")
-            rows.append(_emit({
+            _emit({
                 "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
                 "overrides": overrides or {},
                 "build_s": round(build_s, 2),
@@ -355,7 +398,7 @@ def step_sweep(
                 "world_steps_per_s": w * steps / wall,
                 "frame_split_ms": {k: round(1e3 * v, 3) for k, v in split.items()},
                 "solver_load": load.summary(),  # 10 frames after the timed ones
-            }))  # fmt: skip
+            }, rows)  # fmt: skip
             del sim
     return rows
 
@@ -389,20 +432,28 @@ if __name__ == "__main__":
     print("machine:", machine, file=sys.stderr, flush=True)
     from batchlfd.sim.worlds import SimError
 
+    rows = Rows()
     try:
-        if args.sweep:
-            out = step_sweep(
-                dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
-                dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set),
-            )  # fmt: skip
-        else:
-            out = run_rollout_bench(
-                dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
-                graph=not args.no_graph, modes=tuple(args.modes.split(",")),
-                rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
-                overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
-            )  # fmt: skip
+        with sigterm_interrupts():
+            if args.sweep:
+                step_sweep(
+                    dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
+                    dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set), rows=rows,
+                )  # fmt: skip
+            else:
+                run_rollout_bench(
+                    dev, args.worlds, args.goal, args.preset, planner_name=args.planner,
+                    graph=not args.no_graph, modes=tuple(args.modes.split(",")),
+                    rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
+                    overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
+                    rows=rows,
+                )  # fmt: skip
     except (ValueError, SimError) as exc:
         print(f"bench_rollouts: error: {exc}", file=sys.stderr)
         sys.exit(2)
-    print(json.dumps({"machine": machine, "rows": out}))
+    except KeyboardInterrupt:
+        print(json.dumps({"machine": machine, "interrupted": True, "rows": rows.kept()}))
+        print("bench_rollouts: interrupted; the rows so far and the latest progress row are on stdout",
+              file=sys.stderr)  # fmt: skip
+        sys.exit(130)
+    print(json.dumps({"machine": machine, "rows": rows}))

@@ -68,6 +68,9 @@ def print_result(result: Mapping, console: Console | None = None) -> None:
     for key, value in result.items():
         if key == "machine":
             continue
+        if not isinstance(value, (Mapping, list, tuple)):
+            console.print(f"{key}: {cell_text(value)}", highlight=False)
+            continue
         rows = [value] if isinstance(value, Mapping) else list(value)
         if rows:
             console.print(section_table(key, rows, console.width))

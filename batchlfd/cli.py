@@ -447,20 +447,27 @@ def cmd_bench(args) -> int:
             bench_predicates.print_table(rows, machine)
         return 0
     if args.what == "rollouts":
-        from batchlfd.bench_rollouts import run_rollout_bench, step_sweep
+        from batchlfd.bench_rollouts import Rows, run_rollout_bench, sigterm_interrupts, step_sweep
 
         _sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
-        if args.sweep:
-            rows = step_sweep(device, args.worlds, dt_s=args.dt_ms / 1e3)
-        else:
-            try:
-                rows = run_rollout_bench(
-                    device, args.worlds, preset=args.preset, planner_name=args.planner,
-                    graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
-                    dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m,
-                )  # fmt: skip
-            except ValueError as exc:
-                raise BatchLfdError(f"bench rollouts: {exc}") from None
+        rows = Rows()
+        try:
+            with sigterm_interrupts():
+                if args.sweep:
+                    step_sweep(device, args.worlds, dt_s=args.dt_ms / 1e3, rows=rows)
+                else:
+                    run_rollout_bench(
+                        device, args.worlds, preset=args.preset, planner_name=args.planner,
+                        graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
+                        dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m, rows=rows,
+                    )  # fmt: skip
+        except ValueError as exc:
+            raise BatchLfdError(f"bench rollouts: {exc}") from None
+        except KeyboardInterrupt:
+            # What ran is still reported: the finished rows and the latest progress row.
+            _print_bench({"machine": machine, "interrupted": True, "rows": rows.kept()}, args, console)
+            print("batchlfd bench: interrupted; the rows above are what had finished", file=sys.stderr)
+            return 130
         result = {"machine": machine, "rows": rows}
     elif args.what == "planner":
         from batchlfd import bench_planner
@@ -478,13 +485,17 @@ def cmd_bench(args) -> int:
         from batchlfd.bench_learn import run_learn_bench
 
         result = {"machine": machine, "rows": run_learn_bench(args.minutes, device=device)}
+    _print_bench(result, args, console)
+    return 0
+
+
+def _print_bench(result: dict, args, console) -> None:
     if args.format == "json":
         print(json.dumps(result))
     else:
         from batchlfd.bench_tables import print_result
 
         print_result(result, console)
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -182,3 +182,37 @@ def test_solver_load_is_empty_without_mujoco_warp_data():
     with SolverLoad(sim) as load:
         sim.run(10)
     assert load.summary() == {} and sim.runs == 1
+
+
+def test_rows_keep_finished_rows_and_only_the_latest_progress_row(capsys):
+    from batchlfd.bench_rollouts import Rows, _emit
+
+    rows = Rows()
+    _emit({"part": "progress", "done": 1}, rows)
+    _emit({"part": "progress", "done": 2}, rows)
+    assert rows.kept() == [{"part": "progress", "done": 2}]
+    _emit({"part": "rollouts", "successes": 3}, rows)  # a finished mode: its progress is done
+    assert rows.kept() == [{"part": "rollouts", "successes": 3}]
+    _emit({"part": "progress", "done": 5}, rows)
+    assert rows.kept() == [{"part": "rollouts", "successes": 3}, {"part": "progress", "done": 5}]
+    assert list(rows) == [{"part": "rollouts", "successes": 3}]
+    assert len(capsys.readouterr().err.splitlines()) == 4  # every row also went to stderr
+
+
+def test_sigterm_interrupts_inside_the_block_only():
+    import os
+    import signal
+    import time
+
+    import pytest
+
+    from batchlfd.bench_rollouts import sigterm_interrupts
+
+    before = signal.getsignal(signal.SIGTERM)
+    def term_then_wait():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises at the next bytecode: never slept out
+
+    with sigterm_interrupts(), pytest.raises(KeyboardInterrupt):
+        term_then_wait()
+    assert signal.getsignal(signal.SIGTERM) is before

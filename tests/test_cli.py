@@ -103,3 +103,27 @@ def test_no_complete_skill(tmp_path, capsys):
     short = tmp_path / "short.jsonl"
     short.write_text("\n".join(lines[:40]) + "\n")  # the idle start only
     one_line_error(capsys, 1, ["learn", str(short), "-o", str(tmp_path)], "no complete skill recognised")
+
+
+def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
+    """Ctrl-C (or timeout's SIGTERM) during `bench rollouts`: the finished rows and the
+    latest progress row are still printed, and the exit code is 130."""
+    import batchlfd.bench_rollouts as br
+
+    def cut_short(device, worlds, rows=None, **kw):
+        br._emit({"part": "rollouts", "mode": "open-loop", "successes": 4}, rows)
+        br._emit({"part": "progress", "mode": "error-handling", "done": 2, "total": 4}, rows)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(br, "run_rollout_bench", cut_short)
+    assert main(["bench", "rollouts", "--format", "json"]) == 130
+    out, err = capsys.readouterr()
+    result = json.loads(out)
+    assert result["interrupted"] is True
+    assert [r["part"] for r in result["rows"]] == ["rollouts", "progress"]
+    assert result["rows"][1]["done"] == 2
+    assert err.strip().splitlines()[-1].startswith("batchlfd bench: interrupted")
+    assert "Traceback" not in err
+    assert main(["bench", "rollouts"]) == 130  # the human tables, with the flag as a line
+    out = capsys.readouterr().out
+    assert "interrupted: True" in out and "error-handling" in out
