@@ -157,6 +157,32 @@ def test_reset_worlds_on_mujoco_warp():
     assert summary["contacts_per_world_mean"] >= 4 and summary["constraint_rows_mean"] > 0
 
 
+def aligned_tower_lowest_top_z_m(worlds: ArmWorlds, frames: int) -> float:
+    """Lowest height [m] of the top cube of a two-cube tower (blue squarely on red, as the
+    scenario's towers start) over `frames` frames at rest."""
+    pos, quat = scene(worlds.world_count)
+    pos[:, BLUE] = pos[:, RED] + np.array([0.0, 0.0, EDGE_M])
+    worlds.reset(pos, quat)
+    lowest = np.inf
+    for _ in range(frames):
+        worlds.run(worlds.config.substeps, until="steps")
+        lowest = min(lowest, float(worlds.observe().cube_pos_m[:, BLUE, 2].min()))
+    return lowest
+
+
+@pytest.mark.slow
+def test_a_square_tower_stands_on_mujoco_warp():
+    """mujoco-warp's convex (CCD) box-box collider let the top cube of a square tower sink
+    into the one below, by up to a cube, and swap with it; the analytic collider holds it."""
+    from batchlfd.sim.worlds import SimConfig
+
+    worlds = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
+                       config=SimConfig.with_step(0.004))  # fmt: skip
+    assert not worlds.config.box_box_ccd
+    lowest = aligned_tower_lowest_top_z_m(worlds, frames=100)
+    assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
+
+
 def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
     pos, quat = scene(2)
     pos[0, RED, :2] = [0.85, 0.30]  # beyond a top-down grasp's reach

@@ -33,11 +33,19 @@ out of the pads. MuJoCo's no-slip pass (5 iterations) runs after each solve: wit
 the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s on MuJoCo C and on
 mujoco-warp's CPU device; on the H200 only 17% of finished goal3 towers still stood 5 s
 later), and the pass removes it on both (tests/test_sim.py).
+
+Box-box contacts on mujoco-warp go through its analytic box-box collider, as on MuJoCo C
+(`SimConfig.box_box_ccd`). mujoco-warp 4.0 sends them to its convex (CCD) collider by
+default, and with that a cube resting squarely on an equal cube, as the scenario's towers
+start, sank into it by up to 25 mm within 2 s at rest and could swap places with it. That
+broke the Unstack of about 30% of goal3 rollouts without perturbations (4,096 worlds on an
+H100: 85.1% open-loop; 17 of 24 on mujoco-warp's CPU device).
 """
 
 import time
 from dataclasses import dataclass, field
 
+import mujoco_warp as mjw
 import newton
 import newton.ik as ik
 import numpy as np
@@ -89,6 +97,10 @@ class SimConfig:
     solver_ls_iterations: int = 20
     impratio: float = 1.0
     noslip_iterations: int = 5  # MuJoCo's no-slip pass after the main solver (0: off)
+    # mujoco-warp only: box-box pairs through its convex (CCD) collider instead of the
+    # analytic box-box one that MuJoCo C uses. Off: with CCD, a cube resting squarely on an
+    # equal cube sinks into it and the two can swap places (mujoco-warp 4.0, both devices).
+    box_box_ccd: bool = False
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
@@ -263,6 +275,9 @@ class ArmWorlds:
             )
             self._world_solvers = []
             self._set_noslip(self.solver)
+            if not self.config.box_box_ccd:
+                # Read by mujoco-warp's collision driver at each call (so also at graph capture).
+                self.solver.mjw_model.opt.disableflags |= int(mjw.DisableBit.NATIVECCD)
             return
         if self.is_cuda:
             raise SimError("solver 'mujoco_cpu' needs device 'cpu'")

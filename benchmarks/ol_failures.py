@@ -1,0 +1,67 @@
+"""Why do goal3 rollouts fail? One batch in one mode, then for every failed world: outcome,
+each action's skill status and steps, the final true state's goal atoms missing and the
+state itself, the cubes' final positions; and a summary of the failures' patterns.
+
+Usage (repo root):
+  python benchmarks/ol_failures.py WORLDS SEED JITTER_M SOLVER [DT_MS DEVICE MODE PRESET]
+SOLVER: mujoco_warp or mujoco_cpu (Warp CPU device) or auto; DT_MS 4; DEVICE cpu or cuda:0;
+MODE open-loop or error-handling; PRESET none or a scenario preset.
+"""
+import json
+import sys
+import time
+from collections import Counter
+
+from batchlfd.bench_rollouts import _learned
+from batchlfd.execution import Observer
+from batchlfd.kernels.evaluator import PredicateEvaluator
+from batchlfd.problem import scenario_goal
+from batchlfd.sim.perturbations import PerturbationSpec
+from batchlfd.sim.worlds import ArmWorlds, SimConfig
+from batchlfd.stats import run_goal
+
+args = sys.argv[1:] + [None] * 8
+worlds, seed, jitter, solver = int(args[0]), int(args[1]), float(args[2]), args[3]
+dt_s = float(args[4] or 4.0) / 1e3
+device, mode, preset = args[5] or "cpu", args[6] or "open-loop", args[7] or "none"
+sc, schemas, planner = _learned("pyperplan")
+kw = {} if solver == "auto" else {"solver": solver}
+t = time.perf_counter()
+sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s), **kw)
+spec = PerturbationSpec.parse(sc.perturbation_presets[preset] if preset != "none" else "")
+res = run_goal(sc, "goal3", schemas, worlds, spec, seed, device, 5, planner,
+               sim_worlds=sim, jitter_m=jitter, modes=(mode,))[mode]
+obs = sim.observe()
+observer = Observer(PredicateEvaluator(sc.edges_m, sc.robot.base_m, device=device), planner.cube_names)
+states = observer.states(obs, None)
+goal = scenario_goal(sc, "goal3")
+
+
+def text(atoms):
+    return sorted(f"{p}({','.join(a)})" for p, a in atoms)
+
+
+patterns, statuses, shown = Counter(), Counter(), 0
+for log in res.logs:
+    w = log.world
+    acts = [(e["action"], e["status"], e["steps"]) for e in log.events if e["kind"] == "action"]
+    statuses.update(f"{'ok' if log.success else 'failed'} world: {a} {s}" for a, s, _ in acts if s != "done")
+    if log.success:
+        continue
+    missing = text(goal - states[w])
+    patterns[f"{log.outcome}: missing {' '.join(missing)}"] += 1
+    if shown < 40:
+        shown += 1
+        stop = next((e for e in log.events if e["kind"] == "stop"), {})
+        print(json.dumps({
+            "world": w, "outcome": log.outcome, "reason": stop.get("reason", ""), "actions": acts,
+            "missing": missing, "state": text(states[w]),
+            "cube_pos_mm": {c: [round(float(v) * 1e3, 1) for v in obs.cube_pos_m[w, i]]
+                            for i, c in enumerate(planner.cube_names)},
+        }))  # fmt: skip
+print(json.dumps({"failure_patterns": dict(patterns.most_common(12)),
+                  "actions_not_done": dict(statuses.most_common(12))}))
+print(json.dumps({"solver": type(sim.solver).__name__, "device": device, "worlds": worlds, "seed": seed,
+                  "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset,
+                  "successes": res.successes, "outcomes": dict(Counter(log.outcome for log in res.logs)),
+                  "wall_s": round(time.perf_counter() - t, 1)}))  # fmt: skip
