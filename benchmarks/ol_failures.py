@@ -6,13 +6,15 @@ Usage (repo root):
   python benchmarks/ol_failures.py WORLDS SEED JITTER_M SOLVER [DT_MS DEVICE MODE PRESET]
 SOLVER: mujoco_warp or mujoco_cpu (Warp CPU device) or auto; DT_MS 4; DEVICE cpu or cuda:0;
 MODE open-loop or error-handling; PRESET none or a scenario preset.
+Environment: SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1).
 """
 import json
+import os
 import sys
 import time
 from collections import Counter
 
-from batchlfd.bench_rollouts import _learned
+from batchlfd.bench_rollouts import _learned, sim_overrides
 from batchlfd.execution import Observer
 from batchlfd.kernels.evaluator import PredicateEvaluator
 from batchlfd.problem import scenario_goal
@@ -27,7 +29,8 @@ device, mode, preset = args[5] or "cpu", args[6] or "open-loop", args[7] or "non
 sc, schemas, planner = _learned("pyperplan")
 kw = {} if solver == "auto" else {"solver": solver}
 t = time.perf_counter()
-sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s), **kw)
+sets = sim_overrides([kv for kv in os.environ.get("SETS", "").split(",") if kv])
+sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s, **sets), **kw)
 spec = PerturbationSpec.parse(sc.perturbation_presets[preset] if preset != "none" else "")
 res = run_goal(sc, "goal3", schemas, worlds, spec, seed, device, 5, planner,
                sim_worlds=sim, jitter_m=jitter, modes=(mode,))[mode]
@@ -62,6 +65,6 @@ for log in res.logs:
 print(json.dumps({"failure_patterns": dict(patterns.most_common(12)),
                   "actions_not_done": dict(statuses.most_common(12))}))
 print(json.dumps({"solver": type(sim.solver).__name__, "device": device, "worlds": worlds, "seed": seed,
-                  "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset,
+                  "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset, "sets": sets,
                   "successes": res.successes, "outcomes": dict(Counter(log.outcome for log in res.logs)),
                   "wall_s": round(time.perf_counter() - t, 1)}))  # fmt: skip
