@@ -39,7 +39,7 @@ Box-box contacts on mujoco-warp go through its analytic box-box collider, as on 
 default, and with that a cube resting squarely on an equal cube, as the scenario's towers
 start, sank into it by up to 25 mm within 2 s at rest and could swap places with it. That
 broke the Unstack of about 30% of goal3 rollouts without perturbations (4,096 worlds on an
-H100: 85.1% open-loop; 17 of 24 on mujoco-warp's CPU device).
+H100: 85.1% open-loop; 17 of 24 on mujoco-warp's CPU device, 88 of 88 after).
 """
 
 import time
