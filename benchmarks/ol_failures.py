@@ -1,6 +1,7 @@
 """Why do goal3 rollouts fail? One batch in one mode, then for every failed world: outcome,
-each action's skill status and steps, the final true state's goal atoms missing and the
-state itself, the cubes' final positions; and a summary of the failures' patterns.
+each action's skill status and steps, the perturbations between actions and the failed
+checks, the final true state's goal atoms missing and the state itself, the cubes' final
+positions; and a summary of the failures' patterns.
 
 Usage (repo root):
   python benchmarks/ol_failures.py WORLDS SEED JITTER_M SOLVER [DT_MS DEVICE MODE PRESET]
@@ -58,13 +59,17 @@ for log in res.logs:
         stop = next((e for e in log.events if e["kind"] == "stop"), {})
         print(json.dumps({
             "world": w, "outcome": log.outcome, "reason": stop.get("reason", ""), "actions": acts,
+            "perturbations": [f"after action {sum(x['kind'] == 'action' for x in log.events[:i])}: {e['cube']} {e['what']}"
+                              for i, e in enumerate(log.events) if e["kind"] == "perturbation"],
+            "failed_checks": [f"{e['check']} {e['action']}: {', '.join(e['failed'])}" for e in log.events
+                              if e["kind"] == "check" and not e["ok"]],
             "missing": missing, "state": text(states[w]),
             "cube_pos_mm": {c: [round(float(v) * 1e3, 1) for v in obs.cube_pos_m[w, i]]
                             for i, c in enumerate(planner.cube_names)},
         }))  # fmt: skip
 print(json.dumps({"failure_patterns": dict(patterns.most_common(12)),
                   "actions_not_done": dict(statuses.most_common(12))}))
-print(json.dumps({"solver": type(sim.solver).__name__, "device": device, "worlds": worlds, "seed": seed,
+print(json.dumps({"solver": sim.solver_name, "device": device, "worlds": worlds, "seed": seed,
                   "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset, "sets": sets,
                   "successes": res.successes, "outcomes": dict(Counter(log.outcome for log in res.logs)),
                   "wall_s": round(time.perf_counter() - t, 1)}))  # fmt: skip
