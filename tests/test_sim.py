@@ -173,7 +173,7 @@ def aligned_tower_lowest_top_z_m(worlds: ArmWorlds, frames: int) -> float:
 @pytest.mark.slow
 def test_a_square_tower_stands_on_mujoco_warp():
     """mujoco-warp's convex (CCD) box-box collider let the top cube of a square tower sink
-    into the one below, by up to a cube, and swap with it; the analytic collider holds it."""
+    into the one below (38 mm seen) and swap places with it; the analytic collider holds it."""
     from batchlfd.sim.worlds import SimConfig
 
     worlds = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
