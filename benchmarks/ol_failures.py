@@ -7,7 +7,8 @@ Usage (repo root):
   python benchmarks/ol_failures.py WORLDS SEED JITTER_M SOLVER [DT_MS DEVICE MODE PRESET]
 SOLVER: mujoco_warp or mujoco_cpu (Warp CPU device) or auto; DT_MS 4; DEVICE cpu or cuda:0;
 MODE open-loop or error-handling; PRESET none or a scenario preset.
-Environment: SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1).
+Environment: SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1); HOLD_S=5: after
+the batch, run every world on for that long and count the successes whose goal still holds.
 """
 import json
 import os
@@ -69,7 +70,13 @@ for log in res.logs:
         }))  # fmt: skip
 print(json.dumps({"failure_patterns": dict(patterns.most_common(12)),
                   "actions_not_done": dict(statuses.most_common(12))}))
+hold = {}
+if float(os.environ.get("HOLD_S", "0")) > 0:
+    sim.run(max(1, round(float(os.environ["HOLD_S"]) / sim.config.dt_s)), until="steps")
+    later = observer.states(sim.observe(), None)
+    ok = [log.world for log in res.logs if log.success]
+    hold = {"hold_s": float(os.environ["HOLD_S"]), "still_hold": sum(goal <= later[w] for w in ok), "of": len(ok)}
 print(json.dumps({"solver": sim.solver_name, "device": device, "worlds": worlds, "seed": seed,
                   "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset, "sets": sets,
                   "successes": res.successes, "outcomes": dict(Counter(log.outcome for log in res.logs)),
-                  "wall_s": round(time.perf_counter() - t, 1)}))  # fmt: skip
+                  "wall_s": round(time.perf_counter() - t, 1), **hold}))  # fmt: skip
