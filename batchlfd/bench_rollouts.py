@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 import time
 from collections import Counter
-from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
+from batchlfd.interrupts import sigterm_interrupts
 from batchlfd.streams import native_prints_to_stderr
 
 
@@ -129,21 +128,6 @@ class Rows(list):
     def kept(self) -> list[dict]:
         """The finished rows, then the latest progress row if it came after them."""
         return [*self, self.progress] if self.progress is not None else list(self)
-
-
-def _raise_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
-@contextmanager
-def sigterm_interrupts():
-    """Inside the block SIGTERM (what `timeout` sends) raises KeyboardInterrupt, as Ctrl-C
-    does, so a benchmark cut short can still write the rows it has (`Rows.kept()`)."""
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _emit(row: dict, rows: Rows | None = None) -> dict:

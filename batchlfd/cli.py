@@ -322,9 +322,10 @@ def _sim_config(dt_ms: float):
 def cmd_stats(args) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from batchlfd.interrupts import sigterm_interrupts
     from batchlfd.planning import Planner
     from batchlfd.scenario import load_scenario
-    from batchlfd.stats import print_stats, run_goal
+    from batchlfd.stats import run_goal
 
     if args.worlds < 1:
         raise BatchLfdError(f"--worlds must be at least 1, got {args.worlds}")
@@ -356,41 +357,69 @@ def cmd_stats(args) -> int:
         progress.update(tasks[key], completed=done)
 
     sim = None
-    with progress:
-        for goal in goals:
-            if sim is None:
-                from batchlfd.sim.worlds import ArmWorlds
+    try:
+        with progress, sigterm_interrupts():
+            for goal in goals:
+                if sim is None:
+                    from batchlfd.sim.worlds import ArmWorlds
 
-                sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
-            per_goal[goal] = run_goal(
-                scenario,
-                goal,
-                schemas,
-                args.worlds,
-                spec,
-                args.seed,
-                device,
-                args.max_replans,
-                planner,
-                sim_worlds=sim,
-                progress=report,
-                jitter_m=args.start_jitter_m,
-                batch=slots,
-            )
-            if args.out:
-                write_results(args, scenario, device, per_goal)
+                    sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
+                per_goal[goal] = run_goal(
+                    scenario,
+                    goal,
+                    schemas,
+                    args.worlds,
+                    spec,
+                    args.seed,
+                    device,
+                    args.max_replans,
+                    planner,
+                    sim_worlds=sim,
+                    progress=report,
+                    jitter_m=args.start_jitter_m,
+                    batch=slots,
+                )
+                if args.out:
+                    write_results(args, scenario, device, per_goal)
+    except KeyboardInterrupt:
+        # Ctrl-C, or the SIGTERM of `timeout`: the goals that finished are still reported
+        # (and, with --out, were written as each finished); the goal under way is lost.
+        unfinished = [g for g in goals if g not in per_goal]
+        if args.out and per_goal:
+            write_results(args, scenario, device, per_goal, unfinished)
+        _report_stats(args, scenario, device, slots, per_goal, unfinished)
+        done = ", ".join(per_goal) or "none"
+        print(f"batchlfd stats: interrupted during {unfinished[0]}; goals finished: {done}",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    _report_stats(args, scenario, device, slots, per_goal)
+    return 0
+
+
+def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> None:
+    """The statistics of the goals in `per_goal`: a table and chart, or JSON; `unfinished`
+    names the goals an interrupt left out."""
+    from batchlfd.stats import print_stats
+
+    if args.format == "json":
+        result = results_json(args, scenario, device, per_goal, with_worlds=False)
+        if unfinished:
+            result |= {"interrupted": True, "unfinished_goals": list(unfinished)}
+        print(json.dumps(result))
+        return
     at_once = f" ({slots} at once)" if slots < args.worlds else ""
     header = (
         f"{scenario.name}: {args.worlds} worlds per goal{at_once}, perturbations {args.perturb!r}, "
         f"seed {args.seed}, device {device}"
     )
-    if args.format == "json":
-        print(json.dumps(results_json(args, scenario, device, per_goal, with_worlds=False)))
-    else:
+    if unfinished:
+        header += f"; interrupted, not run: {', '.join(unfinished)}"
+    if per_goal:
         print_stats(console, per_goal, header)
-        if args.out:
-            console.print(f"wrote {args.out}")
-    return 0
+    else:
+        console.print(header)
+    if args.out and per_goal:
+        console.print(f"wrote {args.out}")
 
 
 def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
@@ -411,13 +440,16 @@ def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
     }
 
 
-def write_results(args, scenario, device, per_goal) -> None:
+def write_results(args, scenario, device, per_goal, unfinished=()) -> None:
     """Written after every goal (to a temporary file, then renamed): an interrupted batch
-    keeps every goal already finished."""
+    keeps every goal already finished, and says which it left out (`unfinished_goals`)."""
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".part")
-    tmp.write_text(json.dumps(results_json(args, scenario, device, per_goal)) + "\n")
+    result = results_json(args, scenario, device, per_goal)
+    if unfinished:
+        result |= {"interrupted": True, "unfinished_goals": list(unfinished)}
+    tmp.write_text(json.dumps(result) + "\n")
     tmp.replace(out)
 
 
@@ -447,7 +479,8 @@ def cmd_bench(args) -> int:
             bench_predicates.print_table(rows, machine)
         return 0
     if args.what == "rollouts":
-        from batchlfd.bench_rollouts import Rows, run_rollout_bench, sigterm_interrupts, step_sweep
+        from batchlfd.bench_rollouts import Rows, run_rollout_bench, step_sweep
+        from batchlfd.interrupts import sigterm_interrupts
 
         _sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
         rows = Rows()

@@ -206,7 +206,7 @@ def test_sigterm_interrupts_inside_the_block_only():
 
     import pytest
 
-    from batchlfd.bench_rollouts import sigterm_interrupts
+    from batchlfd.interrupts import sigterm_interrupts
 
     before = signal.getsignal(signal.SIGTERM)
     def term_then_wait():

@@ -127,3 +127,34 @@ def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
     assert main(["bench", "rollouts"]) == 130  # the human tables, with the flag as a line
     out = capsys.readouterr().out
     assert "interrupted: True" in out and "error-handling" in out
+
+
+def test_interrupted_stats_reports_the_goals_that_finished(tmp_path, capsys, monkeypatch):
+    """Ctrl-C (or timeout's SIGTERM) during `stats`: the goals already finished are printed
+    and kept in --out, marked interrupted, the goal under way is named, and the exit is 130."""
+    import batchlfd.sim.worlds as worlds
+    import batchlfd.stats as stats
+
+    def one_goal_then_interrupt(scenario, goal, *args, **kwargs):
+        if goal != "goal1":
+            raise KeyboardInterrupt
+        return {m: stats.ModeResult(m, 2, ok, 0.0, 1, 1, {} if ok == 2 else {"goal-not-reached": 1},
+                                    1.0, 100, [])
+                for m, ok in (("open-loop", 1), ("error-handling", 2))}  # fmt: skip
+
+    monkeypatch.setattr(stats, "run_goal", one_goal_then_interrupt)
+    monkeypatch.setattr(worlds, "ArmWorlds", lambda *a, **k: object())
+    out_file = tmp_path / "r.json"
+    argv = ["stats", "--goal", "goal1,goal2,goal3", "--worlds", "2"]
+    assert main([*argv, "--format", "json", "--out", str(out_file)]) == 130
+    out, err = capsys.readouterr()
+    for result in (json.loads(out), json.loads(out_file.read_text())):
+        assert result["interrupted"] is True
+        assert result["unfinished_goals"] == ["goal2", "goal3"]
+        assert result["goals"]["goal1"]["error-handling"]["successes"] == 2
+    assert err.strip().splitlines()[-1] == ("batchlfd stats: interrupted during goal2; "
+                                            "goals finished: goal1")  # fmt: skip
+    assert "Traceback" not in err
+    assert main(argv) == 130  # the human table of goal1, its header naming what did not run
+    out = capsys.readouterr().out
+    assert "interrupted, not run: goal2, goal3" in out and "goal1" in out
