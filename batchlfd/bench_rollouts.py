@@ -222,6 +222,10 @@ def _mode_row(m, slots: int) -> dict:
     events = [e for log in m.logs for e in log.events]
     steps = [e["steps"] for e in events if e["kind"] == "action"]
     stops = Counter(f"{e['outcome']}: {e.get('reason', '')}" for e in events if e["kind"] == "stop")
+    # What the unsolvable stops' observed states showed (`dead_end_situations` kinds).
+    dead_ends = Counter(
+        kind for e in events if e["kind"] == "stop" for kind in e.get("seen_kinds", [])
+    )
     literals = Counter(
         f"{e['check']} {lit}" for e in events if e["kind"] == "check" and not e["ok"]
         for lit in e["failed"]
@@ -234,6 +238,7 @@ def _mode_row(m, slots: int) -> dict:
         "max_steps_per_action": max(steps, default=0),
         "stops": dict(stops.most_common(8)),
         "failed_literals": dict(literals.most_common(8)),
+        "unsolvable_seen": dict(dead_ends),
     }
 
 
@@ -286,6 +291,7 @@ def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None, 
             # keeps its split (H100 run 5 lost it).
             "timing_s": {k: round(v, 3) for k, v in executor.timing.items()},
             "outcomes": dict(executor.outcomes),
+            "unsolvable_seen": dict(executor.dead_ends),
         }  # fmt: skip
         if load is not None:
             live["solver_load"] = load.summary()

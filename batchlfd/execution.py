@@ -24,7 +24,7 @@ import numpy as np
 from batchlfd.learning import ActionSchema
 from batchlfd.planning import Planner, PlanStep
 from batchlfd.symbolic import GroundLiteral, effects, failed, preconditions
-from batchlfd.symbols import Atom, State, state_of
+from batchlfd.symbols import Atom, State, dead_end_situations, state_of
 
 OUTCOMES = (
     "success",
@@ -203,6 +203,9 @@ class BatchExecutor:
         self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0, "reset": 0.0}
         self.slot_rollout = np.arange(worlds.world_count)
         self.outcomes: Counter = Counter()  # the last run's stopped rollouts by outcome
+        # The last run's unsolvable stops by what their observed state showed
+        # (`dead_end_situations` kinds; "none of these" when it showed none).
+        self.dead_ends: Counter = Counter()
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -257,6 +260,7 @@ class BatchExecutor:
         unsolvable_seen = np.zeros(w_count, int)
         calls_before = self.planner.calls
         self.outcomes = Counter()  # rollouts stopped so far, by outcome
+        self.dead_ends = Counter()
 
         def log(w) -> WorldLog:
             return logs[slot[w]]
@@ -333,7 +337,11 @@ class BatchExecutor:
                     # cube seen hovering over the one it rests on): look again before giving up.
                     unsolvable_seen[w] += 1
                     if unsolvable_seen[w] >= self.unsolvable_confirmations:
-                        finish(int(w), "unsolvable", reason=out.reason)
+                        seen = dead_end_situations(view.states[w], self.planner.cube_names)
+                        kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
+                        self.dead_ends.update(kinds)
+                        finish(int(w), "unsolvable", reason=out.reason,
+                               seen=[t for _, t in seen], seen_kinds=kinds)  # fmt: skip
                 elif out.status != "already-satisfied":
                     finish(int(w), "planner", reason=out.reason)
             # Precondition checks, then the next action of every idle world that is ready.

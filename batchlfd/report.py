@@ -34,7 +34,8 @@ def event_line(ev: dict) -> str:
     if kind == "perturbation":
         return f"!!    {ev['cube']} {ev['what']}"
     if kind == "stop":
-        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip()
+        seen = f" (seen: {'; '.join(ev['seen'])})" if ev.get("seen") else ""
+        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip() + seen
     return str(ev)
 
 

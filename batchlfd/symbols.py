@@ -63,6 +63,30 @@ def plain_text(atom: Atom, value: bool = True) -> str:
     return text if value else f"not: {text}"
 
 
+def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, str]]:
+    """What in an observed state the demonstrations never showed, so that no learned action
+    may start from it: a cube seen resting on nothing (not on the table, not above and
+    touching a cube, not grasped: in the air, or in a hand seen empty), two cubes touching side by side
+    (neither above the other), a cube out of reach. ``(kind, text)`` pairs: the kind names
+    the situation without its cubes, for counting over many worlds."""
+    out = []
+    for c in cubes:
+        on_something = any(
+            ("is_above", (c, o)) in state and ("is_in_touch", (c, o)) in state
+            for o in cubes if o != c
+        )  # fmt: skip
+        if not (on_something or ("is_on_table", (c, TABLE)) in state or ("is_grasped", (c,)) in state):
+            out.append(("resting on nothing", f"{c} is seen resting on nothing"))
+        if ("is_reachable", (c,)) not in state:
+            out.append(("out of reach", f"{c} is out of reach"))
+    for i, a in enumerate(cubes):
+        for b in cubes[i + 1 :]:
+            touch = ("is_in_touch", (a, b)) in state or ("is_in_touch", (b, a)) in state
+            if touch and ("is_above", (a, b)) not in state and ("is_above", (b, a)) not in state:
+                out.append(("side by side", f"{a} touches {b} side by side"))
+    return out
+
+
 def format_state(state: Iterable[Atom]) -> list[str]:
     return sorted(atom_text(a) for a in state)
 

@@ -179,6 +179,9 @@ def test_persistently_inconsistent_observations_are_unsolvable(setup):
     logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
     assert logs[0].outcome == "unsolvable"
     assert worlds.commands == []
+    stop = logs[0].events[-1]
+    assert stop["seen_kinds"] == ["resting on nothing"]  # blue, 8 mm above red
+    assert stop["seen"] == ["blue is seen resting on nothing"]
 
 
 def test_open_loop_does_not_recover(setup):
@@ -206,6 +209,23 @@ def test_unreachable_cube_makes_the_world_unsolvable(setup):
     logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
     assert logs[0].outcome == "unsolvable"
     assert "blue out of the robot's reach" in logs[0].events[-1]["reason"]
+    assert logs[0].events[-1]["seen_kinds"] == ["out of reach"]
+
+
+def test_a_cube_left_touching_another_sideways_is_named_at_the_unsolvable_stop(setup):
+    """The learned Pick takes a cube touching nothing: a cube pushed against another on the
+    table leaves no plan, and the stop says what the observed state showed."""
+    scenario, schemas, planner, evaluator = setup
+
+    def push_beside_yellow(worlds, w):
+        worlds.pos[w, 1] = worlds.pos[w, 3] + [0.0505, 0.0, 0.0]  # green against yellow
+
+    worlds = KinematicWorlds(scenario, 1, faults={(0, 1): push_beside_yellow})
+    executor = BatchExecutor(worlds, planner, schemas, evaluator)
+    logs = executor.run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "unsolvable"
+    assert logs[0].events[-1]["seen"] == ["green touches yellow side by side"]
+    assert executor.dead_ends == {"side by side": 1}
 
 
 def test_nan_world_is_marked_physics_and_others_go_on(setup):
