@@ -22,7 +22,7 @@ spec = PerturbationSpec.parse(sc.perturbation_presets[preset] if preset != "none
 t = time.perf_counter()
 res = run_goal(sc, "goal3", schemas, 4, spec, 0, "cpu", 5, planner, sim_worlds=sim)
 for mode, m in res.items():
-    print(json.dumps({"solver": "mujoco_warp (Warp CPU device)", "iterations": iters, "ls_iterations": ls_iters, "noslip_iterations": noslip,
+    print(json.dumps({"solver": "mujoco_warp (Warp CPU device)", "iterations": iters, "ls_iterations": ls_iters, "noslip_iterations": sim.noslip_iterations,
                       "preset": preset, "mode": mode, "outcomes": [log.outcome for log in m.logs],
                       "actions": [log.actions for log in m.logs], "wall_s": m.wall_s}))
 print(json.dumps({"total_s": time.perf_counter() - t}))

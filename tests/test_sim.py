@@ -144,6 +144,9 @@ def test_reset_worlds_on_mujoco_warp():
     """The GPU path (one batched mujoco-warp model, the solver's masked reset), here on Warp's
     CPU device; and the bench's solver-load sample of it."""
     worlds = ArmWorlds(np.full(4, EDGE_M), 3, device="cpu", solver="mujoco_warp")
+    # The no-slip pass is off by default on mujoco-warp (it cost half the step on an H100).
+    assert worlds.noslip_iterations == 0
+    assert int(worlds.solver.mjw_model.opt.noslip_iterations) == 0
     check_reset_worlds(worlds, target=1)
     # The bench's solver load reads mujoco-warp's own counters of this model.
     from batchlfd.bench_rollouts import SolverLoad
@@ -362,7 +365,10 @@ def tower_drift_m(worlds: ArmWorlds, settle_s: float = 1.0, hold_s: float = 4.0)
 
 @pytest.mark.slow
 def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
-    """MuJoCo's soft contacts let a stack slide about 0.3 mm per 5 s without the no-slip pass."""
+    """MuJoCo's soft contacts let a stack slide about 0.3 mm per 5 s without the no-slip pass,
+    which is on by default on MuJoCo C."""
+    assert worlds.noslip_iterations == 5
+    assert all(s.mj_model.opt.noslip_iterations == 5 for s in worlds._world_solvers)
     drift = tower_drift_m(worlds)
     assert drift < 2e-5, f"tower crept by {drift * 1e3:.3f} mm"
 

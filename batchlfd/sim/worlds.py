@@ -29,10 +29,14 @@ place for large batches. One skill takes ~1400-1450 physics steps (2.8-2.9 s sim
 Grasping is by friction only (MuJoCo elliptic cones, condim 4 on pads and cubes, pad
 friction 1.5, ~20 N grip from the finger position drives); there is no weld or
 attachment assist. `impratio` stays 1: at 100 the pinched cube was squeezed upward
-out of the pads. MuJoCo's no-slip pass (5 iterations) runs after each solve: without it,
-the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s on MuJoCo C and on
-mujoco-warp's CPU device; on the H200 only 17% of finished goal3 towers still stood 5 s
-later), and the pass removes it on both (tests/test_sim.py).
+out of the pads. On MuJoCo C, MuJoCo's no-slip pass (5 iterations) runs after each solve:
+without it the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s, on MuJoCo C
+and on mujoco-warp's CPU device alike), and the pass removes it (tests/test_sim.py). On
+mujoco-warp it is off by default (`SimConfig.noslip_iterations`): there it cost half the
+physics step on an H100, and with the analytic box-box collider below towers stand
+without it (4,096 open-loop goal3 rollouts on an H100: all 4,096 succeeded and stood 5 s
+later, with the pass or without). The pass had gone on because on an H200 only 17% of
+finished goal3 towers still stood 5 s later; those ran on the CCD box-box collider.
 
 Box-box contacts on mujoco-warp go through its analytic box-box collider, as on MuJoCo C
 (`SimConfig.box_box_ccd`). mujoco-warp 4.0 sends them to its convex (CCD) collider by
@@ -56,6 +60,7 @@ from batchlfd.kernels.skills import SkillKind, SkillStatus
 from batchlfd.sim import arm
 
 SOLVERS = ("auto", "mujoco_warp", "mujoco_cpu")
+NOSLIP_MUJOCO_C = 5  # the no-slip pass's iterations on MuJoCo C by default
 
 
 class SimError(RuntimeError):
@@ -96,7 +101,10 @@ class SimConfig:
     solver_iterations: int = 20
     solver_ls_iterations: int = 20
     impratio: float = 1.0
-    noslip_iterations: int = 5  # MuJoCo's no-slip pass after the main solver (0: off)
+    # MuJoCo's no-slip pass after the main solver: iterations, 0 off, or -1 for the solver
+    # path's default: 5 on MuJoCo C (cheap there; it stops a tower at rest creeping), off on
+    # mujoco-warp, where it cost half the step (H100) and towers stand without it.
+    noslip_iterations: int = -1
     # mujoco-warp only: box-box pairs through its convex (CCD) collider instead of the
     # analytic box-box one that MuJoCo C uses. Off: with CCD, a cube resting squarely on an
     # equal cube sinks into it and the two can swap places (mujoco-warp 4.0, both devices).
@@ -294,9 +302,15 @@ class ArmWorlds:
             self._world_states.append((self._world_model.state(), self._world_model.state()))
             self._world_controls.append(self._world_model.control())
 
+    @property
+    def noslip_iterations(self) -> int:
+        """The no-slip pass's iterations on this solver path (`SimConfig.noslip_iterations`)."""
+        n = int(self.config.noslip_iterations)
+        return n if n >= 0 else (0 if self.solver_name == "mujoco_warp" else NOSLIP_MUJOCO_C)
+
     def _set_noslip(self, solver) -> None:
         # Newton 1.8 has no argument for it; both MuJoCo models read it at every step.
-        n = int(self.config.noslip_iterations)
+        n = self.noslip_iterations
         if n <= 0:
             return
         for model in (getattr(solver, "mj_model", None), getattr(solver, "mjw_model", None)):
