@@ -9,6 +9,8 @@
 #          RPW (rollouts per world: > 1 refills stopped worlds), SETS ("name=value,..."),
 #          JITTER (per-world random xy shift of the start towers, m)
 #   arm    the shared bare arm + 4 cubes mujoco-warp baseline at ARM_WORLDS
+#   failures  benchmarks/ol_failures.py: WORLDS goal3 rollouts in MODE (error-handling) with
+#          PRESET (default), then the failed worlds (PER_KIND of each kind) and their states
 # Results go to $OUT, each file name ending in TAG.
 # Plan learned the hard way: the first mujoco-warp use compiles for about 3 minutes, and a
 # machine can be taken back mid-call. Compile in a short first call (PART=sweep with one small
@@ -51,6 +53,10 @@ case "${PART:-pred}" in
       --rollouts-per-world ${RPW:-1} --start-jitter-m ${JITTER:-0} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
     echo "rollouts rc $?"
     grep -v -i "linesearch\|warn_overflow" "$OUT/roll$tag.err" | tail -n 12 ;;
+  failures)
+    PER_KIND=${PER_KIND:-8} timeout ${FAIL_S:-300} python3 benchmarks/ol_failures.py ${WORLDS:-2048} ${SEED:-0} ${JITTER:-0} auto \
+      ${DT_MS:-4} cuda:0 ${MODE:-error-handling} ${PRESET:-default} > "$OUT/failures$tag.txt" 2> "$OUT/failures$tag.err"
+    echo "failures rc $?"; tail -n 2 "$OUT/failures$tag.txt" | cut -c1-600 ;;
   arm)
     timeout ${ARM_S:-200} python3 .gpu/baselines/arm_mujoco_warp.py ${ARM_WORLDS:-16384} > "$OUT/arm$tag.txt" 2>&1
     echo "arm baseline rc $?"; grep -v -i "linesearch\|warn_overflow" "$OUT/arm$tag.txt" | tail -n 6 ;;

@@ -7,7 +7,8 @@ Usage (repo root):
   python benchmarks/ol_failures.py WORLDS SEED JITTER_M SOLVER [DT_MS DEVICE MODE PRESET]
 SOLVER: mujoco_warp or mujoco_cpu (Warp CPU device) or auto; DT_MS 4; DEVICE cpu or cuda:0;
 MODE open-loop or error-handling; PRESET none or a scenario preset.
-Environment: SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1); HOLD_S=5: after
+Environment: PER_KIND=40: failed worlds printed per outcome and the kinds of what its stop
+saw (`dead_end_situations`); SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1); HOLD_S=5: after
 the batch, run every world on for that long and count the successes whose goal still holds.
 """
 import json
@@ -15,6 +16,8 @@ import os
 import sys
 import time
 from collections import Counter
+
+import numpy as np
 
 from batchlfd.bench_rollouts import _learned, sim_overrides
 from batchlfd.execution import Observer
@@ -46,7 +49,8 @@ def text(atoms):
     return sorted(f"{p}({','.join(a)})" for p, a in atoms)
 
 
-patterns, statuses, shown = Counter(), Counter(), 0
+patterns, statuses, shown = Counter(), Counter(), Counter()
+per_kind = int(os.environ.get("PER_KIND", "40"))  # worlds printed per outcome and seen kinds
 for log in res.logs:
     w = log.world
     acts = [(e["action"], e["status"], e["steps"]) for e in log.events if e["kind"] == "action"]
@@ -55,11 +59,19 @@ for log in res.logs:
         continue
     missing = text(goal - states[w])
     patterns[f"{log.outcome}: missing {' '.join(missing)}"] += 1
-    if shown < 40:
-        shown += 1
-        stop = next((e for e in log.events if e["kind"] == "stop"), {})
+    stop = next((e for e in log.events if e["kind"] == "stop"), {})
+    kind = f"{log.outcome} {'+'.join(stop.get('seen_kinds', []))}"
+    if shown[kind] < per_kind:
+        shown[kind] += 1
+        tcp = obs.hand_pos_m[w]
         print(json.dumps({
-            "world": w, "outcome": log.outcome, "reason": stop.get("reason", ""), "actions": acts,
+            "world": w, "outcome": log.outcome, "reason": stop.get("reason", ""),
+            "seen": stop.get("seen", []), "actions": acts,
+            "hand": {"tcp_mm": [round(float(v) * 1e3, 1) for v in tcp], "closed": bool(obs.hand_closed[w]),
+                     "held": int(obs.held[w]),
+                     "cube_from_tcp_mm": {c: [round(float(v) * 1e3, 1) for v in obs.cube_pos_m[w, i] - tcp]
+                                          for i, c in enumerate(planner.cube_names)
+                                          if np.linalg.norm(obs.cube_pos_m[w, i] - tcp) < 0.08}},
             "perturbations": [f"after action {sum(x['kind'] == 'action' for x in log.events[:i])}: {e['cube']} {e['what']}"
                               for i, e in enumerate(log.events) if e["kind"] == "perturbation"],
             "failed_checks": [f"{e['check']} {e['action']}: {', '.join(e['failed'])}" for e in log.events
@@ -68,7 +80,7 @@ for log in res.logs:
             "cube_pos_mm": {c: [round(float(v) * 1e3, 1) for v in obs.cube_pos_m[w, i]]
                             for i, c in enumerate(planner.cube_names)},
         }))  # fmt: skip
-print(json.dumps({"failure_patterns": dict(patterns.most_common(12)),
+print(json.dumps({"failure_patterns": dict(patterns.most_common(12)), "printed_by_kind": dict(shown),
                   "actions_not_done": dict(statuses.most_common(12))}))
 hold = {}
 if float(os.environ.get("HOLD_S", "0")) > 0:
