@@ -175,6 +175,7 @@ class BatchExecutor:
         max_actions: int = 30,
         steps_per_action: int = 4000,
         unsolvable_confirmations: int = 2,
+        settle_steps: int = 0,
         on_event: Callable[[int, dict], None] | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
@@ -192,6 +193,9 @@ class BatchExecutor:
         self.steps_per_action = steps_per_action
         # Consecutive observations with no plan before a world is declared unsolvable.
         self.unsolvable_confirmations = unsolvable_confirmations
+        # ... and the dead end must still be seen this many physics steps after it was first
+        # seen: a cube slid off a tower is in the air for a moment, a knocked tower settles.
+        self.settle_steps = settle_steps
         self.on_event = on_event  # called with (world, event) as each event happens
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
@@ -258,6 +262,7 @@ class BatchExecutor:
         step = np.zeros(w_count, int)
         need_plan = np.ones(w_count, bool)
         unsolvable_seen = np.zeros(w_count, int)
+        unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
         calls_before = self.planner.calls
         self.outcomes = Counter()  # rollouts stopped so far, by outcome
         self.dead_ends = Counter()
@@ -283,7 +288,7 @@ class BatchExecutor:
                 self._restart(free, ids, starts)
                 slot[free] = ids
                 active[free], busy[free], need_plan[free] = True, False, True
-                step[free], unsolvable_seen[free] = 0, 0
+                step[free], unsolvable_seen[free], unsolvable_since[free] = 0, 0, -1
                 for w in free:
                     plans[w] = None
                 self.timing["reset"] += time.perf_counter() - t0
@@ -331,12 +336,17 @@ class BatchExecutor:
                 )
                 if out.status == "solved":
                     plans[w], step[w], need_plan[w] = out.plan, 0, False
-                    unsolvable_seen[w] = 0
+                    unsolvable_seen[w], unsolvable_since[w] = 0, -1
                 elif out.status == "unsolvable":
                     # A single noisy observation can show a state no action leads out of (a
-                    # cube seen hovering over the one it rests on): look again before giving up.
+                    # cube seen hovering over the one it rests on), and so can a moment of
+                    # motion (a cube slid off a tower, still falling): look again, after the
+                    # world has had time to settle, before giving up.
                     unsolvable_seen[w] += 1
-                    if unsolvable_seen[w] >= self.unsolvable_confirmations:
+                    if unsolvable_since[w] < 0:
+                        unsolvable_since[w] = self.worlds.step_count
+                    settled = self.worlds.step_count - unsolvable_since[w] >= self.settle_steps
+                    if unsolvable_seen[w] >= self.unsolvable_confirmations and settled:
                         seen = dead_end_situations(view.states[w], self.planner.cube_names)
                         kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
                         self.dead_ends.update(kinds)
@@ -378,7 +388,13 @@ class BatchExecutor:
                 continue  # refill the worlds that stopped before stepping on
             if not busy.any():
                 if active.any():
-                    # Nothing runs: re-observe, and replan from what is seen.
+                    # Nothing runs: let a world whose dead end has not yet settled move on a
+                    # little, then re-observe, and replan from what is seen.
+                    waiting = active & (unsolvable_since >= 0)
+                    if waiting.any():
+                        t0 = time.perf_counter()
+                        self.worlds.run(max(1, self.settle_steps // 10), until="steps")
+                        self.timing["simulate"] += time.perf_counter() - t0
                     view = self._observe(np.flatnonzero(active))
                 continue
             # Simulate until some world's action ends (or the oldest action's budget is spent).

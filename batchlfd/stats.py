@@ -20,6 +20,11 @@ from batchlfd.scene import Scenario
 
 # Simulated seconds an action may run before it is judged (4,000 steps of 2 ms).
 ACTION_BUDGET_S = 8.0
+# Simulated seconds a dead end (no plan from the observed state) must persist before a world
+# stops "unsolvable": a cube slid off a tower by a displacement is in the air for a moment
+# and a knocked tower settles (H100: 4 in 10 of the unsolvable stops of 16,384 worlds saw a
+# cube resting on nothing; in a 2,048-world run each such cube printed was on the table later).
+SETTLE_S = 0.5
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -140,6 +145,7 @@ def run_goal(
         ex = BatchExecutor(
             sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
             steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),
+            settle_steps=round(SETTLE_S / sim.config.dt_s),
             on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
         )  # fmt: skip
         logs = ex.run(

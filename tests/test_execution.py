@@ -36,6 +36,8 @@ class KinematicWorlds:
         self.commands = []
         self.resets = []  # the worlds of every reset
         self.glitches = glitches  # the first observations show blue 8 mm above red (tracking error)
+        z = np.zeros(world_count, int)
+        self.pending = (z, z, z, np.zeros((world_count, 2)))  # no command yet
 
     def command(self, kind, a, b, xy):
         self.pending = (kind.copy(), a.copy(), b.copy(), xy.copy())
@@ -182,6 +184,27 @@ def test_persistently_inconsistent_observations_are_unsolvable(setup):
     stop = logs[0].events[-1]
     assert stop["seen_kinds"] == ["resting on nothing"]  # blue, 8 mm above red
     assert stop["seen"] == ["blue is seen resting on nothing"]
+
+
+def test_a_dead_end_must_outlast_the_settle_time(setup):
+    """A cube seen in the air (as when a displacement slides it off a tower) shows no plan
+    for a moment; the world looks again as time passes, and plans once the scene is seen
+    whole, instead of stopping "unsolvable" after two looks at the same moment."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = KinematicWorlds(scenario, 1, glitches=3)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, settle_steps=1000).run(
+        scenario_goal(scenario, "goal3")
+    )
+    plans = [e["status"] for e in logs[0].events if e["kind"] == "plan"]
+    assert plans[:4] == ["unsolvable", "unsolvable", "unsolvable", "solved"]
+    assert logs[0].outcome == "success"
+    # One that persists stops once the settle time has passed.
+    worlds = KinematicWorlds(scenario, 1, glitches=100)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, settle_steps=1000).run(
+        scenario_goal(scenario, "goal3")
+    )
+    assert logs[0].outcome == "unsolvable" and worlds.step_count >= 1000
+    assert worlds.commands == []  # the arm did nothing meanwhile
 
 
 def test_open_loop_does_not_recover(setup):
