@@ -388,9 +388,9 @@ def cmd_stats(args) -> int:
         if args.out and per_goal:
             write_results(args, scenario, device, per_goal, unfinished)
         _report_stats(args, scenario, device, slots, per_goal, unfinished)
+        during = f" during {unfinished[0]}" if unfinished else ""
         done = ", ".join(per_goal) or "none"
-        print(f"batchlfd stats: interrupted during {unfinished[0]}; goals finished: {done}",
-              file=sys.stderr)  # fmt: skip
+        print(f"batchlfd stats: interrupted{during}; goals finished: {done}", file=sys.stderr)
         return 130
     _report_stats(args, scenario, device, slots, per_goal)
     return 0

@@ -64,9 +64,9 @@ def plain_text(atom: Atom, value: bool = True) -> str:
 
 
 def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, str]]:
-    """What in an observed state the demonstrations never showed, so that no learned action
-    may start from it: a cube seen resting on nothing (not on the table, not above and
-    touching a cube, not grasped: in the air, or in a hand seen empty), two cubes touching side by side
+    """What in an observed state the demonstrations never showed, and so no learned action
+    starts from: a cube seen resting on nothing (not on the table, not above and touching a
+    cube, not grasped: in the air, or in a hand seen empty), two cubes touching side by side
     (neither above the other), a cube out of reach. ``(kind, text)`` pairs: the kind names
     the situation without its cubes, for counting over many worlds."""
     out = []
