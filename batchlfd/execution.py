@@ -397,10 +397,15 @@ class BatchExecutor:
                         self.timing["simulate"] += time.perf_counter() - t0
                     view = self._observe(np.flatnonzero(active))
                 continue
-            # Simulate until some world's action ends (or the oldest action's budget is spent).
+            # Simulate until some world's action ends (or the oldest action's budget is spent);
+            # while a world waits on a dead end, in short runs, so it looks again often: one
+            # look that shows a plan ends its wait (a noisy or passing view does not stop it).
             elapsed = self.worlds.step_count - started[busy]
+            steps = max(1, self.steps_per_action - int(elapsed.max()))
+            if (active & (unsolvable_since >= 0)).any():
+                steps = min(steps, max(1, self.settle_steps // 10))
             t0 = time.perf_counter()
-            status = self.worlds.run(max(1, self.steps_per_action - int(elapsed.max())), until="any")
+            status = self.worlds.run(steps, until="any")
             self.timing["simulate"] += time.perf_counter() - t0
             elapsed = self.worlds.step_count - started
             ended = busy & ((status != SkillStatus.RUNNING) | (elapsed >= self.steps_per_action))

@@ -24,7 +24,7 @@ CARRY = np.array([0.17, 0.0, 0.2])
 class KinematicWorlds:
     """Skills succeed exactly (cubes teleport); ``faults[(world, action_no)]`` runs after an action."""
 
-    def __init__(self, scenario, world_count, faults=None, glitches=0):
+    def __init__(self, scenario, world_count, faults=None, glitches=0, glitch_worlds=None):
         self.edge = 0.05
         self.world_count = world_count
         self.cube_count = len(scenario.cube_names)
@@ -36,6 +36,7 @@ class KinematicWorlds:
         self.commands = []
         self.resets = []  # the worlds of every reset
         self.glitches = glitches  # the first observations show blue 8 mm above red (tracking error)
+        self.glitch_worlds = slice(None) if glitch_worlds is None else list(glitch_worlds)
         z = np.zeros(world_count, int)
         self.pending = (z, z, z, np.zeros((world_count, 2)))  # no command yet
 
@@ -79,7 +80,7 @@ class KinematicWorlds:
         pos = self.pos.copy()
         if self.glitches > 0:
             self.glitches -= 1
-            pos[:, 2, 2] += 0.008
+            pos[self.glitch_worlds, 2, 2] += 0.008
         return Observation(pos, np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
                    np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(), np.isfinite(self.pos).all(axis=(1, 2)))
 
@@ -88,8 +89,8 @@ class TimedWorlds(KinematicWorlds):
     """Each action of world w takes ``durations[w]`` steps (``None``: it never ends); ``run``
     advances like `ArmWorlds.run`, so each world keeps its own pace."""
 
-    def __init__(self, scenario, durations):
-        super().__init__(scenario, len(durations))
+    def __init__(self, scenario, durations, **kwargs):
+        super().__init__(scenario, len(durations), **kwargs)
         self.durations = durations
         self.remaining = np.zeros(len(durations))
         self.current = [None] * len(durations)
@@ -205,6 +206,20 @@ def test_a_dead_end_must_outlast_the_settle_time(setup):
     )
     assert logs[0].outcome == "unsolvable" and worlds.step_count >= 1000
     assert worlds.commands == []  # the arm did nothing meanwhile
+
+
+def test_a_world_waiting_on_a_dead_end_looks_again_while_others_act(setup):
+    """World 1 first sees blue hovering (three looks); world 0's actions take 3,000 steps.
+    World 1 looks again every tenth of the settle time, not only when world 0's action ends,
+    so it plans and starts within the settle time instead of stopping at its second look."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [3000, 3000], glitches=3, glitch_worlds=[1])
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, settle_steps=1000).run(
+        scenario_goal(scenario, "goal3")
+    )
+    assert [log.outcome for log in logs] == ["success", "success"]
+    first_start = {w: step for step, w in reversed(worlds.starts)}
+    assert first_start[0] == 0 and 0 < first_start[1] < 1000
 
 
 def test_open_loop_does_not_recover(setup):
