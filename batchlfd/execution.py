@@ -319,7 +319,9 @@ class BatchExecutor:
                     finish(w, "goal-not-reached", reason="observed goal, true state differs")
             # Plan, one planner call per distinct observed state.
             for w in np.flatnonzero(active & ~busy & need_plan):
-                if plans[w] is not None:
+                # The looks of a world waiting on a dead end are one replan, logged once.
+                waiting = unsolvable_since[w] >= 0
+                if plans[w] is not None and not waiting:
                     log(w).replans += 1
                     if log(w).replans > self.max_replans:
                         finish(int(w), "replan-budget", replans=log(w).replans - 1)
@@ -327,13 +329,14 @@ class BatchExecutor:
                 t_plan = time.perf_counter()
                 out = self.planner.plan(view.states[w], goal)
                 self.timing["plan"] += time.perf_counter() - t_plan
-                log(w).add(
-                    "plan",
-                    status=out.status,
-                    plan=[s.text() for s in out.plan],
-                    cached=out.cached,
-                    reason=out.reason,
-                )
+                if not (waiting and out.status == "unsolvable"):
+                    log(w).add(
+                        "plan",
+                        status=out.status,
+                        plan=[s.text() for s in out.plan],
+                        cached=out.cached,
+                        reason=out.reason,
+                    )
                 if out.status == "solved":
                     plans[w], step[w], need_plan[w] = out.plan, 0, False
                     unsolvable_seen[w], unsolvable_since[w] = 0, -1

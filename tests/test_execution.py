@@ -197,7 +197,7 @@ def test_a_dead_end_must_outlast_the_settle_time(setup):
         scenario_goal(scenario, "goal3")
     )
     plans = [e["status"] for e in logs[0].events if e["kind"] == "plan"]
-    assert plans[:4] == ["unsolvable", "unsolvable", "unsolvable", "solved"]
+    assert plans[:2] == ["unsolvable", "solved"]  # the looks of one wait are logged once
     assert logs[0].outcome == "success"
     # One that persists stops once the settle time has passed.
     worlds = KinematicWorlds(scenario, 1, glitches=100)
@@ -206,6 +206,22 @@ def test_a_dead_end_must_outlast_the_settle_time(setup):
     )
     assert logs[0].outcome == "unsolvable" and worlds.step_count >= 1000
     assert worlds.commands == []  # the arm did nothing meanwhile
+
+
+def test_a_dead_end_after_a_plan_is_unsolvable_not_a_spent_replan_budget(setup):
+    """A cube pushed out of reach mid-plan: the world waits out the settle time, looking
+    again many times, and stops unsolvable; the looks are one replan, not many."""
+    scenario, schemas, planner, evaluator = setup
+
+    def push_away(worlds, w):
+        worlds.pos[w, 2] = [0.95, 0.0, 0.025]  # blue beyond 0.9 m
+
+    worlds = KinematicWorlds(scenario, 1, faults={(0, 3): push_away})
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, max_replans=2, settle_steps=1000).run(
+        scenario_goal(scenario, "goal3")
+    )
+    assert logs[0].outcome == "unsolvable" and logs[0].replans == 1
+    assert logs[0].events[-1]["seen_kinds"] == ["out of reach"]
 
 
 def test_a_world_waiting_on_a_dead_end_looks_again_while_others_act(setup):
