@@ -196,6 +196,7 @@ class BatchExecutor:
         # ... and the dead end must still be seen this many physics steps after it was first
         # seen: a cube slid off a tower is in the air for a moment, a knocked tower settles.
         self.settle_steps = settle_steps
+        self.look_steps = max(1, settle_steps // 10)  # a waiting world looks again this often
         self.on_event = on_event  # called with (world, event) as each event happens
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
@@ -393,10 +394,9 @@ class BatchExecutor:
                 if active.any():
                     # Nothing runs: let a world whose dead end has not yet settled move on a
                     # little, then re-observe, and replan from what is seen.
-                    waiting = active & (unsolvable_since >= 0)
-                    if waiting.any():
+                    if (active & (unsolvable_since >= 0)).any():
                         t0 = time.perf_counter()
-                        self.worlds.run(max(1, self.settle_steps // 10), until="steps")
+                        self.worlds.run(self.look_steps, until="steps")
                         self.timing["simulate"] += time.perf_counter() - t0
                     view = self._observe(np.flatnonzero(active))
                 continue
@@ -406,7 +406,7 @@ class BatchExecutor:
             elapsed = self.worlds.step_count - started[busy]
             steps = max(1, self.steps_per_action - int(elapsed.max()))
             if (active & (unsolvable_since >= 0)).any():
-                steps = min(steps, max(1, self.settle_steps // 10))
+                steps = min(steps, self.look_steps)
             t0 = time.perf_counter()
             status = self.worlds.run(steps, until="any")
             self.timing["simulate"] += time.perf_counter() - t0
