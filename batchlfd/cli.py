@@ -402,10 +402,7 @@ def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> Non
     from batchlfd.stats import print_stats
 
     if args.format == "json":
-        result = results_json(args, scenario, device, per_goal, with_worlds=False)
-        if unfinished:
-            result |= {"interrupted": True, "unfinished_goals": list(unfinished)}
-        print(json.dumps(result))
+        print(json.dumps(results_json(args, scenario, device, per_goal, False, unfinished)))
         return
     at_once = f" ({slots} at once)" if slots < args.worlds else ""
     header = (
@@ -422,7 +419,9 @@ def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> Non
         console.print(f"wrote {args.out}")
 
 
-def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
+def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=()) -> dict:
+    """The statistics as JSON; `unfinished` names the goals an interrupt left out."""
+    interrupted = {"interrupted": True, "unfinished_goals": list(unfinished)} if unfinished else {}
     return {
         "scenario": scenario.name,
         "worlds": args.worlds,
@@ -437,6 +436,7 @@ def results_json(args, scenario, device, per_goal, with_worlds=True) -> dict:
             g: {m: r.to_json(with_worlds) for m, r in modes.items()}
             for g, modes in per_goal.items()
         },
+        **interrupted,
     }
 
 
@@ -446,9 +446,7 @@ def write_results(args, scenario, device, per_goal, unfinished=()) -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".part")
-    result = results_json(args, scenario, device, per_goal)
-    if unfinished:
-        result |= {"interrupted": True, "unfinished_goals": list(unfinished)}
+    result = results_json(args, scenario, device, per_goal, unfinished=unfinished)
     tmp.write_text(json.dumps(result) + "\n")
     tmp.replace(out)
 
