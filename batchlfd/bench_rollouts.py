@@ -413,10 +413,14 @@ if __name__ == "__main__":
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--hold-s", type=float, default=5.0,
+                    help="after the rollouts, seconds the worlds stand (0: none) before the goal is checked again")
     args = ap.parse_args()
     native_prints_to_stderr()  # mujoco-warp's device printf stays out of the JSON on stdout
     if args.start_jitter_m < 0:
         ap.error(f"--start-jitter-m must be >= 0, got {args.start_jitter_m}")
+    if args.hold_s < 0:
+        ap.error(f"--hold-s must be >= 0, got {args.hold_s}")
     dev = resolve_device(args.device)
     machine = machine_description(dev)
     print("machine:", machine, file=sys.stderr, flush=True)
@@ -436,7 +440,7 @@ if __name__ == "__main__":
                     graph=not args.no_graph, modes=tuple(args.modes.split(",")),
                     rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
                     overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
-                    rows=rows,
+                    hold_s=args.hold_s, rows=rows,
                 )  # fmt: skip
     except (ValueError, SimError) as exc:
         print(f"bench_rollouts: error: {exc}", file=sys.stderr)

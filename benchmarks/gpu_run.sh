@@ -7,7 +7,10 @@
 #          CUDA graph only unless BOTH=1, with the frame split
 #   roll   full goal3 rollouts: WORLDS, PRESET (default|none), MODES, GRAPH (1|0), DT_MS,
 #          RPW (rollouts per world: > 1 refills stopped worlds), SETS ("name=value,..."),
-#          JITTER (per-world random xy shift of the start towers, m)
+#          JITTER (per-world random xy shift of the start towers, m), HOLD_S (5: seconds the
+#          worlds stand afterwards before the goal is checked again; 0 none)
+#   profile  benchmarks/kernel_profile.py: WORLDS error-handling goal3 rollouts without a graph,
+#          every EVERY-th frame's CUDA activity timed, for PROF_S seconds; kernels by time
 #   arm    the shared bare arm + 4 cubes mujoco-warp baseline at ARM_WORLDS
 #   failures  benchmarks/ol_failures.py: WORLDS goal3 rollouts in MODE (error-handling) with
 #          PRESET (default), then the failed worlds (PER_KIND of each kind) and their states
@@ -50,13 +53,17 @@ case "${PART:-pred}" in
     graph=""; [ "${GRAPH:-1}" = 0 ] && graph="--no-graph"
     timeout ${ROLL_S:-540} python3 -m batchlfd.bench_rollouts --device cuda:0 --worlds ${WORLDS:-1024} $graph \
       --preset ${PRESET:-default} --modes ${MODES:-open-loop,error-handling} --dt-ms ${DT_MS:-2} \
-      --rollouts-per-world ${RPW:-1} --start-jitter-m ${JITTER:-0} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
+      --rollouts-per-world ${RPW:-1} --start-jitter-m ${JITTER:-0} --hold-s ${HOLD_S:-5} $(sets_args "${SETS:-}") > "$OUT/roll$tag.json" 2> "$OUT/roll$tag.err"
     echo "rollouts rc $?"
     grep -v -i "linesearch\|warn_overflow" "$OUT/roll$tag.err" | tail -n 12 ;;
   failures)
     PER_KIND=${PER_KIND:-8} timeout ${FAIL_S:-300} python3 benchmarks/ol_failures.py ${WORLDS:-2048} ${SEED:-0} ${JITTER:-0} auto \
       ${DT_MS:-4} cuda:0 ${MODE:-error-handling} ${PRESET:-default} > "$OUT/failures$tag.txt" 2> "$OUT/failures$tag.err"
     echo "failures rc $?"; tail -n 2 "$OUT/failures$tag.txt" | cut -c1-600 ;;
+  profile)
+    SETS=${SETS:-} timeout $(( ${PROF_S:-90} + 240 )) python3 benchmarks/kernel_profile.py ${WORLDS:-16384} cuda:0 \
+      ${PROF_S:-90} ${EVERY:-10} ${DT_MS:-4} > "$OUT/profile$tag.txt" 2> "$OUT/profile$tag.err"
+    echo "profile rc $?"; head -n 12 "$OUT/profile$tag.txt" | cut -c1-300 ;;
   arm)
     timeout ${ARM_S:-200} python3 .gpu/baselines/arm_mujoco_warp.py ${ARM_WORLDS:-16384} > "$OUT/arm$tag.txt" 2>&1
     echo "arm baseline rc $?"; grep -v -i "linesearch\|warn_overflow" "$OUT/arm$tag.txt" | tail -n 6 ;;
