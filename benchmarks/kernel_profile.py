@@ -1,11 +1,13 @@
 """Where a rollout step's GPU time goes, kernel by kernel: error-handling goal3 rollouts
-(`default` preset) in WORLDS worlds without a CUDA graph, every EVERY-th frame timed with
-Warp's CUDA activity timing (`wp.ScopedTimer(cuda_filter=...)`), until WALL_S seconds of
-rollouts after the first two frames (compilation); then the kernels by total time, with their share, launches and mean time.
+(`default` preset) in WORLDS worlds, the step loop in its CUDA graph except every EVERY-th
+frame, which runs outside the graph under Warp's CUDA activity timing
+(`wp.ScopedTimer(cuda_filter=...)`); after WALL_S seconds of rollouts (the clock starts at
+the first graph launch, after compilation), the kernels by total time, with their share,
+launches and mean time. On the CPU (no graph, no CUDA activity) it only runs the frames.
 
 Usage (repo root):  python benchmarks/kernel_profile.py WORLDS [DEVICE WALL_S EVERY DT_MS]
-Environment: SETS="name=value,..." SimConfig overrides. Timed frames synchronise after each
-activity, so their sum is above a graph's frame; the shares are what to read.
+Environment: SETS="name=value,..." SimConfig overrides. A timed frame synchronises after
+each activity, so its sum is above the graph's frame; the shares are what to read.
 """
 import json
 import os
@@ -28,13 +30,11 @@ every = int(args[3] or 20)
 dt_s = float(args[4] or 4.0) / 1e3
 sets = sim_overrides([kv for kv in os.environ.get("SETS", "").split(",") if kv])
 sc, schemas, planner = _learned("pyperplan")
-sim = ArmWorlds(sc.edges_m, worlds, device=device,
-                config=SimConfig.with_step(dt_s, cuda_graph=False, **sets))
+sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s, **sets))
 spec = PerturbationSpec.parse(sc.perturbation_presets["default"])
 
 kernels = defaultdict(lambda: [0.0, 0])  # name -> [total ms, launches]
 frames = {"timed": 0, "all": 0, "timed_wall_ms": 0.0}
-plain = sim._control_and_physics
 flags = wp.TIMING_KERNEL | wp.TIMING_MEMCPY | wp.TIMING_MEMSET
 t_start = [None]
 
@@ -43,19 +43,18 @@ class Enough(Exception):
     pass
 
 
-def profiled() -> None:
+def profiled_launch(graph) -> None:
+    """Stands in for `wp.capture_launch` of the step graph (worlds.py launches nothing else)."""
     frames["all"] += 1
-    if frames["all"] <= 2:  # the first frames compile the kernels: not timed, not counted
-        plain()
+    if t_start[0] is None:
         t_start[0] = time.perf_counter()
-        return
-    if time.perf_counter() - t_start[0] > wall_s:
+    elif time.perf_counter() - t_start[0] > wall_s:
         raise Enough
     if frames["all"] % every:
-        plain()
+        graph_launch(graph)
         return
     with wp.ScopedTimer("frame", print=False, synchronize=True, cuda_filter=flags) as timer:
-        plain()
+        sim._control_and_physics()
     frames["timed"] += 1
     frames["timed_wall_ms"] += timer.elapsed
     for r in timer.timing_results:
@@ -64,7 +63,8 @@ def profiled() -> None:
         k[1] += 1
 
 
-sim._control_and_physics = profiled
+graph_launch = wp.capture_launch
+wp.capture_launch = profiled_launch
 t0 = time.perf_counter()
 try:
     res = run_goal(sc, "goal3", schemas, worlds, spec, 0, device, 5, planner, sim_worlds=sim,
