@@ -195,7 +195,8 @@ def run_rollout_bench(
         common = {
             "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
-            "noslip_iterations": sim.noslip_iterations, "start_jitter_m": jitter_m, "seed": seed,
+            "noslip_iterations": sim.noslip_iterations, "elliptic_cones": sim.elliptic_cones,
+            "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
         }  # fmt: skip
         for mode in modes:
@@ -383,6 +384,7 @@ def step_sweep(
             _emit({
                 "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
                 "overrides": overrides or {}, "noslip_iterations": sim.noslip_iterations,
+                "elliptic_cones": sim.elliptic_cones,
                 "build_s": round(build_s, 2),
                 "frames": frames, "ms_per_step": 1e3 * wall / steps,
                 "world_steps_per_s": w * steps / wall,

@@ -9,7 +9,8 @@ SOLVER: mujoco_warp or mujoco_cpu (Warp CPU device) or auto; DT_MS 4; DEVICE cpu
 MODE open-loop or error-handling; PRESET none or a scenario preset.
 Environment: PER_KIND=40: failed worlds printed per outcome and the kinds of what its stop
 saw (`dead_end_situations`); SETS="name=value,..." SimConfig overrides (e.g. box_box_ccd=1); HOLD_S=5: after
-the batch, run every world on for that long and count the successes whose goal still holds.
+the batch, run every world on for that long and count the successes whose goal still holds
+(and print the cubes before and after of those whose goal did not).
 """
 import json
 import os
@@ -85,9 +86,15 @@ print(json.dumps({"failure_patterns": dict(patterns.most_common(12)), "printed_b
 hold = {}
 if float(os.environ.get("HOLD_S", "0")) > 0:
     sim.run(max(1, round(float(os.environ["HOLD_S"]) / sim.config.dt_s)), until="steps")
-    later = observer.states(sim.observe(), None)
+    after = sim.observe()
+    later = observer.states(after, None)
     ok = [log.world for log in res.logs if log.success]
     hold = {"hold_s": float(os.environ["HOLD_S"]), "still_hold": sum(goal <= later[w] for w in ok), "of": len(ok)}
+    for w in (w for w in ok if not goal <= later[w]):  # goals that held at the stop, not after
+        print(json.dumps({"world": w, "goal_lost_in_hold": text(goal - later[w]), "cube_mm_before_after": {
+            c: [[round(float(v) * 1e3, 1) for v in o.cube_pos_m[w, i]] for o in (obs, after)]
+            for i, c in enumerate(planner.cube_names)}, "tcp_mm_after": [round(float(v) * 1e3, 1)
+                                                                          for v in after.hand_pos_m[w]]}))
 print(json.dumps({"solver": sim.solver_name, "device": device, "worlds": worlds, "seed": seed,
                   "jitter_m": jitter, "dt_ms": dt_s * 1e3, "mode": mode, "preset": preset, "sets": sets,
                   "successes": res.successes, "outcomes": dict(Counter(log.outcome for log in res.logs)),

@@ -319,6 +319,13 @@ def skill_step_kernel(
         if (fault_in[world] & Fault.DROP) != 0 and s >= 0.5:
             finger = params.finger_open_m
     elif phase == SkillPhase.PLACE:
+        if t <= params.frame_dt_s * 1.5:
+            # The cube may have slipped in the fingers during the move: measure it again,
+            # so that the cube (not the hand) goes down onto the place.
+            rel = pos_a - tcp
+            if wp.length(rel) < edge_a:
+                offset = rel
+                grasp_offset_out[world] = offset
         target = place - offset
         check_reach = True
         if (fault_in[world] & Fault.DROP) != 0:

@@ -3,6 +3,7 @@
 Physics runs on the CPU (MuJoCo C, one solver per world) with 1-2 worlds and 4 cubes.
 """
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -147,6 +148,10 @@ def test_reset_worlds_on_mujoco_warp():
     # The no-slip pass is off by default on mujoco-warp (it cost half the step on an H100).
     assert worlds.noslip_iterations == 0
     assert int(worlds.solver.mjw_model.opt.noslip_iterations) == 0
+    # Pyramidal friction cones on mujoco-warp (the elliptic ones' Hessian term was 74% of the
+    # GPU step), elliptic on MuJoCo C.
+    assert worlds.elliptic_cones is False
+    assert int(worlds.solver.mjw_model.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
     check_reset_worlds(worlds, target=1)
     # The bench's solver load reads mujoco-warp's own counters of this model.
     from batchlfd.bench_rollouts import SolverLoad
@@ -369,6 +374,8 @@ def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
     which is on by default on MuJoCo C."""
     assert worlds.noslip_iterations == 5
     assert all(s.mj_model.opt.noslip_iterations == 5 for s in worlds._world_solvers)
+    assert worlds.elliptic_cones is True
+    assert all(s.mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC for s in worlds._world_solvers)
     drift = tower_drift_m(worlds)
     assert drift < 2e-5, f"tower crept by {drift * 1e3:.3f} mm"
 

@@ -24,11 +24,13 @@ batch including phase kernel and IK:
     mujoco_cpu     1.9    5.2    20.5   (~530-780 world-steps/s)
     mujoco_warp   17.1   22.4    29.8   (~60-540 world-steps/s)
 so "auto" on CPU is mujoco_cpu; past ~16 worlds the two converge and the GPU is the
-place for large batches. One skill takes ~1400-1450 physics steps (2.8-2.9 s simulated).
+place for large batches. With the phase durations of that time one skill took ~1400-1450
+physics steps (2.8-2.9 s simulated); since session 16 a Pick takes about 3.1 s, a Stack 2.1 s.
 
-Grasping is by friction only (MuJoCo elliptic cones, condim 4 on pads and cubes, pad
-friction 1.5, ~20 N grip from the finger position drives); there is no weld or
-attachment assist. `impratio` stays 1: at 100 the pinched cube was squeezed upward
+Grasping is by friction only (condim 4 on pads and cubes, pad friction 1.5, ~20 N grip
+from the finger position drives); there is no weld or attachment assist. Friction cones
+are elliptic on MuJoCo C and pyramidal on mujoco-warp (`SimConfig.elliptic_cones`), where
+the elliptic cones' Hessian term took three quarters of the GPU step. `impratio` stays 1: at 100 the pinched cube was squeezed upward
 out of the pads. On MuJoCo C, MuJoCo's no-slip pass (5 iterations) runs after each solve:
 without it the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s, on MuJoCo C
 and on mujoco-warp's CPU device alike), and the pass removes it (tests/test_sim.py). On
@@ -80,14 +82,17 @@ class SimConfig:
     grasp_depth_m: float = 0.0
     position_tolerance_m: float = 0.006
     timeout_s: float = 2.0
-    approach_s: float = 1.0
-    descend_s: float = 0.6
-    close_s: float = 0.4
-    lift_s: float = 0.6
-    move_s: float = 1.2
-    place_s: float = 0.6
-    open_s: float = 0.3
-    retract_s: float = 0.5
+    # Phase durations: a goal3 rollout's peak TCP speed 0.90 m/s and joint speeds at most 62%
+    # of the A0509's rated ones (its rated TCP speed is 1 m/s; benchmarks/arm_speeds.py, CPU).
+    # Before session 16 they were 1.0, 0.6, 0.4, 0.6, 1.2, 0.6, 0.3, 0.5 s (0.65 m/s peak).
+    approach_s: float = 0.7
+    descend_s: float = 0.35
+    close_s: float = 0.25
+    lift_s: float = 0.4
+    move_s: float = 0.8
+    place_s: float = 0.35
+    open_s: float = 0.2
+    retract_s: float = 0.3
     finger_open_m: float = 0.04
     finger_closed_m: float = 0.0
     home_tcp_m: tuple[float, float, float] = (0.35, 0.0, 0.30)
@@ -101,6 +106,11 @@ class SimConfig:
     solver_iterations: int = 20
     solver_ls_iterations: int = 20
     impratio: float = 1.0
+    # MuJoCo's friction cones: 1 elliptic, 0 pyramidal, -1 the solver path's default:
+    # elliptic on MuJoCo C, pyramidal on mujoco-warp, where the elliptic cones' Hessian term
+    # (`_update_gradient_JTCJ_dense`) took 74% of a rollout step's GPU time (H100, 16,384
+    # worlds; benchmarks/kernel_profile.py) and pyramidal cones made the step 2.45x faster.
+    elliptic_cones: int = -1
     # MuJoCo's no-slip pass after the main solver: iterations, 0 off, or -1 for the solver
     # path's default: 5 on MuJoCo C (cheap there; it stops a tower at rest creeping), off on
     # mujoco-warp, where it cost half the step (H100) and towers stand without it.
@@ -162,11 +172,11 @@ def world_indices(worlds, world_count: int, what: str) -> np.ndarray:
     return idx
 
 
-def _solver_options(config: SimConfig) -> dict:
+def _solver_options(config: SimConfig, elliptic_cones: bool) -> dict:
     return {
         "solver": "newton",
         "integrator": "implicitfast",
-        "cone": "elliptic",
+        "cone": "elliptic" if elliptic_cones else "pyramidal",
         "impratio": config.impratio,
         "iterations": config.solver_iterations,
         "ls_iterations": config.solver_ls_iterations,
@@ -273,7 +283,7 @@ class ArmWorlds:
         return np.tile(pos, (self.world_count, 1, 1)).astype(np.float32)
 
     def _setup_solver(self, template: newton.ModelBuilder) -> None:
-        opts = _solver_options(self.config)
+        opts = _solver_options(self.config, self.elliptic_cones)
         if self.solver_name == "mujoco_warp":
             self.solver = newton.solvers.SolverMuJoCo(
                 self.model,
@@ -301,6 +311,12 @@ class ArmWorlds:
             self._set_noslip(self._world_solvers[-1])
             self._world_states.append((self._world_model.state(), self._world_model.state()))
             self._world_controls.append(self._world_model.control())
+
+    @property
+    def elliptic_cones(self) -> bool:
+        """Whether this solver path uses elliptic friction cones (`SimConfig.elliptic_cones`)."""
+        e = int(self.config.elliptic_cones)
+        return bool(e) if e >= 0 else self.solver_name != "mujoco_warp"
 
     @property
     def noslip_iterations(self) -> int:
