@@ -138,6 +138,26 @@ def phase_duration(phase: int, p: SkillParams) -> float:
     return d
 
 
+# Time constant [s] of the running estimate of where the held cube sits in the hand: it
+# follows a cube that moves in the fingers during the carry and averages out the cube's
+# swing when the hand stops.
+GRASP_FOLLOW_S = wp.constant(0.1)
+
+
+@wp.func
+def follow_grasp(offset: wp.vec3, rel: wp.vec3, edge: float, frame_dt: float, xy_only: bool) -> wp.vec3:
+    """The grasp-offset estimate after one frame of `frame_dt` [s] in which the cube centre was
+    seen at `rel` from the TCP; unchanged when the cube is not between the fingers. With
+    `xy_only` its height stays: while Place goes down, a cube that touches the one below
+    slides up in the fingers, and following that would drive the hand down further."""
+    if wp.length(rel) >= edge:
+        return offset
+    out = offset + (rel - offset) * (1.0 - wp.exp(-frame_dt / GRASP_FOLLOW_S))
+    if xy_only:
+        out = wp.vec3(out[0], out[1], offset[2])
+    return out
+
+
 @wp.func
 def reachable(target: wp.vec3, p: SkillParams) -> bool:
     wrist = target + wp.vec3(0.0, 0.0, p.tcp_from_wrist_m)
@@ -263,7 +283,8 @@ def skill_step_kernel(
     gripper_phase = False
     check_reach = False
 
-    # Where the held cube's centre goes, and the TCP offset from it measured at MOVE start.
+    # Where the held cube's centre goes, and its offset from the TCP: measured at MOVE start,
+    # then followed through MOVE and PLACE (`follow_grasp`).
     place = wp.vec3(0.0)
     place_rot = start_rot
     offset = grasp_offset_out[world]
@@ -307,25 +328,23 @@ def skill_step_kernel(
         if (fault_in[world] & Fault.GRASP) != 0:
             finger = params.finger_open_m
     elif phase == SkillPhase.MOVE:
+        rel = pos_a - tcp
         if t <= params.frame_dt_s * 1.5:
-            rel = pos_a - tcp
             offset = wp.vec3(0.0)
             if wp.length(rel) < edge_a:
                 offset = rel
-            grasp_offset_out[world] = offset
+        elif (fault_in[world] & Fault.DROP) == 0:  # not a cube being dropped
+            offset = follow_grasp(offset, rel, edge_a, params.frame_dt_s, False)
+        grasp_offset_out[world] = offset
         target = place - offset + wp.vec3(0.0, 0.0, params.approach_height_m)
         target_rot = place_rot
         check_reach = True
         if (fault_in[world] & Fault.DROP) != 0 and s >= 0.5:
             finger = params.finger_open_m
     elif phase == SkillPhase.PLACE:
-        if t <= params.frame_dt_s * 1.5:
-            # The cube may have slipped in the fingers during the move: measure it again,
-            # so that the cube (not the hand) goes down onto the place.
-            rel = pos_a - tcp
-            if wp.length(rel) < edge_a:
-                offset = rel
-                grasp_offset_out[world] = offset
+        if (fault_in[world] & Fault.DROP) == 0:
+            offset = follow_grasp(offset, pos_a - tcp, edge_a, params.frame_dt_s, True)
+        grasp_offset_out[world] = offset
         target = place - offset
         check_reach = True
         if (fault_in[world] & Fault.DROP) != 0:

@@ -191,6 +191,14 @@ def test_a_square_tower_stands_on_mujoco_warp():
     assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
 
 
+def test_friction_cones_can_be_chosen_on_either_solver_path():
+    from batchlfd.sim.worlds import SimConfig
+
+    pyramidal = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", config=SimConfig(elliptic_cones=0))
+    assert pyramidal.elliptic_cones is False
+    assert pyramidal._world_solvers[0].mj_model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+
+
 def test_unreachable_pick_fails_without_moving(worlds: ArmWorlds):
     pos, quat = scene(2)
     pos[0, RED, :2] = [0.85, 0.30]  # beyond a top-down grasp's reach
@@ -336,6 +344,43 @@ def test_pick_stack_unstack_release_round_trip(worlds: ArmWorlds):
         obs.cube_pos_m[:, [BLUE, GREEN, YELLOW]], pos[:, [BLUE, GREEN, YELLOW]], atol=0.005
     )
     assert obs.finite.all()
+
+
+@pytest.mark.slow
+def test_stack_places_the_cube_where_it_sits_in_the_hand(worlds: ArmWorlds):
+    """A cube that moves in the fingers (here: shifted 8 mm along the pads once Place has
+    begun, after the grasp offset was measured at Move start and followed through Move) still
+    goes down squarely onto the cube below: Place keeps following where it sits."""
+    from batchlfd.kernels.skills import SkillPhase
+
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    assert (run_skill(worlds, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+    w = worlds.world_count
+    worlds.command(np.full(w, SkillKind.STACK), np.full(w, RED), np.full(w, BLUE), np.zeros((w, 2)))
+    for _ in range(200):  # frame by frame until Place has begun in both worlds
+        worlds.run(worlds.config.substeps, until="steps")
+        if (worlds.phase.numpy() == SkillPhase.PLACE).all():
+            break
+    assert (worlds.phase.numpy() == SkillPhase.PLACE).all()
+    worlds.run(worlds.config.substeps, until="steps")  # Place's first frame
+    body_q = worlds.state.body_q.numpy()
+    q = worlds.state.joint_q.numpy()
+    for i in range(w):
+        hand = body_q[i * worlds.bodies_per_world + worlds.layout.hand_body]
+        x, y, z, qw = hand[3:7]
+        # the hand's y axis (the pads close along its x axis), from its quaternion (x, y, z, w)
+        along_pads = np.array([2 * (x * y - qw * z), 1 - 2 * (x * x + z * z), 2 * (y * z + qw * x)])
+        c = i * worlds.coords_per_world + worlds.cube_coord_start + 7 * RED
+        q[c : c + 3] += 0.008 * along_pads
+    worlds.state.joint_q.assign(q)
+    worlds.notify_state_changed()
+    assert (worlds.run(4000) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    red, blue = obs.cube_pos_m[:, RED], obs.cube_pos_m[:, BLUE]
+    np.testing.assert_allclose(red[:, 2] - blue[:, 2], EDGE_M, atol=0.005)
+    off = np.linalg.norm(red[:, :2] - blue[:, :2], axis=1)
+    assert (off < 0.004).all(), f"placed {np.round(off * 1e3, 1)} mm off the cube below"
 
 
 @pytest.mark.slow

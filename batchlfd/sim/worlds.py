@@ -109,7 +109,8 @@ class SimConfig:
     # MuJoCo's friction cones: 1 elliptic, 0 pyramidal, -1 the solver path's default:
     # elliptic on MuJoCo C, pyramidal on mujoco-warp, where the elliptic cones' Hessian term
     # (`_update_gradient_JTCJ_dense`) took 74% of a rollout step's GPU time (H100, 16,384
-    # worlds; benchmarks/kernel_profile.py) and pyramidal cones made the step 2.45x faster.
+    # worlds; benchmarks/kernel_profile.py), and pyramidal cones made a PICK step 2.45x
+    # faster (H200, 16,384 worlds, `bench rollouts --sweep`).
     elliptic_cones: int = -1
     # MuJoCo's no-slip pass after the main solver: iterations, 0 off, or -1 for the solver
     # path's default: 5 on MuJoCo C (cheap there; it stops a tower at rest creeping), off on
