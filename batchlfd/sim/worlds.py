@@ -30,8 +30,8 @@ physics steps (2.8-2.9 s simulated); since session 16 a Pick takes about 3.1 s, 
 Grasping is by friction only (condim 4 on pads and cubes, pad friction 1.5, ~20 N grip
 from the finger position drives); there is no weld or attachment assist. Friction cones
 are elliptic on MuJoCo C and pyramidal on mujoco-warp (`SimConfig.elliptic_cones`), where
-the elliptic cones' Hessian term took three quarters of the GPU step. `impratio` stays 1: at 100 the pinched cube was squeezed upward
-out of the pads. On MuJoCo C, MuJoCo's no-slip pass (5 iterations) runs after each solve:
+the elliptic cones' Hessian term took three quarters of the GPU step. `impratio` stays 1:
+at 100 the pinched cube was squeezed upward out of the pads. On MuJoCo C, MuJoCo's no-slip pass (5 iterations) runs after each solve:
 without it the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s, on MuJoCo C
 and on mujoco-warp's CPU device alike), and the pass removes it (tests/test_sim.py). On
 mujoco-warp it is off by default (`SimConfig.noslip_iterations`): there it cost half the
