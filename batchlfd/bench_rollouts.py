@@ -47,6 +47,18 @@ def _learned(planner_name: str):
     return scenario, schemas, Planner(build_domain(schemas), scenario.cube_names, planner_name)
 
 
+def preset_spec(scenario, preset: str):
+    """The `PerturbationSpec` of a scenario preset, or of none (`preset == "none"`)."""
+    from batchlfd.sim.perturbations import PerturbationSpec
+
+    if preset == "none":
+        return PerturbationSpec()
+    if preset in scenario.perturbation_presets:
+        return PerturbationSpec.parse(scenario.perturbation_presets[preset])
+    known = ", ".join(dict.fromkeys(["none", *scenario.perturbation_presets]))
+    raise ValueError(f"unknown perturbation preset {preset!r}; known: {known}")
+
+
 class SolverLoad:
     """Samples of mujoco-warp's load, read after each `sim.run` call while installed (a
     `with` block), or whenever `sample()` is called: the main solver's iterations in the last
@@ -169,18 +181,11 @@ def run_rollout_bench(
     at most every `progress_s` while it runs, so a run cut short still leaves its rate. The
     kernels are compiled (and the graph captured) before any timing starts. Rows go into
     `rows` as they come (a new `Rows` if not given), which is returned."""
-    from batchlfd.sim.perturbations import PerturbationSpec
     from batchlfd.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.stats import run_goal
 
     scenario, schemas, planner = _learned(planner_name)
-    if preset == "none":
-        spec = PerturbationSpec()
-    elif preset in scenario.perturbation_presets:
-        spec = PerturbationSpec.parse(scenario.perturbation_presets[preset])
-    else:
-        known = ", ".join(dict.fromkeys(["none", *scenario.perturbation_presets]))
-        raise ValueError(f"unknown perturbation preset {preset!r}; known: {known}")
+    spec = preset_spec(scenario, preset)
     if rollouts_per_world < 1:
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
     config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
@@ -195,8 +200,7 @@ def run_rollout_bench(
         common = {
             "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
-            "noslip_iterations": sim.noslip_iterations, "elliptic_cones": sim.elliptic_cones,
-            "start_jitter_m": jitter_m, "seed": seed,
+            **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
         }  # fmt: skip
         for mode in modes:
@@ -321,6 +325,14 @@ def _goal_still_holds(sim, scenario, goal: str, last, hold_s: float) -> tuple[in
     return int(sum(atoms <= states[w] for w in ok)), len(ok)
 
 
+def env_overrides(name: str = "SETS") -> dict:
+    """`sim_overrides` of the environment variable `name` ("name=value,..."), for the
+    benchmark scripts."""
+    import os
+
+    return sim_overrides([kv for kv in os.environ.get(name, "").split(",") if kv])
+
+
 def sim_overrides(items: list[str]) -> dict:
     """`SimConfig` field overrides from `name=value` items (e.g. noslip_iterations=0), each
     value converted to the field's type."""
@@ -383,8 +395,7 @@ def step_sweep(
                     sim.run(sim.config.substeps, until="steps")
             _emit({
                 "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
-                "overrides": overrides or {}, "noslip_iterations": sim.noslip_iterations,
-                "elliptic_cones": sim.elliptic_cones,
+                "overrides": overrides or {}, **sim.solver_settings,
                 "build_s": round(build_s, 2),
                 "frames": frames, "ms_per_step": 1e3 * wall / steps,
                 "world_steps_per_s": w * steps / wall,

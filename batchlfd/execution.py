@@ -390,11 +390,12 @@ class BatchExecutor:
             self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
             if begun < r_count and not active.all():
                 continue  # refill the worlds that stopped before stepping on
+            any_waiting = (active & (unsolvable_since >= 0)).any()  # on a dead end to settle
             if not busy.any():
                 if active.any():
                     # Nothing runs: let a world whose dead end has not yet settled move on a
                     # little, then re-observe, and replan from what is seen.
-                    if (active & (unsolvable_since >= 0)).any():
+                    if any_waiting:
                         t0 = time.perf_counter()
                         self.worlds.run(self.look_steps, until="steps")
                         self.timing["simulate"] += time.perf_counter() - t0
@@ -405,7 +406,7 @@ class BatchExecutor:
             # look that shows a plan ends its wait (a noisy or passing view does not stop it).
             elapsed = self.worlds.step_count - started[busy]
             steps = max(1, self.steps_per_action - int(elapsed.max()))
-            if (active & (unsolvable_since >= 0)).any():
+            if any_waiting:
                 steps = min(steps, self.look_steps)
             t0 = time.perf_counter()
             status = self.worlds.run(steps, until="any")

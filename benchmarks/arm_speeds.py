@@ -8,13 +8,11 @@ error-handling; PRESET none (default) or a scenario preset.
 Environment: SETS="name=value,..." SimConfig overrides (e.g. the skill phase durations).
 """
 import json
-import os
 import sys
 
 import numpy as np
 
-from batchlfd.bench_rollouts import _learned, sim_overrides
-from batchlfd.sim.perturbations import PerturbationSpec
+from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
 from batchlfd.sim.worlds import ArmWorlds, SimConfig
 from batchlfd.stats import run_goal
 
@@ -26,11 +24,11 @@ worlds = int(args[0])
 solver = args[1] or "mujoco_cpu"
 dt_s = float(args[2] or 4.0) / 1e3
 mode, preset = args[3] or "open-loop", args[4] or "none"
-sets = sim_overrides([kv for kv in os.environ.get("SETS", "").split(",") if kv])
+sets = env_overrides()
 sc, schemas, planner = _learned("pyperplan")
 config = SimConfig.with_step(dt_s, **sets)
 sim = ArmWorlds(sc.edges_m, worlds, device="cpu", config=config, solver=solver)
-spec = PerturbationSpec.parse(sc.perturbation_presets[preset] if preset != "none" else "")
+spec = preset_spec(sc, preset)
 
 joint_max = np.zeros(6)
 tcp_max = [0.0]

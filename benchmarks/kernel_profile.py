@@ -10,15 +10,13 @@ Environment: SETS="name=value,..." SimConfig overrides. A timed frame synchronis
 each activity, so its sum is above the graph's frame; the shares are what to read.
 """
 import json
-import os
 import sys
 import time
 from collections import defaultdict
 
 import warp as wp
 
-from batchlfd.bench_rollouts import _learned, sim_overrides
-from batchlfd.sim.perturbations import PerturbationSpec
+from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
 from batchlfd.sim.worlds import ArmWorlds, SimConfig
 from batchlfd.stats import run_goal
 
@@ -28,10 +26,10 @@ device = args[1] or "cuda:0"
 wall_s = float(args[2] or 120)
 every = int(args[3] or 20)
 dt_s = float(args[4] or 4.0) / 1e3
-sets = sim_overrides([kv for kv in os.environ.get("SETS", "").split(",") if kv])
+sets = env_overrides()
 sc, schemas, planner = _learned("pyperplan")
 sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s, **sets))
-spec = PerturbationSpec.parse(sc.perturbation_presets["default"])
+spec = preset_spec(sc, "default")
 
 kernels = defaultdict(lambda: [0.0, 0])  # name -> [total ms, launches]
 frames = {"timed": 0, "all": 0, "timed_wall_ms": 0.0}

@@ -20,11 +20,10 @@ from collections import Counter
 
 import numpy as np
 
-from batchlfd.bench_rollouts import _learned, sim_overrides
+from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
 from batchlfd.execution import Observer
 from batchlfd.kernels.evaluator import PredicateEvaluator
 from batchlfd.problem import scenario_goal
-from batchlfd.sim.perturbations import PerturbationSpec
 from batchlfd.sim.worlds import ArmWorlds, SimConfig
 from batchlfd.stats import run_goal
 
@@ -35,9 +34,9 @@ device, mode, preset = args[5] or "cpu", args[6] or "open-loop", args[7] or "non
 sc, schemas, planner = _learned("pyperplan")
 kw = {} if solver == "auto" else {"solver": solver}
 t = time.perf_counter()
-sets = sim_overrides([kv for kv in os.environ.get("SETS", "").split(",") if kv])
+sets = env_overrides()
 sim = ArmWorlds(sc.edges_m, worlds, device=device, config=SimConfig.with_step(dt_s, **sets), **kw)
-spec = PerturbationSpec.parse(sc.perturbation_presets[preset] if preset != "none" else "")
+spec = preset_spec(sc, preset)
 res = run_goal(sc, "goal3", schemas, worlds, spec, seed, device, 5, planner,
                sim_worlds=sim, jitter_m=jitter, modes=(mode,))[mode]
 obs = sim.observe()

@@ -31,9 +31,10 @@ Grasping is by friction only (condim 4 on pads and cubes, pad friction 1.5, ~20 
 from the finger position drives); there is no weld or attachment assist. Friction cones
 are elliptic on MuJoCo C and pyramidal on mujoco-warp (`SimConfig.elliptic_cones`), where
 the elliptic cones' Hessian term took three quarters of the GPU step. `impratio` stays 1:
-at 100 the pinched cube was squeezed upward out of the pads. On MuJoCo C, MuJoCo's no-slip pass (5 iterations) runs after each solve:
-without it the soft contacts let a tower at rest creep (0.3-0.4 mm per 5 s, on MuJoCo C
-and on mujoco-warp's CPU device alike), and the pass removes it (tests/test_sim.py). On
+at 100 the pinched cube was squeezed upward out of the pads. On MuJoCo C, MuJoCo's no-slip
+pass (5 iterations) runs after each solve: without it the soft contacts let a tower at rest
+creep (0.3-0.4 mm per 5 s, on MuJoCo C and on mujoco-warp's CPU device alike), and the pass
+removes it (tests/test_sim.py). On
 mujoco-warp it is off by default (`SimConfig.noslip_iterations`): there it cost half the
 physics step on an H100, and with the analytic box-box collider below towers stand
 without it (4,096 open-loop goal3 rollouts on an H100: all 4,096 succeeded and stood 5 s
@@ -313,17 +314,25 @@ class ArmWorlds:
             self._world_states.append((self._world_model.state(), self._world_model.state()))
             self._world_controls.append(self._world_model.control())
 
+    def _per_path(self, value: int, mujoco_warp: int, mujoco_c: int) -> int:
+        """A `SimConfig` setting where -1 means this solver path's default."""
+        value = int(value)
+        return value if value >= 0 else (mujoco_warp if self.solver_name == "mujoco_warp" else mujoco_c)
+
     @property
     def elliptic_cones(self) -> bool:
         """Whether this solver path uses elliptic friction cones (`SimConfig.elliptic_cones`)."""
-        e = int(self.config.elliptic_cones)
-        return bool(e) if e >= 0 else self.solver_name != "mujoco_warp"
+        return bool(self._per_path(self.config.elliptic_cones, 0, 1))
 
     @property
     def noslip_iterations(self) -> int:
         """The no-slip pass's iterations on this solver path (`SimConfig.noslip_iterations`)."""
-        n = int(self.config.noslip_iterations)
-        return n if n >= 0 else (0 if self.solver_name == "mujoco_warp" else NOSLIP_MUJOCO_C)
+        return self._per_path(self.config.noslip_iterations, 0, NOSLIP_MUJOCO_C)
+
+    @property
+    def solver_settings(self) -> dict:
+        """The settings whose default depends on the solver path, as they are here."""
+        return {"noslip_iterations": self.noslip_iterations, "elliptic_cones": self.elliptic_cones}
 
     def _set_noslip(self, solver) -> None:
         # Newton 1.8 has no argument for it; both MuJoCo models read it at every step.
