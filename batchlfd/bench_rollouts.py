@@ -202,6 +202,7 @@ def run_rollout_bench(
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
             **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
+            "planner": planner.planner, "planner_workers": planner.workers,
         }  # fmt: skip
         for mode in modes:
             # One line at most every `progress_s`: what a run cut short still tells.
@@ -296,6 +297,7 @@ def _progress_reporter(common: dict, mode: str, sim, every_s: float, load=None, 
             # keeps its split (H100 run 5 lost it).
             "timing_s": {k: round(v, 3) for k, v in executor.timing.items()},
             "outcomes": dict(executor.outcomes),
+            "planner_calls": executor.planner.calls,
             "unsolvable_seen": dict(executor.dead_ends),
         }  # fmt: skip
         if load is not None:

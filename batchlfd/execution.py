@@ -72,22 +72,10 @@ def literal_failure(lit: GroundLiteral) -> str:
     return f"{pred}({', '.join(args)}) expected {'true' if lit.value else 'false'}"
 
 
-def check(
-    log: WorldLog, which: str, step: PlanStep, lits: list[GroundLiteral], state: State
-) -> bool:
-    """Check an action's pre- or postconditions on the observed state and log the result."""
+def check_result(lits: list[GroundLiteral], state: State) -> tuple[bool, list[str]]:
+    """(every literal holds, the texts of those that do not) on an observed state."""
     bad = failed(lits, state)
-    if bad:
-        log.add(
-            "check",
-            check=which,
-            action=step.text(),
-            ok=False,
-            failed=[literal_failure(b) for b in bad],
-        )
-    else:
-        log.add("check", check=which, action=step.text(), ok=True)
-    return not bad
+    return not bad, [literal_failure(b) for b in bad]
 
 
 class Observer:
@@ -206,6 +194,9 @@ class BatchExecutor:
         # decide (goal, pre- and postcondition checks, commands), reset (refilling stopped
         # worlds with new rollouts).
         self.timing = {"simulate": 0.0, "observe": 0.0, "plan": 0.0, "decide": 0.0, "reset": 0.0}
+        # (pre|post, plan step, observed state) -> check result: thousands of worlds check the
+        # same step on the same few states (Observer shares one State per predicate row).
+        self._checks: dict[tuple[str, PlanStep, State], tuple[bool, list[str]]] = {}
         self.slot_rollout = np.arange(worlds.world_count)
         self.outcomes: Counter = Counter()  # the last run's stopped rollouts by outcome
         # The last run's unsolvable stops by what their observed state showed
@@ -225,6 +216,21 @@ class BatchExecutor:
         self.worlds.reset_worlds(worlds, starts[0][rollouts], starts[1][rollouts])
         if self.perturber is not None:
             self.perturber.restart(worlds, rollouts)
+
+    def _check(self, log: WorldLog, which: str, step: PlanStep, state: State) -> bool:
+        """Check a step's pre- or postconditions on an observed state; log the result."""
+        key = (which, step, state)
+        result = self._checks.get(key)
+        if result is None:
+            schema = self.schemas[step.action]
+            lits = (preconditions if which == "pre" else effects)(schema, step.args)
+            result = self._checks[key] = check_result(lits, state)
+        ok, failures = result
+        if ok:
+            log.add("check", check=which, action=step.text(), ok=True)
+        else:
+            log.add("check", check=which, action=step.text(), ok=False, failed=list(failures))
+        return ok
 
     def _true_states(self, view: View, which: list[int]) -> list[State | None]:
         """The true (noise-free) states of the worlds in `which`, from the same observation."""
@@ -318,18 +324,21 @@ class BatchExecutor:
                     finish(w, "success")
                 else:
                     finish(w, "goal-not-reached", reason="observed goal, true state differs")
-            # Plan, one planner call per distinct observed state.
+            # Plan, one planner call per distinct observed state (the calls run in parallel).
+            to_plan = []
             for w in np.flatnonzero(active & ~busy & need_plan):
                 # The looks of a world waiting on a dead end are one replan, logged once.
-                waiting = unsolvable_since[w] >= 0
-                if plans[w] is not None and not waiting:
+                if plans[w] is not None and unsolvable_since[w] < 0:
                     log(w).replans += 1
                     if log(w).replans > self.max_replans:
                         finish(int(w), "replan-budget", replans=log(w).replans - 1)
                         continue
-                t_plan = time.perf_counter()
-                out = self.planner.plan(view.states[w], goal)
-                self.timing["plan"] += time.perf_counter() - t_plan
+                to_plan.append(int(w))
+            t_plan = time.perf_counter()
+            outs = self.planner.plan_many([view.states[w] for w in to_plan], goal)
+            self.timing["plan"] += time.perf_counter() - t_plan
+            for w, out in zip(to_plan, outs, strict=True):
+                waiting = unsolvable_since[w] >= 0
                 if not (waiting and out.status == "unsolvable"):
                     log(w).add(
                         "plan",
@@ -369,9 +378,7 @@ class BatchExecutor:
                     continue
                 s = plans[w][step[w]]
                 schema = self.schemas[s.action]
-                if self.error_handling and not check(
-                    log(w), "pre", s, preconditions(schema, s.args), view.states[w]
-                ):
+                if self.error_handling and not self._check(log(w), "pre", s, view.states[w]):
                     need_plan[w] = True
                     continue
                 kind[w] = self.kind_of[s.action]
@@ -424,9 +431,7 @@ class BatchExecutor:
                     status=self.status_name[int(status[w])],
                     steps=int(elapsed[w]),
                 )
-                if self.error_handling and not check(
-                    log(w), "post", s, effects(self.schemas[s.action], s.args), view.states[w]
-                ):
+                if self.error_handling and not self._check(log(w), "post", s, view.states[w]):
                     need_plan[w] = True
                     continue
                 step[w] += 1

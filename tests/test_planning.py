@@ -9,7 +9,7 @@ import pytest
 from unified_planning.io import PDDLReader
 
 from batchlfd.domain import build_domain, read_domain, write_domain
-from batchlfd.errors import DomainError
+from batchlfd.errors import DomainError, PlanningError
 from batchlfd.pipeline import learn_from_files, robot_init_state
 from batchlfd.planning import Planner, solve
 from batchlfd.problem import arrangement_state, scenario_goal
@@ -95,6 +95,34 @@ def test_already_satisfied_and_cache(schemas, scenario):
     assert time.perf_counter() - t0 < 0.05  # a dictionary look-up, not a planner call
     assert second.cached and second.plan == first.plan
     assert planner.cache.hits == 1 and planner.calls == 1
+
+
+def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenario):
+    domain = build_domain(schemas)
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    atoms = sorted(init)
+    # New states (one solvable, the rest with an atom missing), a repeat, the goal itself.
+    goal_state = arrangement_state(scenario, scenario.goals["goal3"], "human")
+    inits = [init, *(init - {a} for a in atoms[:4]), init, goal_state, init - {atoms[0]}]
+    one = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
+    two = Planner(domain, scenario.cube_names, "pyperplan", workers=2)
+    want = [one.plan(i, goal) for i in inits]
+    got = two.plan_many(inits, goal)
+    assert two._pool is not None and len(two._pool) == 2  # the calls did go to the workers
+    assert [(o.status, o.plan, o.reason, o.cached) for o in got] == [
+        (o.status, o.plan, o.reason, o.cached) for o in want
+    ]
+    assert {o.status for o in got} == {"solved", "unsolvable", "already-satisfied"}
+    assert (two.calls, two.cache.hits, two.cache.misses) == (one.calls, one.cache.hits, one.cache.misses) == (5, 2, 5)
+    # The next round: cached states cost no call.
+    assert all(o.cached for o in two.plan_many(inits[:5], goal)) and two.calls == 5
+    # A worker that dies is a PlanningError, not a hang.
+    two._pool._children[0][0].kill()
+    two._pool._children[1][0].kill()
+    with pytest.raises(PlanningError, match="worker process died"):
+        two.plan_many([init - {a} for a in atoms[4:7]], goal)
+    two.close()
 
 
 def test_unsolvable_goal_names_the_missing_skill(schemas, scenario):
