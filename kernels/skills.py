@@ -207,6 +207,29 @@ def start_skill_kernel(
     start_rot_out[world] = wp.transform_get_rotation(hand)
 
 
+@wp.func
+def approach_hover_z(
+    body_q: wp.array[wp.transform],
+    first_cube: int,
+    cube_count: int,
+    cube_edge_m: wp.array[float],
+    a: int,
+    pos_a: wp.vec3,
+) -> float:
+    """Height [m] of the highest cube centre among cube `a` and the cubes whose centres are
+    within two edges of it horizontally (where the open fingers and the hand can reach)."""
+    z = pos_a[2]
+    for c in range(cube_count):
+        if c != a:
+            p = wp.transform_get_translation(body_q[first_cube + c])
+            reach = cube_edge_m[a] + cube_edge_m[c]
+            dx = p[0] - pos_a[0]
+            dy = p[1] - pos_a[1]
+            if wp.isfinite(p) and dx * dx + dy * dy < reach * reach:
+                z = wp.max(z, p[2])
+    return z
+
+
 @wp.kernel(enable_backward=False)
 def skill_step_kernel(
     # Model:
@@ -305,11 +328,20 @@ def skill_step_kernel(
 
     if phase == SkillPhase.APPROACH:
         azimuth = wp.atan2(pos_a[1], pos_a[0])
-        target = pos_a + wp.vec3(0.0, 0.0, params.approach_height_m)
+        # Above the cube, and above every cube near it: Descend then goes straight down past
+        # a tower beside it, where a straight line from the hand would sweep the tower's top.
+        hover = approach_hover_z(body_q_in, base + cube_body_start, cube_count, cube_edge_m, a, pos_a)
+        target = wp.vec3(pos_a[0], pos_a[1], hover + params.approach_height_m)
         target_rot = hand_down(azimuth + wrap_quarter(yaw_a - azimuth))
         check_reach = True
     elif phase == SkillPhase.DESCEND:
         target = pos_a + wp.vec3(0.0, 0.0, params.grasp_depth_m)
+        # Descend from higher than the approach height at the usual speed: longer.
+        drop = start_pos[2] - target[2]
+        if drop > params.approach_height_m:
+            duration = duration * drop / params.approach_height_m
+            s = wp.clamp(t / duration, 0.0, 1.0)
+            s = s * s * (3.0 - 2.0 * s)
         check_reach = True
     elif phase == SkillPhase.CLOSE:
         gripper_phase = True

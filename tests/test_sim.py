@@ -384,6 +384,29 @@ def test_stack_places_the_cube_where_it_sits_in_the_hand(worlds: ArmWorlds):
 
 
 @pytest.mark.slow
+def test_pick_beside_a_tower_leaves_the_tower_standing(worlds: ArmWorlds):
+    """A cube on the table 3 cm from a three-cube tower that stands between it and the hand:
+    Approach goes in above the tower's top, then Descend goes straight down, so the open
+    fingers do not sweep the tower (a straight line from the hand to 80 mm above the cube
+    passes through the tower's top cube)."""
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    hand = worlds.observe().hand_pos_m[0]
+    towards_hand = (hand[:2] - TABLE_POS_M[RED, :2]) / np.linalg.norm(hand[:2] - TABLE_POS_M[RED, :2])
+    base = TABLE_POS_M[RED, :2] + (EDGE_M + 0.03) * towards_hand
+    for level, cube in enumerate((YELLOW, GREEN, BLUE)):
+        pos[:, cube] = [base[0], base[1], 0.5 * EDGE_M + EDGE_M * level]
+    worlds.reset(pos, quat)
+    worlds.run(round(0.5 / worlds.config.dt_s), until="steps")
+    tower = worlds.observe().cube_pos_m[:, [YELLOW, GREEN, BLUE]]
+    assert (run_skill(worlds, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert obs.held.tolist() == [RED, RED]
+    moved = np.linalg.norm(obs.cube_pos_m[:, [YELLOW, GREEN, BLUE]] - tower, axis=2).max()
+    assert moved < 0.005, f"the tower moved {moved * 1e3:.1f} mm"
+
+
+@pytest.mark.slow
 def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
     pos, quat = scene(2)
     worlds.reset(pos, quat)
