@@ -16,6 +16,7 @@ with answers).
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -105,18 +106,25 @@ def _serve(req_fd: int, ans_fd: int) -> None:
     from batchlfd.planning import solve
 
     os.dup2(2, 1)  # what a planner prints goes to stderr, not into the answers
+    # Ctrl-C reaches the whole process group: the caller decides, and ends its children by
+    # closing their pipes (no traceback from each child).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     recv, send = Connection(req_fd, writable=False), Connection(ans_fd, readable=False)
     domain_pddl, cube_names, planner, timeout_s = recv.recv()
     domain = PDDLReader().parse_problem_string(domain_pddl)
     while True:
         try:
             init, goal = recv.recv()
-        except EOFError:
+        except (EOFError, OSError):  # the caller closed the pipe, or has gone
             return
         try:
-            send.send((True, solve(domain, cube_names, init, goal, planner, timeout_s)))
+            answer = (True, solve(domain, cube_names, init, goal, planner, timeout_s))
         except Exception as exc:  # PlanningError and what else a planner raises, as one line
-            send.send((False, str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
+            answer = (False, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+        try:
+            send.send(answer)
+        except OSError:  # the caller has gone (interrupted): nothing to answer
+            return
 
 
 if __name__ == "__main__":
