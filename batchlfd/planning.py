@@ -256,7 +256,8 @@ def solve(
 def default_workers() -> int:
     """Planner worker processes for :meth:`Planner.plan_many`: the CPUs this process may
     use, at most 16."""
-    return min(16, len(os.sched_getaffinity(0)))
+    usable = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
+    return min(16, len(usable))
 
 
 class Planner:
