@@ -273,6 +273,7 @@ class BatchExecutor:
         calls_before = self.planner.calls
         self.outcomes = Counter()  # rollouts stopped so far, by outcome
         self.dead_ends = Counter()
+        self._checks.clear()  # one run's observed states
 
         def log(w) -> WorldLog:
             return logs[slot[w]]

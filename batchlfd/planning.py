@@ -304,9 +304,12 @@ class Planner:
         return out
 
     def plan_many(self, inits: Sequence[State], goal: Iterable[Atom]) -> list[PlanOutcome]:
-        """One outcome per initial state, the same as `plan` on each in turn (the first
+        """One outcome per initial state, as `plan` on each in turn gives (the first
         occurrence of a new state is a planner call, its repeats are cache hits), with the
-        calls for the distinct new states made at once in the worker processes."""
+        calls for the distinct new states made at once in the worker processes. Two
+        differences: the repeats of a state whose call timed out share that timeout instead
+        of calling again, and the timeout is wall-clock, so calls that share the CPUs can time
+        out where calls one after another would not."""
         goal = frozenset(goal)
         inits = [frozenset(i) for i in inits]
         new: dict[State, list[int]] = {}  # a state without a cached plan -> where it occurs
@@ -324,8 +327,13 @@ class Planner:
                 self.workers, domain_text(self.domain), self.cube_names, self.planner, self.timeout_s
             )
             weakref.finalize(self, self._pool.close)
+        try:
+            solved = self._pool.solve(list(new), goal)
+        except PlanningError:
+            self.close()  # the pool has ended its children; a later round starts new ones
+            raise
         outs: dict[int, PlanOutcome] = {}
-        for (init, where), out in zip(new.items(), self._pool.solve(list(new), goal), strict=True):
+        for (init, where), out in zip(new.items(), solved, strict=True):
             self.calls += 1
             self.cache.misses += 1
             if out.status != "timeout":

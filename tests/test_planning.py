@@ -122,6 +122,10 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     two._pool._children[1][0].kill()
     with pytest.raises(PlanningError, match="worker process died"):
         two.plan_many([init - {a} for a in atoms[4:7]], goal)
+    # ... and the next round starts new workers.
+    again = [init - {a} for a in atoms[4:7]]
+    assert [o.status for o in two.plan_many(again, goal)] == [one.plan(i, goal).status for i in again]
+    assert len(two._pool) == 2
     two.close()
 
 
