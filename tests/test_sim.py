@@ -67,6 +67,22 @@ def test_reset_and_observe_give_the_requested_scene(worlds: ArmWorlds):
     assert obs.finite.all()
 
 
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"descend_s": 0.0}, "descend_s must be positive"),
+        ({"approach_height_m": 0.0}, "approach_height_m must be positive"),
+        ({"grasp_depth_m": 0.1}, "must be above grasp_depth_m"),
+        ({"substeps": 0}, "substeps must be at least 1"),
+    ],
+)
+def test_sim_config_rejects_settings_that_would_stall_a_phase(change: dict, message: str):
+    from batchlfd.sim.worlds import SimConfig
+
+    with pytest.raises(SimError, match=message):
+        SimConfig(**change)
+
+
 def test_reset_rejects_wrong_shapes(worlds: ArmWorlds):
     with pytest.raises(SimError, match="shape"):
         worlds.reset(np.zeros((2, 3, 3)), np.zeros((2, 3, 4)))

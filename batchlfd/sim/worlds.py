@@ -126,6 +126,21 @@ class SimConfig:
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
 
+    def __post_init__(self) -> None:
+        # The phase machine divides by these: a zero would stall a phase, not fail it.
+        positive = ("dt_s", "approach_s", "descend_s", "close_s", "lift_s", "move_s", "place_s",
+                    "open_s", "retract_s", "approach_height_m")  # fmt: skip
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise SimError(f"SimConfig.{name} must be positive, got {getattr(self, name)}")
+        if not self.substeps >= 1:
+            raise SimError(f"SimConfig.substeps must be at least 1, got {self.substeps}")
+        if not self.approach_height_m > self.grasp_depth_m:
+            raise SimError(
+                f"SimConfig.approach_height_m ({self.approach_height_m}) must be above "
+                f"grasp_depth_m ({self.grasp_depth_m}): Descend goes down from one to the other"
+            )
+
     @property
     def frame_dt_s(self) -> float:
         return self.dt_s * self.substeps
