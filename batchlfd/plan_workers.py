@@ -23,6 +23,7 @@ import sys
 import time
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, wait
+from typing import NoReturn
 
 from batchlfd.errors import PlanningError
 
@@ -73,7 +74,8 @@ class PlanWorkers:
         except OSError:  # the child has gone
             self._died(next(c for c, s, _ in self._children if s is send))
 
-    def _died(self, child: subprocess.Popen):
+    def _died(self, child: subprocess.Popen) -> NoReturn:
+        """End the pool and raise: `child` has gone."""
         try:
             code = child.wait(timeout=1)
         except subprocess.TimeoutExpired:
