@@ -11,7 +11,11 @@ Children are plain subprocesses, not `multiprocessing` ones: a forked child woul
 caller's CUDA context and threads, and a spawned one re-imports the caller's main script,
 which breaks every script without a ``__main__`` guard. Requests and answers are pickles over
 a pipe of each child's own (its stdout goes to stderr, so what a planner prints cannot mix
-with answers).
+with answers). Each child leads a process group of its own, so Ctrl-C at the terminal reaches
+the caller only, which ends its children by closing their pipes. A child still planning at
+close gets SIGTERM and ends its planner's processes (ENHSP's Java, Fast Downward: unified-planning
+starts each in a session of its own) before it exits; that needs /proc (Linux), elsewhere the
+planner process runs on to its own end.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import sys
 import time
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, wait
+from pathlib import Path
 from typing import NoReturn
 
 from batchlfd.errors import PlanningError
@@ -56,6 +61,7 @@ class PlanWorkers:
                     pass_fds=(req_r, ans_w),
                     stdin=subprocess.DEVNULL,
                     env=env,
+                    process_group=0,
                 )
             except OSError as exc:
                 for fd in fds:
@@ -114,7 +120,7 @@ class PlanWorkers:
 
     def close(self, wait_s: float = 5.0) -> None:
         """End the children: each exits when its request pipe closes; one still planning after
-        `wait_s` (all together) is killed."""
+        `wait_s` (all together) gets SIGTERM, and is killed if still there 1 s later."""
         for _, send, recv in self._children:
             send.close()
             recv.close()
@@ -123,16 +129,33 @@ class PlanWorkers:
             try:
                 child.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                child.terminate()  # it ends its planner process, then itself
+        for child, _, _ in self._children:
+            try:
+                child.wait(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
                 child.kill()
                 child.wait()
         self._children = []
 
 
+def _end_planners(signum, frame) -> None:
+    """SIGTERM in a child: kill the planner processes it started (each leads a session of its
+    own; found through /proc), then exit."""
+    me = str(os.getpid())
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = stat.read_text().rsplit(")", 1)[1].split()[1]
+            if ppid == me:
+                os.killpg(int(stat.parent.name), signal.SIGKILL)
+        except (OSError, IndexError):  # gone meanwhile, or not ours to kill
+            pass
+    os._exit(1)
+
+
 def _serve(req_fd: int, ans_fd: int) -> None:
     os.dup2(2, 1)  # what a planner prints goes to stderr, not into the answers
-    # Ctrl-C reaches the whole process group: the caller decides, and ends its children by
-    # closing their pipes (no traceback from each child).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _end_planners)
     recv, send = Connection(req_fd, writable=False), Connection(ans_fd, readable=False)
     try:
         domain_pddl, cube_names, planner, timeout_s = recv.recv()

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from unified_planning.io import PDDLReader
 
-from batchlfd.domain import build_domain, read_domain, write_domain
+from batchlfd.domain import build_domain, domain_text, read_domain, write_domain
 from batchlfd.errors import DomainError, PlanningError
 from batchlfd.pipeline import learn_from_files, robot_init_state
-from batchlfd.planning import Planner, solve
+from batchlfd.planning import Planner, ensure_java, solve
 from batchlfd.problem import arrangement_state, scenario_goal
 from batchlfd.scenario import load_scenario
 from batchlfd.soundness import atoms_of, random_state, successors
@@ -127,6 +127,46 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     assert [o.status for o in two.plan_many(again, goal)] == [one.plan(i, goal).status for i in again]
     assert len(two._pool) == 2
     two.close()
+
+
+def _state_and_parent(pid: int) -> tuple[str, int] | None:
+    """(state letter, parent pid) of a process, from /proc; None if it has gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def _live_children(pid: int) -> set[int]:
+    kids = set()
+    for d in Path("/proc").glob("[0-9]*"):
+        sp = _state_and_parent(int(d.name))
+        if sp is not None and sp[0] != "Z" and sp[1] == pid:
+            kids.add(int(d.name))
+    return kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_closing_a_busy_worker_ends_its_planner_process_too(schemas, scenario):
+    from batchlfd.plan_workers import PlanWorkers
+
+    domain = build_domain(schemas)
+    init, goal = robot_init_state(scenario), scenario_goal(scenario, "goal3")
+    ensure_java()  # the child inherits PATH, as in Planner.plan_many
+    pool = PlanWorkers(1, domain_text(domain), scenario.cube_names, "enhsp", 60.0)
+    pool._start(1)
+    child, send, _ = pool._children[0]
+    pool._send(send, (init, goal))
+    deadline = time.monotonic() + 60
+    while not (planners := _live_children(child.pid)) and time.monotonic() < deadline:
+        time.sleep(0.02)  # until the child has started ENHSP's Java
+    assert planners, "the worker never started a planner process"
+    pool.close(wait_s=0.0)  # still planning: SIGTERM, which ends the planner process too
+    time.sleep(0.5)
+    assert child.poll() is not None
+    still = [p for p in planners if (sp := _state_and_parent(p)) is not None and sp[0] != "Z"]
+    assert not still, f"planner processes left running: {still}"
 
 
 def test_unsolvable_goal_names_the_missing_skill(schemas, scenario):
