@@ -137,10 +137,12 @@ class PredicateEvaluator:
             float(np.float32(t.grasp_radius_m) ** 2),
         )
         self._batch = -1
+        self._recorded: tuple | None = None  # (inputs, recorded launches) of the last launch
 
     def _allocate(self, batch: int) -> None:
         n, dev = self.cube_count, self.device
         self._batch = batch
+        self._recorded = None  # recorded launches write to the old outputs
         if self.layout == "packed":
             self.out_packed = (
                 wp.zeros((batch, n), dtype=wp.uint8, device=dev),
@@ -161,53 +163,44 @@ class PredicateEvaluator:
 
     def launch(self, cube_pos, cube_quat, hand_pos, hand_closed, held) -> None:
         """Launch on Warp arrays already on the device (no copies): shapes (batch, cube_count)
-        of vec3/quat, and (batch,) of vec3/int32/int32. Results stay in ``out_*``."""
+        of vec3/quat, and (batch,) of vec3/int32/int32. Results stay in ``out_*``.
+
+        The launches are recorded (``wp.Launch``) and replayed while the same five arrays come
+        again, which skips Warp's argument packing: a small batch's launch is mostly that host
+        work (`BENCHMARKS.md`). The last inputs are held until other ones come."""
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
         inputs = (cube_pos, cube_quat, hand_pos, hand_closed, held)
+        if self._recorded is None or any(a is not b for a, b in zip(self._recorded[0], inputs, strict=True)):
+            self._recorded = (inputs, self._record(inputs))
+        for cmd in self._recorded[1]:
+            cmd.launch()
+
+    def _record(self, inputs: tuple) -> list:
+        """The launches for `inputs`, recorded, not run."""
         if self.threads == "tile":
-            launch_tiled_packed((self._half, *self._params), inputs, self.out_packed,
-                                self.device, self.tile_rows, self.block_dim)  # fmt: skip
-            return
+            return [launch_tiled_packed((self._half, *self._params), inputs, self.out_packed,
+                                        self.device, self.tile_rows, self.block_dim,
+                                        record_cmd=True)]  # fmt: skip
         if self.threads == "rows":
-            self._scratch = launch_rows_packed(
-                (self._half, *self._params), inputs, self.out_packed, self.device, self._scratch
+            self._scratch, cmds = launch_rows_packed(
+                (self._half, *self._params), inputs, self.out_packed, self.device, self._scratch,
+                record_cmd=True,
             )
-            return
+            return cmds
         if self.threads == "config":
-            wp.launch(
-                per_config_kernel(self.cube_count),
-                dim=batch,
-                inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
-                outputs=list(self.out_packed),
-                device=self.device,
-            )
-            return
-        if self.layout == "packed":
-            wp.launch(
-                evaluate_predicates_packed,
-                dim=(batch, self.cube_count),
-                inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
-                outputs=list(self.out_packed),
-                device=self.device,
-            )
-            return
-        wp.launch(
-            evaluate_predicates,
-            dim=(batch, self.cube_count),
-            inputs=[self._half, *self._params, cube_pos, cube_quat, hand_pos, hand_closed, held],
-            outputs=[
-                self.out_unary["interactable"],
-                self.out_unary["grasped"],
-                self.out_unary["reachable"],
-                self.out_unary["on_table"],
-                self.out_pair["above"],
-                self.out_pair["in_touch"],
-                self.out_empty,
-            ],
-            device=self.device,
-        )
+            kernel, outputs = per_config_kernel(self.cube_count), list(self.out_packed)
+            dim = inputs[0].shape[0]
+        elif self.layout == "packed":
+            kernel, outputs = evaluate_predicates_packed, list(self.out_packed)
+            dim = (inputs[0].shape[0], self.cube_count)
+        else:
+            kernel, dim = evaluate_predicates, (inputs[0].shape[0], self.cube_count)
+            outputs = [*(self.out_unary[f] for f in ("interactable", "grasped", "reachable", "on_table")),
+                       self.out_pair["above"], self.out_pair["in_touch"], self.out_empty]  # fmt: skip
+        return [wp.launch(kernel, dim=dim, inputs=[self._half, *self._params, *inputs],
+                          outputs=outputs, device=self.device, record_cmd=True)]  # fmt: skip
 
     def kernels(self) -> list[tuple[str, object, int | None]]:
         """(name, Warp kernel, block_dim or None for the module default) of each launch

@@ -749,44 +749,49 @@ def tiled_kernel(tile_rows: int = TILE_ROWS):
 
 
 def launch_tiled_packed(model: tuple, inputs: tuple, outputs: tuple, device: str,
-                        tile_rows: int = TILE_ROWS, block_dim: int | None = None) -> None:  # fmt: skip
+                        tile_rows: int = TILE_ROWS, block_dim: int | None = None,
+                        record_cmd: bool = False):  # fmt: skip
     """One launch of the tiled kernel: `model` = (half edges, robot base, reach_sq,
     min_reach_sq, contact_tol, overlap_min, grasp_radius_sq), `inputs` = (pos, quat, hand,
     closed, held), `outputs` = (unary, above, in_touch, gripper_empty) of the packed layout.
     `block_dim` defaults to `tile_rows` (one thread per row); the CPU runs one lane per block
-    unless wp.config.enable_cpu_blocks is set."""
+    unless wp.config.enable_cpu_blocks is set. With `record_cmd`, nothing runs: the recorded
+    launch is returned (``wp.Launch``; its ``launch()`` runs it)."""
     batch, n = inputs[0].shape
     if n > 32 or n > tile_rows:
         raise ValueError(f"the tiled kernel takes up to {min(32, tile_rows)} cubes, not {n}")
     group = tile_rows // n
-    wp.launch_tiled(
+    return wp.launch_tiled(
         tiled_kernel(tile_rows),
         dim=(batch + group - 1) // group,
         inputs=[*model, *inputs],
         outputs=list(outputs),
         block_dim=tile_rows if block_dim is None else block_dim,
         device=device,
+        record_cmd=record_cmd,
     )
 
 
 def launch_rows_packed(model: tuple, inputs: tuple, outputs: tuple, device: str,
-                       scratch=None):  # fmt: skip
+                       scratch=None, record_cmd: bool = False):  # fmt: skip
     """The two-pass kernel (arguments as :func:`launch_tiled_packed`): pass 1 writes the
     (batch, n) vec3 half extents to `scratch` (allocated when None or of another shape),
-    pass 2 the packed tables. Returns the scratch array for reuse."""
+    pass 2 the packed tables. Returns the scratch array for reuse and, with `record_cmd`
+    (then nothing runs), the two recorded launches, in order."""
     pos, quat, hand, closed, held = inputs
     batch, n = pos.shape
     if n > 32:
         raise ValueError(f"the packed layout takes up to 32 cubes, not {n}")
     if scratch is None or scratch.shape != (batch, n):
         scratch = wp.empty((batch, n), dtype=wp.vec3, device=device)
-    wp.launch(aabb_half_extents, dim=(batch, n), inputs=[model[0], quat], outputs=[scratch],
-              device=device)  # fmt: skip
-    wp.launch(
+    first = wp.launch(aabb_half_extents, dim=(batch, n), inputs=[model[0], quat],
+                      outputs=[scratch], device=device, record_cmd=record_cmd)  # fmt: skip
+    second = wp.launch(
         evaluate_predicates_rows,
         dim=(batch, n),
         inputs=[*model[1:], pos, scratch, hand, closed, held],
         outputs=list(outputs),
         device=device,
+        record_cmd=record_cmd,
     )
-    return scratch
+    return (scratch, [first, second]) if record_cmd else scratch

@@ -28,7 +28,7 @@ means (a tower, a bridge, touching faces, grasping, reach).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
@@ -743,3 +743,35 @@ def test_tile_kernel_equals_reference_above_16_cubes(device, n):
     for seed in range(3):
         c = seeded_clutter(seed, 16, n)
         assert_tables_equal(variant_kernel(c, device, "tile"), evaluate_reference(**c.args()), c)
+
+
+@pytest.mark.parametrize("threads", ["config", "cube", "tile", "rows"])
+def test_recorded_launches_follow_the_arrays_they_are_given(device, threads):
+    """`launch` replays its recorded launches while the same arrays come: new arrays of the
+    same batch, new contents of the same arrays and a new batch size each give their own
+    tables, never the recorded ones."""
+    a = seeded_clutter(1, 6, 8)
+    b = replace(seeded_clutter(2, 6, 8), edges_u=a.edges_u)  # one evaluator: one set of edges
+    args = a.args()
+    ev = PredicateEvaluator(args["edges_m"], args["robot_base_m"], args["thresholds"], device=device,
+                            threads=threads)  # fmt: skip
+
+    def upload(c: Configs) -> tuple:
+        x = c.args()
+        return ev.upload(x["cube_pos_m"], x["cube_quat_xyzw"], x["hand_pos_m"], x["hand_closed"], x["held"])
+
+    def check(c: Configs, inputs: tuple) -> None:
+        ev.launch(*inputs)
+        assert_tables_equal(ev.tables(), evaluate_reference(**c.args()), c)
+
+    first, second = upload(a), upload(b)
+    assert not np.array_equal(evaluate_reference(**a.args()).in_touch, evaluate_reference(**b.args()).in_touch)
+    check(a, first)
+    check(a, first)  # replayed
+    check(b, second)  # other arrays, the same batch
+    check(a, first)
+    for mine, theirs in zip(first, second, strict=True):
+        mine.assign(theirs)  # the recorded arrays, new contents
+    check(b, first)
+    small = replace(seeded_clutter(3, 2, 8), edges_u=a.edges_u)
+    check(small, upload(small))  # another batch size: new outputs
