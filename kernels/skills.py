@@ -217,7 +217,9 @@ def approach_hover_z(
     pos_a: wp.vec3,
 ) -> float:
     """Height [m] of the highest cube centre among cube `a` and the cubes whose centres are
-    within two edges of it horizontally (where the open fingers and the hand can reach)."""
+    horizontally closer to its centre than the two cubes' edges added (for equal cubes, two
+    edges): the cubes beside `a` that the open fingers could touch on the way down. A tower
+    farther off that the palm overhangs is not looked at."""
     z = pos_a[2]
     for c in range(cube_count):
         if c != a:
@@ -336,10 +338,12 @@ def skill_step_kernel(
         check_reach = True
     elif phase == SkillPhase.DESCEND:
         target = pos_a + wp.vec3(0.0, 0.0, params.grasp_depth_m)
-        # Descend from higher than the approach height at the usual speed: longer.
+        # Descend from higher than the approach point over the cube alone at the usual speed:
+        # longer. (SimConfig keeps the approach height above the grasp depth.)
         drop = start_pos[2] - target[2]
-        if drop > params.approach_height_m:
-            duration = duration * drop / params.approach_height_m
+        usual = params.approach_height_m - params.grasp_depth_m
+        if drop > usual:
+            duration = duration * drop / usual
             s = wp.clamp(t / duration, 0.0, 1.0)
             s = s * s * (3.0 - 2.0 * s)
         check_reach = True

@@ -423,6 +423,27 @@ def test_pick_beside_a_tower_leaves_the_tower_standing(worlds: ArmWorlds):
 
 
 @pytest.mark.slow
+def test_a_grasp_below_the_centre_does_not_slow_descend(worlds: ArmWorlds):
+    """Descend is stretched only when Approach ended higher than over the cube alone (beside a
+    tower); a grasp depth below the cube's centre lengthens the usual drop, not the phase.
+    Stretching it by the drop (90 mm against 80) would add 0.075 s, 37 steps of 2 ms (the
+    code before: 30 more steps); a phase ends once its time is up and the hand is within the
+    position tolerance, so one more control frame (10 steps) is allowed for the deeper reach."""
+    from batchlfd.sim.worlds import SimConfig
+
+    deeper = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", config=SimConfig(grasp_depth_m=-0.01))
+    steps = []
+    for w in (worlds, deeper):
+        w.reset(*scene(2))
+        start = w.step_count
+        assert (run_skill(w, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+        assert w.observe().held.tolist() == [RED, RED]
+        steps.append(w.step_count - start)
+    frame = worlds.config.substeps
+    assert steps[1] - steps[0] <= frame, f"Pick took {steps[1]} steps with the deeper grasp, {steps[0]} without"
+
+
+@pytest.mark.slow
 def test_grasp_failure_leaves_the_cube_on_the_table(worlds: ArmWorlds):
     pos, quat = scene(2)
     worlds.reset(pos, quat)
