@@ -119,20 +119,23 @@ class PlanWorkers:
         return outs
 
     def close(self, wait_s: float = 5.0) -> None:
-        """End the children: each exits when its request pipe closes; one still planning after
-        `wait_s` (all together) gets SIGTERM, and is killed if still there 1 s later."""
+        """End the children: each exits when its request pipe closes; those still planning after
+        `wait_s` (all together) get SIGTERM, and are killed if still there 1 s later."""
         for _, send, recv in self._children:
             send.close()
             recv.close()
         deadline = time.monotonic() + wait_s
+        busy = []
         for child, _, _ in self._children:
             try:
                 child.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 child.terminate()  # it ends its planner process, then itself
-        for child, _, _ in self._children:
+                busy.append(child)
+        deadline = time.monotonic() + 1.0
+        for child in busy:
             try:
-                child.wait(timeout=max(1.0, deadline - time.monotonic()))
+                child.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 child.kill()
                 child.wait()
@@ -141,7 +144,8 @@ class PlanWorkers:
 
 def _end_planners(signum, frame) -> None:
     """SIGTERM in a child: kill the planner processes it started (each leads a session of its
-    own; found through /proc), then exit."""
+    own; found through /proc), then the child's own process group, itself included, which
+    also takes a planner caught between its fork and its new session."""
     me = str(os.getpid())
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
@@ -150,7 +154,7 @@ def _end_planners(signum, frame) -> None:
                 os.killpg(int(stat.parent.name), signal.SIGKILL)
         except (OSError, IndexError):  # gone meanwhile, or not ours to kill
             pass
-    os._exit(1)
+    os.killpg(0, signal.SIGKILL)
 
 
 def _serve(req_fd: int, ans_fd: int) -> None:

@@ -138,6 +138,7 @@ class PredicateEvaluator:
         )
         self._batch = -1
         self._recorded: tuple | None = None  # (inputs, recorded launches) of the last launch
+        self._inputs: tuple | None = None  # evaluate()'s device copies of its inputs
 
     def _allocate(self, batch: int) -> None:
         n, dev = self.cube_count, self.device
@@ -167,10 +168,14 @@ class PredicateEvaluator:
 
         The launches are recorded (``wp.Launch``) and replayed while the same five arrays come
         again, which skips Warp's argument packing: a small batch's launch is mostly that host
-        work (`BENCHMARKS.md`). The last inputs are held until other ones come."""
+        work (`BENCHMARKS.md`). :meth:`evaluate` passes its own buffers, so it replays too. The
+        last inputs are held until other ones come; recording costs a little more than a plain
+        launch, so a caller that passes new arrays every time pays that."""
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
+        if batch == 0:
+            return  # nothing to launch (Warp records no launch of size 0)
         inputs = (cube_pos, cube_quat, hand_pos, hand_closed, held)
         if self._recorded is None or any(a is not b for a, b in zip(self._recorded[0], inputs, strict=True)):
             self._recorded = (inputs, self._record(inputs))
@@ -240,14 +245,20 @@ class PredicateEvaluator:
             hand_closed = np.zeros(batch, np.int32)
         if held is None:
             held = np.full(batch, HELD_NONE, np.int32)
-        dev = self.device
-        self.launch(
-            wp.array(pos, dtype=wp.vec3, device=dev),
-            wp.array(quat, dtype=wp.quat, device=dev),
-            wp.array(np.ascontiguousarray(hand_pos_m, np.float32), dtype=wp.vec3, device=dev),
-            wp.array(np.asarray(hand_closed, np.int32), dtype=wp.int32, device=dev),
-            wp.array(np.asarray(held, np.int32), dtype=wp.int32, device=dev),
-        )
+        host = (pos, quat, np.ascontiguousarray(hand_pos_m, np.float32),
+                np.ascontiguousarray(hand_closed, np.int32), np.ascontiguousarray(held, np.int32))  # fmt: skip
+        # The evaluator's own input buffers, kept while the batch size stays: the same arrays
+        # each time, so the recorded launches replay.
+        if self._inputs is None or self._inputs[0].shape[0] != batch:
+            dev, n = self.device, self.cube_count
+            self._inputs = (wp.empty((batch, n), dtype=wp.vec3, device=dev),
+                            wp.empty((batch, n), dtype=wp.quat, device=dev),
+                            wp.empty(batch, dtype=wp.vec3, device=dev),
+                            wp.empty(batch, dtype=wp.int32, device=dev),
+                            wp.empty(batch, dtype=wp.int32, device=dev))  # fmt: skip
+        for buffer, values in zip(self._inputs, host, strict=True):
+            buffer.assign(values)
+        self.launch(*self._inputs)
         return self.tables()
 
     def upload(self, cube_pos_m, cube_quat_xyzw, hand_pos_m, hand_closed, held) -> tuple:

@@ -767,7 +767,9 @@ def test_recorded_launches_follow_the_arrays_they_are_given(device, threads):
     first, second = upload(a), upload(b)
     assert not np.array_equal(evaluate_reference(**a.args()).in_touch, evaluate_reference(**b.args()).in_touch)
     check(a, first)
-    check(a, first)  # replayed
+    recorded = ev._recorded[1]
+    check(a, first)
+    assert ev._recorded[1] is recorded  # replayed, not recorded again
     check(b, second)  # other arrays, the same batch
     check(a, first)
     for mine, theirs in zip(first, second, strict=True):
@@ -775,3 +777,14 @@ def test_recorded_launches_follow_the_arrays_they_are_given(device, threads):
     check(b, first)
     small = replace(seeded_clutter(3, 2, 8), edges_u=a.edges_u)
     check(small, upload(small))  # another batch size: new outputs
+    # evaluate() copies into buffers of its own, so its launches replay as well.
+    for c in (a, b, a):
+        x = c.args()
+        tables = ev.evaluate(x["cube_pos_m"], x["cube_quat_xyzw"], x["hand_pos_m"], x["hand_closed"], x["held"])
+        assert_tables_equal(tables, evaluate_reference(**x), c)
+        if c is b:
+            recorded = ev._recorded[1]
+    assert ev._recorded[1] is recorded
+    # An empty batch launches nothing and gives empty tables.
+    empty = ev.evaluate(np.zeros((0, 8, 3)), np.zeros((0, 8, 4)))
+    assert empty.in_touch.shape == (0, 8, 8) and empty.interactable.shape == (0, 8)
