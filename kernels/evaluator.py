@@ -170,7 +170,10 @@ class PredicateEvaluator:
         again, which skips Warp's argument packing: a small batch's launch is mostly that host
         work (`BENCHMARKS.md`). :meth:`evaluate` passes its own buffers, so it replays too. The
         last inputs are held until other ones come; recording costs a little more than a plain
-        launch, so a caller that passes new arrays every time pays that."""
+        launch, so a caller that passes new arrays every time pays that. A replay keeps the
+        module build and block size of its recording and skips Warp's launch hooks
+        (``wp.config.verify_cuda``, ``print_launches``, tapes): after changing such settings
+        (``enable_cpu_blocks``, say), make a new evaluator."""
         batch = cube_pos.shape[0]
         if batch != self._batch:
             self._allocate(batch)
