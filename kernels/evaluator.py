@@ -253,14 +253,10 @@ class PredicateEvaluator:
         # The evaluator's own input buffers, kept while the batch size stays: the same arrays
         # each time, so the recorded launches replay.
         if self._inputs is None or self._inputs[0].shape[0] != batch:
-            dev, n = self.device, self.cube_count
-            self._inputs = (wp.empty((batch, n), dtype=wp.vec3, device=dev),
-                            wp.empty((batch, n), dtype=wp.quat, device=dev),
-                            wp.empty(batch, dtype=wp.vec3, device=dev),
-                            wp.empty(batch, dtype=wp.int32, device=dev),
-                            wp.empty(batch, dtype=wp.int32, device=dev))  # fmt: skip
-        for buffer, values in zip(self._inputs, host, strict=True):
-            buffer.assign(values)
+            self._inputs = self.upload(*host)
+        else:
+            for buffer, values in zip(self._inputs, host, strict=True):
+                buffer.assign(values)
         self.launch(*self._inputs)
         return self.tables()
 

@@ -208,6 +208,14 @@ def start_skill_kernel(
 
 
 @wp.func
+def eased(t: float, duration: float) -> float:
+    """How far [0, 1] a phase's motion is at time `t` of `duration`: smoothstep, so the hand
+    starts and stops at rest."""
+    s = wp.clamp(t / duration, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@wp.func
 def approach_hover_z(
     body_q: wp.array[wp.transform],
     first_cube: int,
@@ -294,8 +302,7 @@ def skill_step_kernel(
     t = phase_time_out[world] + params.frame_dt_s
     phase_time_out[world] = t
     duration = phase_duration(phase, params)
-    s = wp.clamp(t / duration, 0.0, 1.0)
-    s = s * s * (3.0 - 2.0 * s)
+    s = eased(t, duration)
 
     start_pos = start_pos_out[world]
     start_rot = start_rot_out[world]
@@ -344,8 +351,7 @@ def skill_step_kernel(
         usual = params.approach_height_m - params.grasp_depth_m
         if drop > usual:
             duration = duration * drop / usual
-            s = wp.clamp(t / duration, 0.0, 1.0)
-            s = s * s * (3.0 - 2.0 * s)
+            s = eased(t, duration)
         check_reach = True
     elif phase == SkillPhase.CLOSE:
         gripper_phase = True
