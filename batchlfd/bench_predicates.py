@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import statistics
 import time
@@ -286,10 +285,12 @@ def machine_description(device: str) -> str:
                     break
     except OSError:
         pass  # not Linux: platform.processor() stands
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     from importlib.metadata import version
 
     from batchlfd.kernels.evaluator import device_name
+    from batchlfd.planning import usable_cpus
+
+    cores = usable_cpus()
 
     text = f"{model}, {cores} cores available"
     if device.startswith("cuda"):

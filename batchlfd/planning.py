@@ -253,11 +253,15 @@ def solve(
     return outcome
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the OS has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def default_workers() -> int:
     """Planner worker processes for :meth:`Planner.plan_many`: the CPUs this process may
     use, at most 16."""
-    usable = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)
-    return min(16, len(usable))
+    return min(16, usable_cpus())
 
 
 class Planner:
