@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
+import threading
 import time
 import warnings
 import weakref
 from collections.abc import Iterable, Sequence
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field, replace
 
 from unified_planning.engines import CompilationKind, ValidationResultStatus
@@ -157,6 +160,40 @@ def _plan_steps(plan) -> tuple[PlanStep, ...]:
     )
 
 
+# Engines that run in this process and ignore unified-planning's timeout argument.
+NO_TIMEOUT_ENGINES = frozenset({"pyperplan"})
+
+
+class _Deadline(Exception):
+    """Raised inside a planner that outruns its timeout (see :func:`_deadline`)."""
+
+
+@contextmanager
+def _deadline(timeout_s: float):
+    """Interrupt the block with :class:`_Deadline` after `timeout_s` of wall time, through
+    SIGALRM: only where signals reach this code (the main thread, on a POSIX system). The
+    caller's own timer and handler come back afterwards. Elsewhere the block runs to its end
+    (pyperplan in the TUI's planning thread)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expire(signum, frame):
+        raise _Deadline
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    outer, _ = signal.setitimer(signal.ITIMER_REAL, timeout_s)
+    try:
+        yield
+    finally:
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+        finally:  # even when the alarm comes just before it is cancelled
+            signal.signal(signal.SIGALRM, previous)
+            if outer:  # a timer of the caller's was running: it goes on, less our share
+                signal.setitimer(signal.ITIMER_REAL, max(outer - timeout_s, 1e-3))
+
+
 def solve(
     domain: Problem,
     cube_names: Sequence[str],
@@ -188,10 +225,12 @@ def solve(
         ensure_java()
     problem = build_problem(domain, cube_names, init, goal)
     t0 = time.perf_counter()
+    deadline = _deadline(timeout_s) if planner in NO_TIMEOUT_ENGINES else nullcontext()
     try:
-        with warnings.catch_warnings(), OneshotPlanner(name=PLANNERS[planner]) as engine:
-            # pyperplan ignores timeouts (said once in the README), and UP warns when it cannot
-            # classify a problem for an engine; neither is a user's concern at each call.
+        with deadline, warnings.catch_warnings(), OneshotPlanner(name=PLANNERS[planner]) as engine:
+            # pyperplan ignores unified-planning's timeout (the deadline above stands in for it),
+            # and UP warns when it cannot classify a problem for an engine; neither is a user's
+            # concern at each call.
             warnings.filterwarnings("ignore", message=".*(does not support timeout|cannot establish whether).*")
             if engine.supports(problem.kind):
                 result = engine.solve(problem, timeout=timeout_s)
@@ -212,12 +251,14 @@ def solve(
                             compiled.map_back_action_instance
                         ),
                     )
+    except _Deadline:
+        result = None
     except Exception as exc:  # engines raise assorted errors (missing binaries, bad kinds)
         raise PlanningError(
             f"{planner} failed to run: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
         ) from None
     elapsed = time.perf_counter() - t0
-    status = result.status
+    status = Status.TIMEOUT if result is None else result.status
     if status in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
         with PlanValidator(problem_kind=problem.kind, plan_kind=result.plan.kind) as validator:
             check = validator.validate(problem, result.plan)

@@ -212,6 +212,32 @@ def test_timeout_is_reported(schemas):
     assert "within 0.01 s" in out.reason
 
 
+def test_pyperplan_is_stopped_at_its_timeout(schemas):
+    """pyperplan ignores unified-planning's timeout; solve's own deadline stops it (30 random
+    cubes took pyperplan more than 100 s on the development CPU), and the caller's SIGALRM handler is
+    back afterwards."""
+    domain = build_domain(schemas)
+    cubes = [f"c{i}" for i in range(30)]
+    rng = np.random.default_rng(3)
+    start, goal = random_state(rng, cubes, False), random_state(rng, cubes, False)
+    init, goal_atoms = atoms_of([start, goal], cubes)
+
+    def ours(signum, frame):
+        raise AssertionError("the caller's handler ran")
+
+    previous = signal.signal(signal.SIGALRM, ours)
+    try:
+        t0 = time.perf_counter()
+        out = solve(domain, cubes, init, frozenset(a for a in goal_atoms if a[0] != "is_reachable"),
+                    planner="pyperplan", timeout_s=1.0)
+        took = time.perf_counter() - t0
+        assert signal.getsignal(signal.SIGALRM) is ours
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+    assert out.status == "timeout" and "within 1 s" in out.reason
+    assert took < 20
+
+
 def test_domain_file_that_is_not_pddl(tmp_path):
     bad = tmp_path / "domain.pddl"
     bad.write_text("this is not (pddl")

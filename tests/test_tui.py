@@ -282,3 +282,30 @@ async def test_domain_file_option(session, tmp_path):
         assert "(:goal" in app.query_one("#problem-text").pddl_text
         await pilot.press("g")
         assert "thesis-goal2" in app.query_one("#problem-text").pddl_text
+
+
+def test_planning_thread_stops_pyperplan_at_its_timeout(session):
+    """The plan screen plans in a thread, where solve's SIGALRM deadline cannot reach
+    pyperplan; the session then plans in a worker process, which stops it (30 random cubes
+    took pyperplan more than 100 s on the development CPU)."""
+    import dataclasses
+    import threading
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from batchlfd.soundness import atoms_of, random_state
+
+    cubes = [f"c{i}" for i in range(30)]
+    rng = np.random.default_rng(3)
+    start, goal = random_state(rng, cubes, False), random_state(rng, cubes, False)
+    init, goal_atoms = atoms_of([start, goal], cubes)
+    hard = dataclasses.replace(
+        session, scenario=SimpleNamespace(cube_names=cubes), init=init, timeout_s=1.0,
+        goal_atoms={"hard": frozenset(a for a in goal_atoms if a[0] != "is_reachable")},
+    )
+    outcomes = []
+    thread = threading.Thread(target=lambda: outcomes.append(hard.plan("hard")), daemon=True)
+    thread.start()
+    thread.join(timeout=30)
+    assert outcomes and outcomes[0].status == "timeout", "pyperplan ran past its timeout"

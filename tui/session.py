@@ -6,6 +6,7 @@ No widgets here: the screens read a ``Session`` and call its methods.
 
 from __future__ import annotations
 
+import threading
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -18,7 +19,8 @@ from unified_planning.shortcuts import Problem
 from batchlfd.domain import build_domain, domain_text, load_actions, read_domain
 from batchlfd.learning import ActionSchema, LearnedDomain
 from batchlfd.pipeline import DemoAnalysis, analyse, learn_from_analyses, robot_init_state
-from batchlfd.planning import PlanOutcome, solve
+from batchlfd.plan_workers import PlanWorkers
+from batchlfd.planning import NO_TIMEOUT_ENGINES, PlanOutcome, solve
 from batchlfd.problem import build_problem, scenario_goal
 from batchlfd.recording import load_demonstration
 from batchlfd.scenario import load_scenario
@@ -54,6 +56,11 @@ class Session:
     planner: str = "pyperplan"
     learned: LearnedDomain | None = None
     goal_atoms: dict[str, frozenset[Atom]] = field(default_factory=dict)
+    timeout_s: float = 60.0
+    # The pyperplan worker of plan(): a copy (dataclasses.replace) with another domain starts
+    # its own.
+    _workers: PlanWorkers | None = field(default=None, init=False, repr=False)
+    _workers_lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False)
 
     @property
     def goals(self) -> list[str]:
@@ -82,8 +89,19 @@ class Session:
         return PDDLWriter(problem).get_problem()
 
     def plan(self, goal: str) -> PlanOutcome:
+        """Plan for a goal within :attr:`timeout_s`. The TUI plans in a thread of its own,
+        where :func:`solve` cannot stop pyperplan at its timeout (that takes the main thread's
+        SIGALRM), so pyperplan then plans in a worker process, in that process's main thread."""
+        if self.planner in NO_TIMEOUT_ENGINES and threading.current_thread() is not threading.main_thread():
+            with self._workers_lock:  # one request at a time on the worker's pipe
+                if self._workers is None:
+                    self._workers = PlanWorkers(
+                        1, self.domain_text(), self.scenario.cube_names, self.planner, self.timeout_s
+                    )
+                return self._workers.solve([self.init], self.goal(goal))[0]
         return solve(
-            self.domain, self.scenario.cube_names, self.init, self.goal(goal), self.planner
+            self.domain, self.scenario.cube_names, self.init, self.goal(goal), self.planner,
+            timeout_s=self.timeout_s,
         )
 
     def demo_index(self, name: str) -> int | None:
