@@ -12,16 +12,30 @@ import signal
 from contextlib import contextmanager
 
 
+class _Terminated(KeyboardInterrupt):
+    """The KeyboardInterrupt that SIGTERM raises inside :func:`sigterm_interrupts`."""
+
+
 def _raise_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
+    # A SIGTERM often comes twice: `kill` of the process group reaches `timeout` too, which
+    # passes it on. The first one interrupts; repeats must not cut the report short.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise _Terminated
 
 
 @contextmanager
 def sigterm_interrupts():
-    """Inside the block SIGTERM raises KeyboardInterrupt, as Ctrl-C does; the previous
-    handler is restored after it."""
+    """Inside the block SIGTERM raises KeyboardInterrupt, as Ctrl-C does. When the block ends
+    otherwise (normally, by Ctrl-C, by an error) the previous handler is restored. After a
+    SIGTERM it stays ignored: the caller reports what finished and exits, and a second SIGTERM
+    would end the process with nothing written."""
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    terminated = False
     try:
         yield
+    except _Terminated:
+        terminated = True
+        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if not terminated:
+            signal.signal(signal.SIGTERM, previous)

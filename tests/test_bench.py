@@ -213,6 +213,34 @@ def test_sigterm_interrupts_inside_the_block_only():
         os.kill(os.getpid(), signal.SIGTERM)
         time.sleep(5)  # the handler raises at the next bytecode: never slept out
 
-    with sigterm_interrupts(), pytest.raises(KeyboardInterrupt):
-        term_then_wait()
+    with sigterm_interrupts():
+        pass
     assert signal.getsignal(signal.SIGTERM) is before
+    try:
+        with pytest.raises(KeyboardInterrupt), sigterm_interrupts():
+            term_then_wait()
+        # Repeats stay ignored while the caller reports what finished (next test).
+        assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
+def test_a_second_sigterm_does_not_cut_the_report_short():
+    """`kill` of a process group reaches `timeout` too, which passes SIGTERM on: the second
+    one comes while the first one's report is being written (three GPU runs of session 19
+    ended so with no JSON written; their progress rows on stderr remained)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import os, signal, time\n"
+        "from batchlfd.interrupts import sigterm_interrupts\n"
+        "try:\n"
+        "    with sigterm_interrupts():\n"
+        "        os.kill(os.getpid(), signal.SIGTERM); time.sleep(5)\n"
+        "except KeyboardInterrupt:\n"
+        "    os.kill(os.getpid(), signal.SIGTERM); time.sleep(0.2)\n"
+        "    print('reported')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "reported", (out.returncode, out.stderr[-300:])
