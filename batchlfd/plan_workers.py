@@ -118,6 +118,14 @@ class PlanWorkers:
                     working[recv] = j
         return outs
 
+    def terminate(self) -> None:
+        """SIGTERM every child: each ends its planner processes, then itself. Safe while
+        another thread waits in :meth:`solve` (the pipes stay open; that thread sees the child
+        gone and raises); :meth:`close` is still due."""
+        for child, _, _ in self._children:
+            if child.poll() is None:
+                child.terminate()
+
     def close(self, wait_s: float = 5.0) -> None:
         """End the children: each exits when its request pipe closes; those still planning after
         `wait_s` (all together) get SIGTERM, and are killed if still there 1 s later."""

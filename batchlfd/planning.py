@@ -171,27 +171,29 @@ class _Deadline(Exception):
 @contextmanager
 def _deadline(timeout_s: float):
     """Interrupt the block with :class:`_Deadline` after `timeout_s` of wall time, through
-    SIGALRM: only where signals reach this code (the main thread, on a POSIX system). The
-    caller's own timer and handler come back afterwards. Elsewhere the block runs to its end
-    (pyperplan in the TUI's planning thread)."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+    SIGALRM: only where signals reach this code (the main thread, on a POSIX system) and no
+    timer of the caller's is running (it is left alone). Elsewhere the block runs to its end
+    (pyperplan in a program's own thread; the TUI plans in a worker process instead)."""
+    if (threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer")
+            or signal.getitimer(signal.ITIMER_REAL)[0] > 0):  # fmt: skip
         yield
         return
+    armed = True
 
     def expire(signum, frame):
-        raise _Deadline
+        if armed:  # not once the block has ended
+            raise _Deadline
 
     previous = signal.signal(signal.SIGALRM, expire)
-    outer, _ = signal.setitimer(signal.ITIMER_REAL, timeout_s)
     try:
+        signal.setitimer(signal.ITIMER_REAL, timeout_s)
         yield
     finally:
         try:
+            armed = False
             signal.setitimer(signal.ITIMER_REAL, 0)
-        finally:  # even when the alarm comes just before it is cancelled
+        finally:  # even when the alarm came just before the lines above
             signal.signal(signal.SIGALRM, previous)
-            if outer:  # a timer of the caller's was running: it goes on, less our share
-                signal.setitimer(signal.ITIMER_REAL, max(outer - timeout_s, 1e-3))
 
 
 def solve(

@@ -238,6 +238,25 @@ def test_pyperplan_is_stopped_at_its_timeout(schemas):
     assert took < 20
 
 
+def test_the_deadline_leaves_a_callers_timer_alone(schemas, scenario):
+    """A caller's running ITIMER_REAL keeps its time and interval (solve sets no deadline then),
+    and without one solve leaves none behind."""
+    domain = build_domain(schemas)
+    init = robot_init_state(scenario)
+    goal = scenario_goal(scenario, "goal3")
+    assert solve(domain, scenario.cube_names, init, goal, planner="pyperplan").status == "solved"
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    previous = signal.signal(signal.SIGALRM, signal.SIG_IGN)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 100.0, 50.0)
+        assert solve(domain, scenario.cube_names, init, goal, planner="pyperplan").status == "solved"
+        left, interval = signal.getitimer(signal.ITIMER_REAL)
+        assert 90.0 < left <= 100.0 and interval == 50.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def test_domain_file_that_is_not_pddl(tmp_path):
     bad = tmp_path / "domain.pddl"
     bad.write_text("this is not (pddl")

@@ -287,13 +287,16 @@ async def test_domain_file_option(session, tmp_path):
 def test_planning_thread_stops_pyperplan_at_its_timeout(session):
     """The plan screen plans in a thread, where solve's SIGALRM deadline cannot reach
     pyperplan; the session then plans in a worker process, which stops it (30 random cubes
-    took pyperplan more than 100 s on the development CPU)."""
+    took pyperplan more than 100 s on the development CPU), and which closing the session
+    ends, a plan under way included."""
     import dataclasses
     import threading
+    import time
     from types import SimpleNamespace
 
     import numpy as np
 
+    from batchlfd.errors import PlanningError
     from batchlfd.soundness import atoms_of, random_state
 
     cubes = [f"c{i}" for i in range(30)]
@@ -309,3 +312,23 @@ def test_planning_thread_stops_pyperplan_at_its_timeout(session):
     thread.start()
     thread.join(timeout=30)
     assert outcomes and outcomes[0].status == "timeout", "pyperplan ran past its timeout"
+
+    # Quitting the TUI (Session.close) during a plan ends the worker and the plan at once.
+    hard.timeout_s = 600.0
+    hard.close()
+    errors = []
+
+    def plan_and_fail():
+        try:
+            hard.plan("hard")
+        except PlanningError as exc:
+            errors.append(str(exc))
+
+    thread = threading.Thread(target=plan_and_fail, daemon=True)
+    thread.start()
+    time.sleep(3.0)  # the worker has started and is planning
+    t0 = time.monotonic()
+    hard.close()
+    thread.join(timeout=20)
+    assert not thread.is_alive() and errors and "died" in errors[0]
+    assert time.monotonic() - t0 < 10 and hard._workers is None

@@ -77,6 +77,9 @@ class BatchlfdApp(App):
     def on_mount(self) -> None:
         self.focus_pane("demo")
 
+    def on_unmount(self) -> None:
+        self.session.close()  # the planner worker process, a plan under way in it included
+
     def focus_pane(self, tab: str) -> None:
         pane = self.pane(tab)
         if hasattr(pane, "focus_default"):

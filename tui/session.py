@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import threading
 import warnings
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -57,8 +58,9 @@ class Session:
     learned: LearnedDomain | None = None
     goal_atoms: dict[str, frozenset[Atom]] = field(default_factory=dict)
     timeout_s: float = 60.0
-    # The pyperplan worker of plan(): a copy (dataclasses.replace) with another domain starts
-    # its own.
+    # The pyperplan worker of plan(), made at its first call with the domain, cubes, planner
+    # and timeout of then (none of them changes during a session); a copy
+    # (dataclasses.replace) starts its own.
     _workers: PlanWorkers | None = field(default=None, init=False, repr=False)
     _workers_lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False)
 
@@ -98,11 +100,26 @@ class Session:
                     self._workers = PlanWorkers(
                         1, self.domain_text(), self.scenario.cube_names, self.planner, self.timeout_s
                     )
+                    weakref.finalize(self, self._workers.close)
                 return self._workers.solve([self.init], self.goal(goal))[0]
         return solve(
             self.domain, self.scenario.cube_names, self.init, self.goal(goal), self.planner,
             timeout_s=self.timeout_s,
         )
+
+    def close(self) -> None:
+        """End the planner worker, a plan under way in it included (its thread then gets a
+        PlanningError)."""
+        workers = self._workers
+        if workers is None:
+            return
+        workers.terminate()
+        if self._workers_lock.acquire(timeout=2.0):  # the planning thread has let go
+            try:
+                workers.close()
+                self._workers = None
+            finally:
+                self._workers_lock.release()
 
     def demo_index(self, name: str) -> int | None:
         for i, a in enumerate(self.analyses):
