@@ -39,10 +39,29 @@ failed: list[str] = []
 plain_launch = context.launch
 
 
+plain_launch_tiled = context.launch_tiled
+tiled_block: list = []  # the block_dim a launch_tiled asked for, while it runs
+
+
+def launch_tiled(kernel, *args, **kwargs):
+    # On the CPU launch_tiled resolves block_dim to 1 before it calls launch; CUDA keeps the
+    # one asked for (default 256). A tile kernel built for sm_90 with 1 thread fails (its
+    # libmathdx LTO, e.g. mujoco-warp's Cholesky solves) or is not the variant the GPU loads.
+    tiled_block.append(kwargs.get("block_dim"))
+    try:
+        return plain_launch_tiled(kernel, *args, **kwargs)
+    finally:
+        tiled_block.pop()
+
+
 def launch(kernel, *args, block_dim=None, **kwargs):
     out = plain_launch(kernel, *args, block_dim=block_dim, **kwargs)
     module = kernel.module
-    cuda_block = block_dim if block_dim and block_dim > 0 else module.options["block_dim"]
+    if tiled_block:
+        asked = tiled_block[-1]
+        cuda_block = asked if asked and asked > 0 else 256
+    else:
+        cuda_block = block_dim if block_dim and block_dim > 0 else module.options["block_dim"]
     key = (module.get_module_identifier(cuda_block), cuda_block)
     if key not in compiled:
         compiled.add(key)
@@ -50,12 +69,15 @@ def launch(kernel, *args, block_dim=None, **kwargs):
             options = module.resolve_options(wp.config, block_dim=cuda_block)
             module._compile(None, output_arch=ARCH, use_ptx=False, options=options)
         except Exception as exc:  # reported below; the GPU compiles it then
-            failed.append(f"{module.name}: {type(exc).__name__}: {exc}"[:200])
+            lines = str(exc).strip().splitlines() or [""]
+            failed.append(f"{module.name}: {type(exc).__name__}: {lines[0][:160]} ... {lines[-1][:200]}")
     return out
 
 
 context.launch = launch
 wp.launch = launch
+context.launch_tiled = launch_tiled
+wp.launch_tiled = launch_tiled
 
 import numpy as np  # noqa: E402
 
