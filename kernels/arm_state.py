@@ -40,6 +40,7 @@ def observe_hand_kernel(
     cube_count: int,
     cube_edge_m: wp.array[float],
     closed_below_m: float,
+    pad_half_width_m: float,
     # Data in:
     body_q_in: wp.array[wp.transform],
     joint_q_in: wp.array[float],
@@ -52,9 +53,11 @@ def observe_hand_kernel(
 ):
     """TCP position, gripper closed flag, index of the cube between the fingers, finiteness.
 
-    A cube is held when the gripper is commanded closed, its centre lies within half an
-    edge of the TCP (across and along the fingers, 1.5 cm vertically), and the fingers
-    are stopped by it (opening at least 80 % of the cube edge).
+    A cube is held when the gripper is commanded closed, the fingers are stopped by it
+    (opening at least 80 % of the cube edge), and its centre lies near the TCP: within half
+    an edge along the closing direction (tool x), within half an edge plus a pad's half width
+    across it (tool y: the cube still overlaps the pads there), and within 1.5 cm plus a
+    quarter edge along the fingers. Of several such cubes, the one nearest the TCP.
     """
     world = wp.tid()
     base = world * bodies_per_world
@@ -80,6 +83,7 @@ def observe_hand_kernel(
     q1 = joint_q_in[world * coords_per_world + finger_coord + 1]
     opening = q0 + q1
     held = int(-1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
+    nearest = float(1.0e9)  # noqa: UP018 (Warp: mutated inside the loop)
     if closed and finite == 1:
         rot_inv = wp.quat_inverse(wp.transform_get_rotation(hand))
         for c in range(cube_count):
@@ -88,11 +92,13 @@ def observe_hand_kernel(
             e = cube_edge_m[c]
             if (
                 wp.abs(local[0]) < 0.5 * e
-                and wp.abs(local[1]) < 0.5 * e
+                and wp.abs(local[1]) < 0.5 * e + pad_half_width_m
                 and wp.abs(local[2]) < 0.015 + 0.25 * e
                 and opening > 0.8 * e
+                and wp.length_sq(local) < nearest
             ):
                 held = c
+                nearest = wp.length_sq(local)
     held_out[world] = held
 
 

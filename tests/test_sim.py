@@ -493,3 +493,34 @@ def test_a_tower_at_rest_does_not_creep_with_a_4_ms_step():
     assert worlds.config.substeps == 5 and worlds.config.frame_dt_s == pytest.approx(0.02)
     drift = tower_drift_m(worlds)
     assert drift < 2e-5, f"tower crept by {drift * 1e3:.3f} mm"
+
+
+@pytest.mark.parametrize(
+    ("cube_xy", "held"),
+    [
+        ([(0.0, 0.027)], 0),  # across the closing direction, still on the pads (BENCHMARKS run 6)
+        ([(0.0, 0.05)], -1),  # beyond the pads
+        ([(0.027, 0.0)], -1),  # along the closing direction: not between the pads
+        ([(0.0, 0.03), (0.0, -0.01)], 1),  # two on the pads: the nearer one
+    ],
+)
+def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
+    """observe_hand_kernel on a made-up world: the hand at the origin with the tool axes on the
+    world's, fingers commanded closed and stopped at 50 mm by 50 mm cubes."""
+    import warp as wp
+
+    from batchlfd.kernels import arm_state
+    from batchlfd.sim.arm import PAD_HALF_WIDTH_M
+
+    n = len(cube_xy)
+    poses = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]] + [[x, y, 0.0, 0.0, 0.0, 0.0, 1.0] for x, y in cube_xy]
+    with wp.ScopedDevice("cpu"):
+        outs = [wp.zeros(1, dtype=wp.vec3)] + [wp.zeros(1, dtype=wp.int32) for _ in range(3)]
+        wp.launch(
+            arm_state.observe_hand_kernel, dim=1,
+            inputs=[1 + n, 0, wp.vec3(0.0), 0, 2, 1, n, wp.full(n, 0.05, dtype=float), 0.02,
+                    PAD_HALF_WIDTH_M, wp.array(np.array(poses, np.float32), dtype=wp.transform),
+                    wp.array([0.025, 0.025], dtype=float), wp.array([0.0], dtype=float)],
+            outputs=outs,
+        )  # fmt: skip
+        assert outs[2].numpy()[0] == held

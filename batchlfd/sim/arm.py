@@ -39,6 +39,7 @@ JOINT6_FROM_WRIST_M = 0.060
 PALM_THICKNESS_M = 0.030
 FINGER_LENGTH_M = 0.045
 FINGER_TRAVEL_M = 0.045
+PAD_HALF_WIDTH_M = 0.02  # a finger pad's half extent across the closing direction (tool y)
 TCP_BELOW_PALM_M = 0.032
 TCP_FROM_WRIST_M = WRIST_TO_FLANGE_M + PALM_THICKNESS_M + TCP_BELOW_PALM_M
 
@@ -196,7 +197,7 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             finger,
             xform=wp.transform(wp.vec3(side * 0.008, 0.0, 0.5 * FINGER_LENGTH_M), ident),
             hx=0.008,
-            hy=0.02,
+            hy=PAD_HALF_WIDTH_M,
             hz=0.5 * FINGER_LENGTH_M,
             cfg=pad_cfg,
         )

@@ -598,7 +598,7 @@ class ArmWorlds:
             inputs=[
                 self.bodies_per_world, self.layout.hand_body, self.tcp_offset, self.layout.coord_count - 2,
                 self.coords_per_world, self.cube_body_start, self.cube_count, self.cube_edges,
-                0.5 * (self.config.finger_open_m + self.config.finger_closed_m),
+                0.5 * (self.config.finger_open_m + self.config.finger_closed_m), arm.PAD_HALF_WIDTH_M,
                 self.state_0.body_q, self.state_0.joint_q, self.finger_target,
             ],
             outputs=[self._hand_pos, self._hand_closed, self._held, self._finite],
