@@ -190,6 +190,7 @@ def run_rollout_bench(
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
     config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
     rows = Rows() if rows is None else rows
+    planner.start_workers(max(worlds_list))  # while the first model is built and warmed up
     for w in worlds_list:
         t0 = time.perf_counter()
         sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)

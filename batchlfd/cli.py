@@ -339,6 +339,7 @@ def cmd_stats(args) -> int:
     device = _device(args.device)
     schemas, domain = _schemas(args, scenario)
     planner = Planner(domain, scenario.cube_names, args.planner)
+    planner.start_workers(slots)  # while the simulation is built
     per_goal = {}
     quiet = args.format == "json"
     progress = Progress(

@@ -46,6 +46,11 @@ class PlanWorkers:
     def __len__(self) -> int:
         return len(self._children)
 
+    def start(self, n: int) -> None:
+        """Start children until there are `n` (at most `count`) without waiting for them: each
+        imports its planner and reads the domain while the caller goes on."""
+        self._start(n)
+
     def _start(self, n: int) -> None:
         """Start children until there are `n` (at most `count`)."""
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))

@@ -365,15 +365,7 @@ class Planner:
                 new.setdefault(init, []).append(i)
         if self.workers < 2 or len(new) < 2:
             return [self.plan(init, goal) for init in inits]
-        if self.planner == "enhsp":
-            ensure_java()  # the children inherit PATH
-        if self._pool is None:
-            from batchlfd.plan_workers import PlanWorkers
-
-            self._pool = PlanWorkers(
-                self.workers, domain_text(self.domain), self.cube_names, self.planner, self.timeout_s
-            )
-            weakref.finalize(self, self._pool.close)
+        self._workers_pool()
         try:
             solved = self._pool.solve(list(new), goal)
         except PlanningError:
@@ -391,6 +383,31 @@ class Planner:
                     self.cache.hits += 1
                 outs[i] = replace(out, cached=True) if out.status != "timeout" else out
         return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
+
+    def _workers_pool(self):
+        if self.planner == "enhsp":
+            ensure_java()  # the children inherit PATH
+        if self._pool is None:
+            from batchlfd.plan_workers import PlanWorkers
+
+            self._pool = PlanWorkers(
+                self.workers, domain_text(self.domain), self.cube_names, self.planner, self.timeout_s
+            )
+            weakref.finalize(self, self._pool.close)
+        return self._pool
+
+    # Batches smaller than this rarely plan two new states in one round (`make run`'s 2 worlds
+    # a goal never did), so their workers stay lazy.
+    PRESTART_WORLDS = 64
+
+    def start_workers(self, worlds: int) -> None:
+        """For a batch of `worlds` (at least PRESTART_WORLDS), start all the worker processes
+        now, without waiting: they import the planner and read the domain while the caller
+        builds its simulation. Otherwise the first rounds start them as they need more, and
+        each such round waits for its new children (run 12's first rounds on the H100 host:
+        5.4-5.5 s of plan for 4-8 calls)."""
+        if self.workers >= 2 and worlds >= self.PRESTART_WORLDS:
+            self._workers_pool().start(self.workers)
 
     def close(self) -> None:
         """Stop the worker processes (a later round starts new ones)."""

@@ -131,6 +131,26 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     two.close()
 
 
+def test_a_large_batch_starts_its_workers_before_the_first_round(schemas, scenario):
+    """`start_workers` starts every worker at once for a batch of PRESTART_WORLDS or more
+    (the first rounds then find them ready), none for a smaller one; the prestarted pool
+    plans as a lazy one does."""
+    domain = build_domain(schemas)
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    inits = [init - {a} for a in sorted(init)[:3]]
+    lazy = Planner(domain, scenario.cube_names, "pyperplan", workers=3)
+    lazy.start_workers(Planner.PRESTART_WORLDS - 1)
+    assert lazy._pool is None
+    eager = Planner(domain, scenario.cube_names, "pyperplan", workers=3)
+    eager.start_workers(Planner.PRESTART_WORLDS)
+    assert eager._pool is not None and len(eager._pool) == 3
+    assert [o.status for o in eager.plan_many(inits, goal)] == [o.status for o in lazy.plan_many(inits, goal)]
+    assert len(eager._pool) == 3 and eager.calls == lazy.calls == 3
+    eager.close()
+    lazy.close()
+
+
 def _state_and_parent(pid: int) -> tuple[str, int] | None:
     """(state letter, parent pid) of a process, from /proc; None if it has gone."""
     try:
