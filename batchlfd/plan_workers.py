@@ -49,10 +49,6 @@ class PlanWorkers:
     def start(self, n: int) -> None:
         """Start children until there are `n` (at most `count`) without waiting for them: each
         imports its planner and reads the domain while the caller goes on."""
-        self._start(n)
-
-    def _start(self, n: int) -> None:
-        """Start children until there are `n` (at most `count`)."""
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
         while len(self._children) < min(n, self.count):
             fds = []
@@ -96,7 +92,7 @@ class PlanWorkers:
 
     def solve(self, inits: Sequence, goal: frozenset) -> list:
         """The outcome of each initial state, in order; the children plan in parallel."""
-        self._start(len(inits))
+        self.start(len(inits))
         outs: list = [None] * len(inits)
         todo = list(range(len(inits)))[::-1]
         working: dict[Connection, int] = {}

@@ -168,14 +168,19 @@ class _Deadline(Exception):
     """Raised inside a planner that outruns its timeout (see :func:`_deadline`)."""
 
 
+def deadline_reaches_here() -> bool:
+    """Whether :func:`solve` can stop an engine of NO_TIMEOUT_ENGINES at its timeout from this
+    thread: SIGALRM reaches the main thread only (on a POSIX system)."""
+    return threading.current_thread() is threading.main_thread() and hasattr(signal, "setitimer")
+
+
 @contextmanager
 def _deadline(timeout_s: float):
     """Interrupt the block with :class:`_Deadline` after `timeout_s` of wall time, through
-    SIGALRM: only where signals reach this code (the main thread, on a POSIX system) and no
-    timer of the caller's is running (it is left alone). Elsewhere the block runs to its end
-    (pyperplan in a program's own thread; the TUI plans in a worker process instead)."""
-    if (threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer")
-            or signal.getitimer(signal.ITIMER_REAL)[0] > 0):  # fmt: skip
+    SIGALRM: only where :func:`deadline_reaches_here` and no timer of the caller's is running
+    (it is left alone). Elsewhere the block runs to its end (pyperplan in a program's own
+    thread; the TUI plans in a worker process instead)."""
+    if not deadline_reaches_here() or signal.getitimer(signal.ITIMER_REAL)[0] > 0:
         yield
         return
     armed = True
@@ -365,9 +370,8 @@ class Planner:
                 new.setdefault(init, []).append(i)
         if self.workers < 2 or len(new) < 2:
             return [self.plan(init, goal) for init in inits]
-        self._workers_pool()
         try:
-            solved = self._pool.solve(list(new), goal)
+            solved = self._workers_pool().solve(list(new), goal)
         except PlanningError:
             self.close()  # the pool has ended its children; a later round starts new ones
             raise

@@ -177,7 +177,7 @@ def test_closing_a_busy_worker_ends_its_planner_process_too(schemas, scenario):
     init, goal = robot_init_state(scenario), scenario_goal(scenario, "goal3")
     ensure_java()  # the child inherits PATH, as in Planner.plan_many
     pool = PlanWorkers(1, domain_text(domain), scenario.cube_names, "enhsp", 60.0)
-    pool._start(1)
+    pool.start(1)
     child, send, _ = pool._children[0]
     pool._send(send, (init, goal))
     deadline = time.monotonic() + 60

@@ -21,7 +21,7 @@ from batchlfd.domain import build_domain, domain_text, load_actions, read_domain
 from batchlfd.learning import ActionSchema, LearnedDomain
 from batchlfd.pipeline import DemoAnalysis, analyse, learn_from_analyses, robot_init_state
 from batchlfd.plan_workers import PlanWorkers
-from batchlfd.planning import NO_TIMEOUT_ENGINES, PlanOutcome, solve
+from batchlfd.planning import NO_TIMEOUT_ENGINES, PlanOutcome, deadline_reaches_here, solve
 from batchlfd.problem import build_problem, scenario_goal
 from batchlfd.recording import load_demonstration
 from batchlfd.scenario import load_scenario
@@ -94,7 +94,7 @@ class Session:
         """Plan for a goal within :attr:`timeout_s`. The TUI plans in a thread of its own,
         where :func:`solve` cannot stop pyperplan at its timeout (that takes the main thread's
         SIGALRM), so pyperplan then plans in a worker process, in that process's main thread."""
-        if self.planner in NO_TIMEOUT_ENGINES and threading.current_thread() is not threading.main_thread():
+        if self.planner in NO_TIMEOUT_ENGINES and not deadline_reaches_here():
             with self._workers_lock:  # one request at a time on the worker's pipe
                 if self._workers is None:
                     self._workers = PlanWorkers(
