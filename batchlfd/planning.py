@@ -389,9 +389,9 @@ class Planner:
         return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
 
     def _workers_pool(self):
-        if self.planner == "enhsp":
-            ensure_java()  # the children inherit PATH
         if self._pool is None:
+            if self.planner == "enhsp":
+                ensure_java()  # the children inherit PATH
             from batchlfd.plan_workers import PlanWorkers
 
             self._pool = PlanWorkers(
