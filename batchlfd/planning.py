@@ -33,7 +33,7 @@ from unified_planning.shortcuts import (
 from batchlfd.domain import domain_digest, domain_text
 from batchlfd.errors import PlanningError
 from batchlfd.problem import build_problem
-from batchlfd.symbols import Atom, State, plain_text
+from batchlfd.symbols import Atom, State, out_of_reach, plain_text
 
 get_environment().credits_stream = None
 
@@ -146,7 +146,7 @@ def explain_unsolvable(domain: Problem, init: State, goal: frozenset[Atom]) -> s
                            f"(demonstrate {hint})")
             break
     involved = sorted({a for atom in missing for a in atom[1] if a not in ("table", "gripper")})
-    unreachable = [c for c in involved if ("is_reachable", (c,)) not in init]
+    unreachable = out_of_reach(init, involved)
     if unreachable:
         reasons.append(f"{', '.join(unreachable)} out of the robot's reach")
     if not reasons:

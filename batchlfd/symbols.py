@@ -63,6 +63,11 @@ def plain_text(atom: Atom, value: bool = True) -> str:
     return text if value else f"not: {text}"
 
 
+def out_of_reach(state: State, cubes: Iterable[str]) -> list[str]:
+    """The cubes, in the order given, that the state does not find within the robot's reach."""
+    return [c for c in cubes if ("is_reachable", (c,)) not in state]
+
+
 def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, str]]:
     """What in an observed state the demonstrations never showed, and so no learned action
     starts from: a cube seen resting on nothing (not on the table, not above and touching a
@@ -77,8 +82,7 @@ def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, s
         )  # fmt: skip
         if not (on_something or ("is_on_table", (c, TABLE)) in state or ("is_grasped", (c,)) in state):
             out.append(("resting on nothing", f"{c} is seen resting on nothing"))
-        if ("is_reachable", (c,)) not in state:
-            out.append(("out of reach", f"{c} is out of reach"))
+    out += [("out of reach", f"{c} is out of reach") for c in out_of_reach(state, cubes)]
     for i, a in enumerate(cubes):
         for b in cubes[i + 1 :]:
             touch = ("is_in_touch", (a, b)) in state or ("is_in_touch", (b, a)) in state

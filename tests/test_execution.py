@@ -16,6 +16,7 @@ from batchlfd.planning import Planner
 from batchlfd.problem import scenario_goal
 from batchlfd.scenario import load_scenario
 from batchlfd.sim.worlds import Observation
+from batchlfd.symbols import dead_end_situations
 
 DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
 CARRY = np.array([0.17, 0.0, 0.2])
@@ -474,3 +475,21 @@ def test_progress_rows_carry_the_time_split_and_outcomes_so_far(setup, capsys):
     assert rows[-1]["done"] == 5 and rows[-1]["outcomes"] == {"success": 5}
     assert rows[-1]["timing_s"] == {k: round(v, 3) for k, v in ex.timing.items()}
     assert dict(ex.outcomes) == {"success": len(logs)}
+
+
+def test_dead_end_situations_names_each_kind_once_per_cube_or_pair():
+    """A cube in the air (resting on nothing and out of reach) and two cubes side by side:
+    the kinds come cube by cube, then pair by pair; a cube on another cube is none of them."""
+    cubes = ["red", "green", "blue", "pink"]
+    state = frozenset({
+        ("is_on_table", ("red", "table")), ("is_reachable", ("red",)),
+        ("is_on_table", ("green", "table")), ("is_reachable", ("green",)),
+        ("is_in_touch", ("red", "green")), ("is_in_touch", ("green", "red")),
+        ("is_above", ("pink", "red")), ("is_in_touch", ("pink", "red")),
+        ("is_reachable", ("pink",)),
+    })  # fmt: skip
+    assert dead_end_situations(state, cubes) == [
+        ("resting on nothing", "blue is seen resting on nothing"),
+        ("out of reach", "blue is out of reach"),
+        ("side by side", "red touches green side by side"),
+    ]
