@@ -479,7 +479,7 @@ def test_progress_rows_carry_the_time_split_and_outcomes_so_far(setup, capsys):
 
 def test_dead_end_situations_names_each_kind_once_per_cube_or_pair():
     """A cube in the air (resting on nothing and out of reach) and two cubes side by side:
-    the kinds come cube by cube, then pair by pair; a cube on another cube is none of them."""
+    each kind once, the cubes' kinds before the pairs'; a cube on another cube is none of them."""
     cubes = ["red", "green", "blue", "pink"]
     state = frozenset({
         ("is_on_table", ("red", "table")), ("is_reachable", ("red",)),
