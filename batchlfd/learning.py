@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -199,10 +200,27 @@ def lift(action: GroundAction) -> ActionSchema:
     )
 
 
-def merge(schemas: Sequence[ActionSchema]) -> tuple[list[ActionSchema], list[str]]:
-    """Merge schemas of one skill with the same effects (preconditions that held every time,
-    support summed); skills whose demonstrations disagree on effects give separate schemas
-    (``pick``, ``pick_2``) and a warning. Returns (schemas, warnings)."""
+QUORUM = 0.5
+VARIANT_SHARE = 0.25
+VARIANT_MIN = 2
+
+
+def merge(
+    schemas: Sequence[ActionSchema], quorum: float = QUORUM
+) -> tuple[list[ActionSchema], list[str]]:
+    """Merge the lifted episodes of each skill into actions. Returns (schemas, warnings).
+
+    Rule (support per literal): a skill's episodes are grouped by their effects (up to
+    parameter renaming). The largest group is the skill's action. Another group becomes an
+    action of its own (``pick_2``) only when the demonstrations really differ: its effects are
+    seen in at least ``VARIANT_MIN`` episodes and ``VARIANT_SHARE`` of the skill's episodes;
+    a smaller group is noise and joins the largest. Within an action, a precondition or effect
+    literal is kept when it holds in more than ``quorum`` of the action's episodes (with one
+    or two episodes: in all of them). Every literal that holds in some but not all of an
+    action's episodes gives a warning naming the episodes that disagree, whether it was kept
+    or dropped. So one episode whose literals noise has changed neither splits an action nor
+    weakens it, and eight noisy demonstrations still learn the four blocksworld actions.
+    """
     warnings: list[str] = []
     by_skill: dict[str, dict[tuple, list[ActionSchema]]] = {}
     for sc in schemas:
@@ -212,23 +230,28 @@ def merge(schemas: Sequence[ActionSchema]) -> tuple[list[ActionSchema], list[str
         by_skill.setdefault(sc.skill, {}).setdefault(eff_key, []).append(sc)
     out: list[ActionSchema] = []
     for skill in sorted(by_skill, key=lambda s: ["pick", "release", "stack", "unstack"].index(s)):
-        groups = list(by_skill[skill].values())
-        groups.sort(key=lambda g: -len(g))
-        if len(groups) > 1:
+        groups = sorted(by_skill[skill].values(), key=lambda g: -len(g))
+        total = sum(len(g) for g in groups)
+        real = [g for g in groups[1:] if len(g) >= max(VARIANT_MIN, VARIANT_SHARE * total)]
+        noise = [sc for g in groups[1:] if not any(g is r for r in real) for sc in g]
+        actions = [groups[0] + noise, *real]
+        if real:
             warnings.append(
-                f"{skill}: demonstrations disagree on the effects ({len(groups)} variants, "
-                f"support {', '.join(str(len(g)) for g in groups)}); kept as separate actions"
+                f"{skill}: demonstrations disagree on the effects ({len(actions)} variants, "
+                f"support {', '.join(str(len(g)) for g in actions)}); kept as separate actions"
             )
-        for k, group in enumerate(groups):
-            base = group[0]
-            pre = frozenset.intersection(*(g.preconditions for g in group))
+        for k, group in enumerate(actions):
+            name = skill if k == 0 else f"{skill}_{k + 1}"
+            pre = _by_quorum(name, "precondition", group, lambda sc: sc.preconditions, quorum,
+                             warnings)  # fmt: skip
+            eff = _by_quorum(name, "effect", group, lambda sc: sc.effects, quorum, warnings)
             out.append(
                 ActionSchema(
-                    name=skill if k == 0 else f"{skill}_{k + 1}",
+                    name=name,
                     skill=skill,
-                    parameters=base.parameters,
+                    parameters=group[0].parameters,
                     preconditions=pre,
-                    effects=base.effects,
+                    effects=eff,
                     support=sum(g.support for g in group),
                     sources=tuple(src for g in group for src in g.sources),
                 )
@@ -255,6 +278,44 @@ def merge(schemas: Sequence[ActionSchema]) -> tuple[list[ActionSchema], list[str
             seen[key] = len(unique)
             unique.append(sc)
     return unique, warnings
+
+
+def _by_quorum(
+    name: str,
+    kind: str,
+    group: Sequence[ActionSchema],
+    literals,
+    quorum: float,
+    warnings: list[str],
+) -> frozenset[Literal]:
+    """The literals that hold in more than ``quorum`` of ``group`` (all of them with one or
+    two schemas); a warning for each literal some but not all of the group have."""
+    count: dict[Literal, list[ActionSchema]] = {}
+    for sc in group:
+        for lit in literals(sc):
+            count.setdefault(lit, []).append(sc)
+    n = len(group)
+    need = n if n <= 2 else math.floor(quorum * n) + 1
+    kept = frozenset(lit for lit, having in count.items() if len(having) >= need)
+    for lit, having in sorted(count.items()):
+        if len(having) == n:
+            continue
+        pred, args, value = lit
+        text = f"{'' if value else 'not '}{pred}({', '.join(args)})"
+        if lit in kept:
+            odd = [sc for sc in group if not any(sc is h for h in having)]
+            verdict = f"kept, holds in {len(having)} of {n} episodes; not in"
+        else:
+            odd = having
+            verdict = f"dropped, holds in {len(having)} of {n} episodes:"
+        warnings.append(f"{name}: {kind} {text} {verdict} {_episodes(odd)}")
+    return kept
+
+
+def _episodes(schemas: Sequence[ActionSchema], limit: int = 6) -> str:
+    names = [f"{src.demo} episode {src.index}" for sc in schemas for src in sc.sources]
+    more = f" and {len(names) - limit} more" if len(names) > limit else ""
+    return ", ".join(names[:limit]) + more
 
 
 @dataclass(frozen=True)

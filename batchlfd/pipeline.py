@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.errors import RecognitionError
+from batchlfd.filtering import Filtered, filter_demonstration
 from batchlfd.learning import LearnedDomain, learn
 from batchlfd.recognition import Recognition, recognise
 from batchlfd.recording import Demonstration, load_demonstration
@@ -17,9 +18,17 @@ from batchlfd.symbols import PredicateTables, State
 
 @dataclass(frozen=True)
 class DemoAnalysis:
+    """A recording as the recogniser saw it.
+
+    ``demo`` is the filtered recording (:mod:`batchlfd.filtering`) that ``tables`` and
+    ``recognition`` were computed from; ``raw`` the recording as loaded.
+    """
+
     demo: Demonstration
     tables: PredicateTables
     recognition: Recognition
+    raw: Demonstration | None = None
+    filtered: Filtered | None = None
 
 
 def demo_tables(
@@ -44,8 +53,15 @@ def demo_tables(
 def analyse(
     demo: Demonstration, thresholds: Thresholds = DEFAULT_THRESHOLDS, device: str = "cpu"
 ) -> DemoAnalysis:
-    tables = demo_tables(demo, thresholds, device)
-    return DemoAnalysis(demo, tables, recognise(demo, tables, thresholds))
+    """Filter a recording, evaluate its predicates (Algorithm 1's at
+    ``thresholds.tracked()`` and the recogniser's conditions at ``thresholds.recognition()``,
+    one launch each) and recognise its skills."""
+    filtered = filter_demonstration(demo, thresholds)
+    seen = filtered.demo
+    tables = demo_tables(seen, thresholds.tracked(), device)
+    conditions = demo_tables(seen, thresholds.recognition(), device)
+    rec = recognise(seen, tables, thresholds, conditions, filtered.grasps)
+    return DemoAnalysis(seen, tables, rec, demo, filtered)
 
 
 def learn_from_files(
@@ -63,22 +79,36 @@ def learn_from_analyses(
     mode: str = "default",
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
 ) -> tuple[LearnedDomain, list[DemoAnalysis]]:
+    """Learn from every recording with a recognised skill; a recording with none is reported
+    (file, frames, reason) among the warnings and skipped. Recordings may list their cubes in
+    any order and use different cubes: the learned actions are lifted and name no cube.
+    Raises RecognitionError only when no recording has a recognised skill."""
+    skipped = []
     for a in analyses:
         if not a.recognition.episodes:
-            why = (
-                "; ".join(s.reason for s in a.recognition.unrecognised)
-                or "the hand never grasped a cube"
-            )
-            raise RecognitionError(f"{a.demo.path}: no complete skill recognised ({why})")
-    names = {a.demo.cube_names for a in analyses}
-    if len(names) > 1:
-        raise RecognitionError(
-            "demonstrations use different cube sets: " + " vs ".join(", ".join(n) for n in names)
-        )
-    learned = learn(
-        [(a.demo, a.tables, a.recognition.episodes) for a in analyses], mode, thresholds
-    )
+            skipped.append(f"{a.demo.path}: skipped, no complete skill recognised "
+                           f"({nothing_recognised(a)})")  # fmt: skip
+    usable = [a for a in analyses if a.recognition.episodes]
+    if not usable:
+        raise RecognitionError("; ".join(skipped) if skipped else "no demonstrations given")
+    learned = learn([(a.demo, a.tables, a.recognition.episodes) for a in usable], mode, thresholds)
+    learned = replace(learned, warnings=(*skipped, *learned.warnings))
     return learned, list(analyses)
+
+
+def nothing_recognised(a: DemoAnalysis) -> str:
+    """Why a recording taught nothing, with its frames."""
+    rec = a.recognition
+    if rec.unrecognised:
+        return "; ".join(
+            f"frames {s.start_frame}-{s.end_frame}: {s.reason}" for s in rec.unrecognised
+        )
+    last = a.demo.frame_count - 1
+    if not any(g.cube >= 0 for g in (a.filtered.grasps if a.filtered else ())) and not (
+        rec.held >= 0
+    ).any():
+        return f"frames 0-{last}: the hand never grasped a cube"
+    return f"frames 0-{last}: every grasp was let go where it started"
 
 
 def check_demo_cubes(scenario: Scenario, demo: Demonstration) -> None:

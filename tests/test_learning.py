@@ -39,9 +39,12 @@ def test_goal1_demonstration_is_recognised_as_its_skills(analyses):
     assert labels == expected
     assert rec.episodes[0].skill == Skill.UNSTACK
     assert not rec.unrecognised
-    # Episodes are ordered and do not overlap.
+    # Episodes are ordered; a put shares only its first frame with the take before it.
     for a, b in zip(rec.episodes, rec.episodes[1:], strict=False):
-        assert a.end_frame < b.start_frame
+        if b.skill in (Skill.STACK, Skill.RELEASE):
+            assert a.end_frame == b.start_frame < b.key_frame
+        else:
+            assert a.end_frame < b.start_frame
 
 
 def test_every_demonstration_matches_what_the_demonstrator_did(analyses):
@@ -86,16 +89,44 @@ def test_repeated_demonstrations_merge_with_support(analyses):
     assert [s.support for s in twice.schemas] == [2 * s.support for s in once.schemas]
 
 
-def test_disagreeing_effects_give_separate_actions_and_a_warning(analyses):
+def test_one_odd_episode_joins_its_action_with_a_warning_naming_it(analyses):
     from dataclasses import replace
 
     from batchlfd.learning import lift, merge
 
     ground = learn([(a.demo, a.tables, a.recognition.episodes) for a in analyses]).ground
     schemas = [lift(g) for g in ground]
+    clean, _ = merge(schemas)
     odd = next(s for s in schemas if s.skill == "pick")
-    odd = replace(odd, effects=odd.effects - {("is_on_table", ("?x", "table"), False)})
+    lost = ("is_on_table", ("?x", "table"), False)
+    odd = replace(odd, effects=odd.effects - {lost},
+                  preconditions=odd.preconditions | {("is_above", ("?x", "?x"), True)})
     merged, warnings = merge([*schemas, odd])
+    # Noise in one episode neither splits the action nor changes it...
+    assert [s.name for s in merged] == [s.name for s in clean]
+    pick = next(s for s in merged if s.name == "pick")
+    assert pick == replace(next(s for s in clean if s.name == "pick"), support=pick.support,
+                           sources=pick.sources)
+    assert pick.support == next(s for s in clean if s.name == "pick").support + 1
+    # ...and the warnings say which literal, how often, and name the odd episode.
+    src = odd.sources[0]
+    named = f"{src.demo} episode {src.index}"
+    assert any("effect not is_on_table(?x, table) kept" in w and named in w for w in warnings)
+    assert any("precondition is_above(?x, ?x) dropped, holds in 1 of" in w and named in w
+               for w in warnings)
+
+
+def test_a_variant_seen_often_gives_a_separate_action_and_a_warning(analyses):
+    from dataclasses import replace
+
+    from batchlfd.learning import VARIANT_MIN, lift, merge
+
+    ground = learn([(a.demo, a.tables, a.recognition.episodes) for a in analyses]).ground
+    schemas = [lift(g) for g in ground]
+    picks = [s for s in schemas if s.skill == "pick"]
+    odd = replace(picks[0], effects=picks[0].effects - {("is_on_table", ("?x", "table"), False)})
+    variants = [odd] * max(VARIANT_MIN, len(picks))  # the demonstrations really differ
+    merged, warnings = merge([*schemas, *variants])
     assert {s.name for s in merged} >= {"pick", "pick_2"}
     assert any("disagree" in w for w in warnings)
 
