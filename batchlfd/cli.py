@@ -67,12 +67,18 @@ def cmd_synth(args) -> int:
 
 
 def print_learning(learned, analyses) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     from batchlfd.report import literal_compact
 
     for a in analyses:
         rec = a.recognition
+        if not rec.episodes:
+            console.print(f"[yellow]{escape(a.demo.name)}: no skill recognised, skipped[/]")
+            for s in rec.unrecognised:
+                console.print(f"  [yellow]frames {s.start_frame}-{s.end_frame}: {escape(s.reason)}[/]")
+            continue
         t = Table(title=f"{a.demo.name}: {len(rec.episodes)} episodes", title_justify="left")
         for col in ("#", "skill", "objects", "frames", "time (s)"):
             t.add_column(col)
@@ -90,6 +96,12 @@ def print_learning(learned, analyses) -> None:
             console.print(
                 f"  [yellow]unrecognised frames {s.start_frame}-{s.end_frame}: {s.reason}[/]"
             )
+        for note in rec.notes:
+            console.print(f"  {note}")
+        for d in rec.close_decisions():
+            console.print(f"  [yellow]close call at frame {d.frame} (margin {d.margin:.2f}): {d.text}[/]")
+        if a.filtered is not None and a.filtered.outliers:
+            console.print(f"  {a.filtered.outliers} single-frame tracking glitches replaced")
         pt = rec.programming_time_s(a.demo)
         if pt is not None:
             console.print(
@@ -111,6 +123,28 @@ def print_learning(learned, analyses) -> None:
         console.print(f"[yellow]warning: {w}[/]")
 
 
+def recognition_report(a) -> dict:
+    """What was recognised in one recording, what was not and why, and the close calls."""
+    rec = a.recognition
+    return {
+        "path": a.demo.path,
+        "frames": a.demo.frame_count,
+        "episodes": [
+            {"skill": ep.name, "objects": [o for _, o in ep.objects], "frames": [ep.start_frame, ep.end_frame]}
+            for ep in rec.episodes
+        ],
+        "unrecognised": [
+            {"frames": [s.start_frame, s.end_frame], "reason": s.reason} for s in rec.unrecognised
+        ],
+        "notes": list(rec.notes),
+        "close_decisions": [
+            {"frame": d.frame, "decision": d.text, "margin": round(d.margin, 3)}
+            for d in rec.close_decisions()
+        ],
+        "glitches_replaced": a.filtered.outliers if a.filtered is not None else 0,
+    }
+
+
 def cmd_learn(args) -> int:
     from batchlfd.domain import write_domain
     from batchlfd.pipeline import learn_from_files
@@ -129,6 +163,7 @@ def cmd_learn(args) -> int:
                     "programming_time_s": {
                         a.demo.name: a.recognition.programming_time_s(a.demo) for a in analyses
                     },
+                    "recordings": [recognition_report(a) for a in analyses],
                 }
             )
         )

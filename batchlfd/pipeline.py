@@ -83,14 +83,12 @@ def learn_from_analyses(
     (file, frames, reason) among the warnings and skipped. Recordings may list their cubes in
     any order and use different cubes: the learned actions are lifted and name no cube.
     Raises RecognitionError only when no recording has a recognised skill."""
-    skipped = []
-    for a in analyses:
-        if not a.recognition.episodes:
-            skipped.append(f"{a.demo.path}: skipped, no complete skill recognised "
-                           f"({nothing_recognised(a)})")  # fmt: skip
+    empty = [f"{a.demo.path}: no complete skill recognised ({nothing_recognised(a)})"
+             for a in analyses if not a.recognition.episodes]  # fmt: skip
     usable = [a for a in analyses if a.recognition.episodes]
     if not usable:
-        raise RecognitionError("; ".join(skipped) if skipped else "no demonstrations given")
+        raise RecognitionError("; ".join(empty) if empty else "no demonstrations given")
+    skipped = [f"{why}; skipped" for why in empty]
     learned = learn([(a.demo, a.tables, a.recognition.episodes) for a in usable], mode, thresholds)
     learned = replace(learned, warnings=(*skipped, *learned.warnings))
     return learned, list(analyses)

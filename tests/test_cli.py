@@ -105,6 +105,23 @@ def test_no_complete_skill(tmp_path, capsys):
     one_line_error(capsys, 1, ["learn", str(short), "-o", str(tmp_path)], "no complete skill recognised")
 
 
+def test_learn_skips_a_recording_with_nothing_recognised_and_reports_each(tmp_path, capsys):
+    lines = Path(DEMOS[0]).read_text().splitlines()
+    short = tmp_path / "short.jsonl"
+    short.write_text("\n".join(lines[:40]) + "\n")
+    capsys.readouterr()
+    assert main(["learn", DEMOS[0], str(short), "-o", str(tmp_path), "--format", "json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert sorted(a["name"] for a in out["actions"]) == ["pick", "release", "stack", "unstack"]
+    assert any(w.startswith(f"{short}: no complete skill recognised (frames 0-38") and
+               w.endswith("skipped") for w in out["warnings"])  # fmt: skip
+    reports = {Path(r["path"]).name: r for r in out["recordings"]}
+    assert reports["short.jsonl"]["episodes"] == []
+    assert [e["skill"] for e in reports[Path(DEMOS[0]).name]["episodes"]][:2] == ["unstack", "release"]
+    assert all({"frame", "decision", "margin"} <= set(d) for r in reports.values()
+               for d in r["close_decisions"])  # fmt: skip
+
+
 def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
     """Ctrl-C (or timeout's SIGTERM) during `bench rollouts`: the finished rows and the
     latest progress row are still printed, and the exit code is 130."""

@@ -159,11 +159,11 @@ def test_a_recording_with_nothing_recognised_is_reported_and_skipped():
                    held=np.full_like(idle.held, -1))  # fmt: skip
     learned, _ = learn_from_analyses([analyse(good), analyse(idle)])
     assert sorted(s.name for s in learned.schemas) <= BLOCKSWORLD
-    skipped = [w for w in learned.warnings if w.startswith("idle.jsonl: skipped")]
+    skipped = [w for w in learned.warnings if w.startswith("idle.jsonl: no complete skill")]
     assert len(skipped) == 1, learned.warnings
     assert f"frames 0-{idle.frame_count - 1}" in skipped[0]
-    assert "never grasped" in skipped[0]
-    with pytest.raises(RecognitionError, match=r"idle\.jsonl: skipped.*never grasped"):
+    assert "never grasped" in skipped[0] and skipped[0].endswith("skipped")
+    with pytest.raises(RecognitionError, match=r"idle\.jsonl: no complete skill.*never grasped"):
         learn_from_analyses([analyse(idle)])
 
 
