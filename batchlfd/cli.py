@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -26,7 +27,17 @@ def _positive_float(text: str) -> float:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v > 0:
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v <= 0:
         raise argparse.ArgumentTypeError(f"must be positive, got {text}")
     return v
 
@@ -36,8 +47,8 @@ def _nonneg_float(text: str) -> float:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"must be non-negative, got {text}")
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be non-negative and finite, got {text}")
     return v
 
 
@@ -548,6 +559,11 @@ def cmd_bench(args) -> int:
         }
         if args.chart:
             bench_planner.chart(result["fig7"], args.chart)
+    elif args.what == "recognition":
+        from batchlfd.bench_recognition import run_recognition_bench
+
+        result = {"machine": machine, **run_recognition_bench(
+            args.jitter_mm, args.rates_hz, args.demos, device=device)}  # fmt: skip
     else:
         from batchlfd.bench_learn import run_learn_bench
 
@@ -667,7 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_tui)
 
     s = sub.add_parser("bench", help="benchmarks (print the machine they ran on)")
-    s.add_argument("what", choices=("predicates", "rollouts", "planner", "learn"))
+    s.add_argument("what", choices=("predicates", "rollouts", "planner", "learn", "recognition"))
     s.add_argument("--device", default="cpu")
     s.add_argument(
         "--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000], help="predicates"
@@ -705,6 +721,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--runs", type=int, default=5, help="planner: runs per domain size")
     s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
     s.add_argument("--minutes", type=float, nargs="+", default=[1, 10, 60], help="learn")
+    s.add_argument("--jitter-mm", type=_nonneg_float, nargs="+", default=[0.0, 2.0, 4.0, 8.0, 12.0],
+                   help="recognition: tracker jitter (std per axis, mm)")  # fmt: skip
+    s.add_argument("--rates-hz", type=_positive_float, nargs="+", default=[30.0, 60.0, 90.0, 120.0],
+                   help="recognition: frame rates")  # fmt: skip
+    s.add_argument("--demos", type=_positive_int, default=100,
+                   help="recognition: demonstrations per cell")  # fmt: skip
     s.add_argument("--format", choices=("human", "json"), default="human")
     s.set_defaults(func=cmd_bench)
     return p

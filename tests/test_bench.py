@@ -1,5 +1,6 @@
 """Smoke tests of the benchmark helpers (tiny sizes; speed itself is never asserted)."""
 
+import json
 from types import SimpleNamespace
 
 import numpy as np
@@ -244,3 +245,17 @@ def test_a_second_sigterm_does_not_cut_the_report_short():
     )
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "reported", (out.returncode, out.stderr[-300:])
+
+
+def test_recognition_bench_counts_exact_demonstrations_per_cell(capsys):
+    from batchlfd.cli import main
+
+    assert main(["bench", "recognition", "--jitter-mm", "0", "12", "--rates-hz", "30",
+                 "--demos", "3", "--format", "json"]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out)
+    assert [(r["jitter_mm"], r["held"]) for r in result["rows"]] == [
+        (0.0, "known"), (0.0, "inferred"), (12.0, "known"), (12.0, "inferred")]
+    for r in result["rows"]:
+        assert 0 <= r["exact"] <= r["demos"] == 3
+        assert r["wilson_low"] <= r["exact"] / 3 <= r["wilson_high"]
+    assert result["exact_recognition"][0]["30 Hz"].endswith("%")
