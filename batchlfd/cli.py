@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import warnings
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 
 from batchlfd import streams
-from batchlfd.errors import BatchLfdError
+from batchlfd.errors import BatchLfdError, UsageError
 
 console = Console(highlight=False)
 err_console = Console(stderr=True, highlight=False)
@@ -32,13 +34,25 @@ def _positive_float(text: str) -> float:
     return v
 
 
-def _positive_int(text: str) -> int:
+def _whole(text: str) -> int:
     try:
-        v = int(text)
+        return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {shown!r}") from None
+
+
+def _positive_int(text: str) -> int:
+    v = _whole(text)
     if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+        raise argparse.ArgumentTypeError(f"must be positive, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    v = _whole(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be zero or more, got {v}")
     return v
 
 
@@ -60,17 +74,21 @@ def cmd_synth(args) -> int:
     from batchlfd.scenario import load_scenario
     from batchlfd.synth import synthesise
 
+    out = _out_file(args.output, "-o")
+    if args.rate > MAX_RATE_HZ:
+        raise UsageError(f"--rate: at most {MAX_RATE_HZ:g} Hz (a tracker's rate), got {args.rate:g}")
     scenario = load_scenario(args.scenario)
+    if args.goal not in scenario.goals:
+        raise UsageError(f"--goal: {scenario.source or scenario.name}: unknown goal {args.goal!r} "
+                         f"(known: {', '.join(scenario.goals)})")  # fmt: skip
     demo = synthesise(
         scenario, args.goal, seed=args.seed, rate_hz=args.rate, noise_mm=args.noise_mm
     )
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
     save_demonstration(demo, out)
     skills = ", ".join(demo.meta.get("skills", []))
-    console.print(
+    console.print(escape(
         f"wrote {out}: {demo.frame_count} frames, {demo.duration_s:.1f} s at {demo.rate_hz:g} Hz ({skills})"
-    )
+    ))
     return 0
 
 
@@ -78,7 +96,6 @@ def cmd_synth(args) -> int:
 
 
 def print_learning(learned, analyses) -> None:
-    from rich.markup import escape
     from rich.table import Table
 
     from batchlfd.report import literal_compact
@@ -90,7 +107,7 @@ def print_learning(learned, analyses) -> None:
             for s in rec.unrecognised:
                 console.print(f"  [yellow]frames {s.start_frame}-{s.end_frame}: {escape(s.reason)}[/]")
             continue
-        t = Table(title=f"{a.demo.name}: {len(rec.episodes)} episodes", title_justify="left")
+        t = Table(title=escape(f"{a.demo.name}: {len(rec.episodes)} episodes"), title_justify="left")
         for col in ("#", "skill", "objects", "frames", "time (s)"):
             t.add_column(col)
         for ep in rec.episodes:
@@ -98,19 +115,20 @@ def print_learning(learned, analyses) -> None:
             t.add_row(
                 str(ep.index),
                 ep.name,
-                ", ".join(o for _, o in ep.objects),
+                escape(", ".join(o for _, o in ep.objects)),
                 f"{ep.start_frame}-{ep.end_frame}",
                 f"{t0:.2f}-{t1:.2f}",
             )
         console.print(t)
         for s in rec.unrecognised:
             console.print(
-                f"  [yellow]unrecognised frames {s.start_frame}-{s.end_frame}: {s.reason}[/]"
+                f"  [yellow]unrecognised frames {s.start_frame}-{s.end_frame}: {escape(s.reason)}[/]"
             )
         for note in rec.notes:
-            console.print(f"  {note}")
+            console.print(f"  {escape(note)}")
         for d in rec.close_decisions():
-            console.print(f"  [yellow]close call at frame {d.frame} (margin {d.margin:.2f}): {d.text}[/]")
+            console.print(f"  [yellow]close call at frame {d.frame} (margin {d.margin:.2f}): "
+                          f"{escape(d.text)}[/]")  # fmt: skip
         if a.filtered is not None and a.filtered.outliers:
             console.print(f"  {a.filtered.outliers} single-frame tracking glitches replaced")
         pt = rec.programming_time_s(a.demo)
@@ -131,7 +149,7 @@ def print_learning(learned, analyses) -> None:
         )
     console.print(t)
     for w in learned.warnings:
-        console.print(f"[yellow]warning: {w}[/]")
+        console.print(f"[yellow]warning: {escape(w)}[/]")
 
 
 def recognition_report(a) -> dict:
@@ -160,7 +178,8 @@ def cmd_learn(args) -> int:
     from batchlfd.domain import write_domain
     from batchlfd.pipeline import learn_from_files
 
-    learned, analyses = learn_from_files(args.demos, mode=args.mode, device=args.device)
+    _out_dir(args.output, "-o")
+    learned, analyses = learn_from_files(args.demos, mode=args.mode, device=_device(args.device))
     domain_path, actions_path = write_domain(learned.schemas, args.output)
     if args.format == "json":
         from batchlfd.domain import schema_to_json
@@ -180,7 +199,7 @@ def cmd_learn(args) -> int:
         )
     else:
         print_learning(learned, analyses)
-        console.print(f"wrote {domain_path} and {actions_path} ({len(learned.schemas)} actions)")
+        console.print(escape(f"wrote {domain_path} and {actions_path} ({len(learned.schemas)} actions)"))
     return 0
 
 
@@ -188,45 +207,84 @@ def cmd_learn(args) -> int:
 
 
 def cmd_plan(args) -> int:
+    """Problem file and plan; ``--timeout`` bounds the whole call (what is left of it after
+    reading and evaluating the scene goes to the planner)."""
+    import time
+
     from unified_planning.io import PDDLWriter
 
     from batchlfd.domain import read_domain
+    from batchlfd.files import atomic_write_text
     from batchlfd.pipeline import robot_init_state
-    from batchlfd.planning import EXIT_CODES, solve
-    from batchlfd.problem import build_problem, scenario_goal
+    from batchlfd.planning import EXIT_CODES, PlanOutcome, solve
+    from batchlfd.problem import build_problem, problem_name, scenario_goal
     from batchlfd.scenario import load_scenario
 
+    start = time.perf_counter()
+    out_dir = _out_dir(args.output if args.output else Path(args.domain).parent, "-o")
     domain = read_domain(args.domain)
     scenario = load_scenario(args.scenario)
-    goal = scenario_goal(scenario, args.goal)
+    goal = _scenario_goal(scenario, args.goal, scenario_goal)
     init = robot_init_state(scenario)
-    out_dir = Path(args.output) if args.output else Path(args.domain).parent
-    out_dir.mkdir(parents=True, exist_ok=True)
-    problem = build_problem(
-        domain, scenario.cube_names, init, goal, name=f"{scenario.name}-{args.goal}"
-    )
+    name = problem_name(domain)
+    problem = build_problem(domain, scenario.cube_names, init, goal, name=name)
     problem_path = out_dir / "problem.pddl"
-    PDDLWriter(problem).write_problem(str(problem_path))
-    outcome = solve(
-        domain, scenario.cube_names, init, goal, planner=args.planner, timeout_s=args.timeout
-    )
+    atomic_write_text(problem_path, PDDLWriter(problem).get_problem())
+    written = [problem_path]
+    if domain.name != f"{name}-domain":
+        # The problem names its domain "<name>-domain" (PDDLWriter's rule): write the domain
+        # under that name beside it, so that the pair loads in any planner.
+        pair = out_dir / "problem-domain.pddl"
+        atomic_write_text(pair, PDDLWriter(problem).get_domain())
+        written.append(pair)
+    left = args.timeout - (time.perf_counter() - start)
+    if left > 0:
+        outcome = solve(domain, scenario.cube_names, init, goal, planner=args.planner, timeout_s=left)
+    else:
+        outcome = PlanOutcome("timeout", (), args.planner, 0.0,
+                              f"no time left for {args.planner} within --timeout {args.timeout:g} s")  # fmt: skip
     if args.format == "json":
         print(json.dumps(outcome.to_json()))
     else:
         print_plan(outcome, f"{scenario.name} {args.goal}")
-        console.print(f"wrote {problem_path}")
+        console.print(f"wrote {', '.join(escape(str(p)) for p in written)}")
     return EXIT_CODES[outcome.status]
+
+
+def _scenario_goal(scenario, goal: str, scenario_goal):
+    if goal not in scenario.goals:
+        raise UsageError(f"--goal: {scenario.source or scenario.name}: goals.{goal}: unknown goal "
+                         f"(known: {', '.join(scenario.goals)})")  # fmt: skip
+    return scenario_goal(scenario, goal)
+
+
+def _out_file(path, flag: str) -> Path:
+    from batchlfd.files import check_output_file
+
+    try:
+        return check_output_file(path, flag)
+    except BatchLfdError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _out_dir(path, flag: str) -> Path:
+    from batchlfd.files import check_output_dir
+
+    try:
+        return check_output_dir(path, flag)
+    except BatchLfdError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def print_plan(outcome, title: str) -> None:
     colour = "green" if outcome.ok else "red"
     console.print(
-        f"[bold]{title}[/]: [{colour}]{outcome.status}[/] by {outcome.planner} in {outcome.time_s:.3f} s"
+        f"[bold]{escape(title)}[/]: [{colour}]{outcome.status}[/] by {outcome.planner} in {outcome.time_s:.3f} s"
     )
     for k, step in enumerate(outcome.plan, 1):
-        console.print(f"  {k}. {step.text()}")
+        console.print(f"  {k}. {escape(step.text())}")
     if outcome.reason and not outcome.ok:
-        console.print(f"  reason: {outcome.reason}")
+        console.print(f"  reason: {escape(outcome.reason)}")
 
 
 # --- pipeline (make run) -----------------------------------------------------------------
@@ -241,17 +299,18 @@ def cmd_pipeline(args) -> int:
     from batchlfd.problem import scenario_goal
     from batchlfd.scenario import load_scenario
 
+    out = _out_dir(args.output, "-o")
+    device = _device(args.device)
     scenario = load_scenario(args.scenario)
     demos_dir = Path(str(resources.files("batchlfd.scenarios").joinpath("demos")))
     demos = sorted(demos_dir.glob(f"{scenario.name}-*.jsonl"))
     if not demos:
         raise BatchLfdError(f"{demos_dir}: no recorded demonstrations for scenario {scenario.name}")
     console.rule(f"learning from {len(demos)} demonstrations")
-    learned, analyses = learn_from_files(demos, mode=args.mode, device=args.device)
+    learned, analyses = learn_from_files(demos, mode=args.mode, device=device)
     print_learning(learned, analyses)
-    out = Path(args.output)
     domain_path, _ = write_domain(learned.schemas, out)
-    console.print(f"wrote {domain_path}")
+    console.print(escape(f"wrote {domain_path}"))
     domain = build_domain(learned.schemas)
     planner = Planner(domain, scenario.cube_names, args.planner, args.timeout)
     init = robot_init_state(scenario)
@@ -296,30 +355,35 @@ def _perturbations(text: str, scenario):
     spec_text = preset if preset is not None else text
     if preset is None and "=" not in text:
         known = ", ".join(scenario.perturbation_presets) or "none"
-        raise BatchLfdError(
+        raise UsageError(
             f"--perturb: {text!r} is neither a preset of {scenario.name} ({known}) nor name=rate[:magnitude],..."
         )
     try:
         return PerturbationSpec.parse(spec_text)
     except ValueError as exc:
-        raise BatchLfdError(f"--perturb: {exc}") from None
+        raise UsageError(f"--perturb: {exc}") from None
 
 
 def _device(name: str) -> str:
+    from batchlfd.errors import DeviceError
     from batchlfd.kernels.evaluator import resolve_device
 
-    return resolve_device(name)
+    try:
+        return resolve_device(name)
+    except DeviceError as exc:
+        raise UsageError(f"--device: {exc}") from None
 
 
 def _goals(text: str, scenario) -> list[str]:
     goals = [g.strip() for g in text.split(",") if g.strip()]
     for g in goals:
         if g not in scenario.goals:
-            raise BatchLfdError(
-                f"--goal: unknown goal {g!r} in {scenario.name} (known: {', '.join(scenario.goals)})"
+            raise UsageError(
+                f"--goal: unknown goal {g!r} in {scenario.source or scenario.name} "
+                f"(known: {', '.join(scenario.goals)})"
             )
     if not goals:
-        raise BatchLfdError("--goal: no goal given")
+        raise UsageError("--goal: no goal given")
     return goals
 
 
@@ -340,7 +404,7 @@ def cmd_run(args) -> int:
     def show(mode: str, world: int, ev: dict) -> None:
         if not shown or shown[-1] != mode:
             shown.append(mode)
-            console.rule(f"{goal}: {mode}")
+            console.rule(escape(f"{goal}: {mode}"))
         console.print("  " + event_line(ev), markup=False)
 
     console.print("building the simulation (the first run compiles kernels)...")
@@ -351,9 +415,42 @@ def cmd_run(args) -> int:
     for mode, m in result.items():
         log = m.logs[0]
         console.print(
-            f"{mode}: {log.outcome} after {log.actions} actions, {log.replans} replans"
+            f"{mode}: {log.outcome} after {log.actions} actions, {log.replans} replans", markup=False
         )
     return 0 if result["error-handling"].logs[0].success else 5
+
+
+# Measured on the CPU (BENCHMARKS.md, "Memory"): a simulated world of the thesis scene holds
+# about 2.5 MiB of host memory on Warp's CPU device; a rollout's results (outcome, events)
+# under 4 KiB.
+WORLD_BYTES_CPU = int(2.5 * 2**20)
+ROLLOUT_BYTES = 4096
+MAX_RATE_HZ = 1000.0  # beyond any tracker: a faster rate only multiplies the frames
+
+
+def available_memory_bytes() -> int | None:
+    """MemAvailable of /proc/meminfo (Linux), else None."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _check_batch_size(worlds: int, slots: int, device: str, goals: int) -> None:
+    """Refuse, before any work, a batch whose results (and, on the CPU, whose simulated
+    worlds) would not fit in memory, saying how much it would need."""
+    need = 2 * goals * worlds * ROLLOUT_BYTES  # two modes per goal
+    if device == "cpu":
+        need += slots * WORLD_BYTES_CPU
+    have = available_memory_bytes()
+    if have is not None and need > have:
+        raise UsageError(
+            f"--worlds {worlds:,} (--batch {slots:,}) would need about {need / 2**30:,.1f} GiB "
+            f"of memory; {have / 2**30:,.1f} GiB is available"
+        )
 
 
 def _sim_config(dt_ms: float):
@@ -362,7 +459,7 @@ def _sim_config(dt_ms: float):
     try:
         return SimConfig.with_step(dt_ms / 1e3)
     except SimError as exc:
-        raise BatchLfdError(f"--dt-ms: {exc}") from None
+        raise UsageError(f"--dt-ms: {exc}") from None
 
 
 def cmd_stats(args) -> int:
@@ -374,15 +471,18 @@ def cmd_stats(args) -> int:
     from batchlfd.stats import run_goal
 
     if args.worlds < 1:
-        raise BatchLfdError(f"--worlds must be at least 1, got {args.worlds}")
+        raise UsageError(f"--worlds must be at least 1, got {args.worlds}")
     if args.batch is not None and args.batch < 1:
-        raise BatchLfdError(f"--batch must be at least 1, got {args.batch}")
+        raise UsageError(f"--batch must be at least 1, got {args.batch}")
     slots = min(args.batch or args.worlds, args.worlds)
+    if args.out:
+        _out_file(args.out, "--out")
     config = _sim_config(args.dt_ms)
     scenario = load_scenario(args.scenario)
     goals = _goals(args.goal, scenario)
     spec = _perturbations(args.perturb, scenario)
     device = _device(args.device)
+    _check_batch_size(args.worlds, slots, device, len(goals))
     schemas, domain = _schemas(args, scenario)
     planner = Planner(domain, scenario.cube_names, args.planner)
     planner.start_workers(slots)  # while the simulation is built
@@ -461,9 +561,9 @@ def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> Non
     if per_goal:
         print_stats(console, per_goal, header)
     else:
-        console.print(header)
+        console.print(header, markup=False)
     if args.out and per_goal:
-        console.print(f"wrote {args.out}")
+        console.print(f"wrote {args.out}", markup=False)
 
 
 def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=()) -> dict:
@@ -490,12 +590,10 @@ def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=
 def write_results(args, scenario, device, per_goal, unfinished=()) -> None:
     """Written after every goal (to a temporary file, then renamed): an interrupted batch
     keeps every goal already finished, and says which it left out (`unfinished_goals`)."""
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(out.suffix + ".part")
+    from batchlfd.files import atomic_write_text
+
     result = results_json(args, scenario, device, per_goal, unfinished=unfinished)
-    tmp.write_text(json.dumps(result) + "\n")
-    tmp.replace(out)
+    atomic_write_text(args.out, json.dumps(result) + "\n")
 
 
 def cmd_tui(args) -> int:
@@ -511,6 +609,12 @@ def cmd_tui(args) -> int:
 def cmd_bench(args) -> int:
     from batchlfd import bench_predicates
 
+    if args.what == "planner" and args.chart:
+        _out_file(args.chart, "--chart")
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise UsageError("--chart needs matplotlib: pip install 'batchlfd[bench]'") from None
     device = _device(args.device)
     machine = bench_predicates.machine_description(device)
     if args.what == "predicates":
@@ -540,7 +644,7 @@ def cmd_bench(args) -> int:
                         dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m, rows=rows,
                     )  # fmt: skip
         except ValueError as exc:
-            raise BatchLfdError(f"bench rollouts: {exc}") from None
+            raise UsageError(f"bench rollouts: {exc}") from None
         except KeyboardInterrupt:
             # What ran is still reported: the finished rows and the latest progress row.
             _print_bench({"machine": machine, "interrupted": True, "rows": rows.kept()}, args, console)
@@ -581,18 +685,25 @@ def _print_bench(result: dict, args, console) -> None:
         print_result(result, console)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (exit code 2), like every other error."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from batchlfd.learning import MODES
     from batchlfd.planning import DEFAULT_PLANNER, PLANNERS
 
-    p = argparse.ArgumentParser(prog="batchlfd", description=__doc__.splitlines()[0])
+    p = _Parser(prog="batchlfd", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     s = sub.add_parser("synth", help="synthesise a demonstration of a goal on the human side")
     s.add_argument("scenario", help="scenario name (shipped) or .toml path")
     s.add_argument("--goal", required=True)
     s.add_argument("-o", "--output", required=True, help="recording to write (.jsonl)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_nonneg_int, default=0)
     s.add_argument("--rate", type=_positive_float, default=90.0, help="frame rate (Hz)")
     s.add_argument("--noise-mm", type=_nonneg_float, default=1.0, help="tracking noise std (mm)")
     s.set_defaults(func=cmd_synth)
@@ -645,15 +756,15 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument(
             "--perturb", default="default", help="a scenario preset or name=rate[:magnitude],..."
         )
-        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--seed", type=_nonneg_int, default=0)
         s.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
-        s.add_argument("--max-replans", type=int, default=5)
+        s.add_argument("--max-replans", type=_nonneg_int, default=5)
         s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
         if name == "stats":
-            s.add_argument("--worlds", type=int, required=True, help="rollouts per goal and mode")
+            s.add_argument("--worlds", type=_whole, required=True, help="rollouts per goal and mode")
             s.add_argument(
                 "--batch",
-                type=int,
+                type=_whole,
                 help="simulate at most this many worlds at once; a world that stops takes the "
                 "next rollout (default: all at once)",
             )
@@ -686,14 +797,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("what", choices=("predicates", "rollouts", "planner", "learn", "recognition"))
     s.add_argument("--device", default="cpu")
     s.add_argument(
-        "--batches", type=int, nargs="+", default=[10_000, 100_000, 1_000_000], help="predicates"
+        "--batches", type=_positive_int, nargs="+", default=[10_000, 100_000, 1_000_000],
+        help="predicates",
     )
-    s.add_argument("--cubes", type=int, nargs="+", default=[4, 8, 16], help="predicates")
-    s.add_argument("--repeat", type=int, default=5, help="predicates")
+    s.add_argument("--cubes", type=_positive_int, nargs="+", default=[4, 8, 16], help="predicates")
+    s.add_argument("--repeat", type=_positive_int, default=5, help="predicates")
     s.add_argument(
         "--no-python", action="store_true", help="predicates: skip the plain Python loop"
     )
-    s.add_argument("--worlds", type=int, nargs="+", default=[2], help="rollouts")
+    s.add_argument("--worlds", type=_positive_int, nargs="+", default=[2], help="rollouts")
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
     s.add_argument("--preset", default="default", help="rollouts: a scenario preset, or none")
     s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
@@ -708,7 +820,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument(
         "--rollouts-per-world",
-        type=int,
+        type=_whole,
         default=1,
         help="rollouts: rollouts per simulated world (> 1: a world that stops takes the next)",
     )
@@ -718,9 +830,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner"
     )
-    s.add_argument("--runs", type=int, default=5, help="planner: runs per domain size")
+    s.add_argument("--runs", type=_positive_int, default=5, help="planner: runs per domain size")
     s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
-    s.add_argument("--minutes", type=float, nargs="+", default=[1, 10, 60], help="learn")
+    s.add_argument("--minutes", type=_positive_float, nargs="+", default=[1, 10, 60], help="learn")
     s.add_argument("--jitter-mm", type=_nonneg_float, nargs="+", default=[0.0, 2.0, 4.0, 8.0, 12.0],
                    help="recognition: tracker jitter (std per axis, mm)")  # fmt: skip
     s.add_argument("--rates-hz", type=_positive_float, nargs="+", default=[30.0, 60.0, 90.0, 120.0],
@@ -745,13 +857,37 @@ def main(argv: list[str] | None = None, *, native_prints_to_stderr: bool = False
         streams.native_prints_to_stderr()
     try:
         return args.func(args)
+    except UsageError as exc:
+        error_line(args.command, exc)
+        return 2
     except BatchLfdError as exc:
-        # Plain print: one line whatever the terminal width.
-        print(f"batchlfd {args.command}: error: {exc}", file=sys.stderr)
+        error_line(args.command, exc)
+        return 1
+    except RecursionError:
+        error_line(args.command, "the input is nested too deeply to read")
+        return 1
+    except MemoryError:
+        error_line(args.command, "out of memory (try fewer worlds, frames or configurations)")
         return 1
     except KeyboardInterrupt:
         print("batchlfd: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: still one line and a documented code; BATCHLFD_DEBUG=1 shows it
+        if os.environ.get("BATCHLFD_DEBUG"):
+            raise
+        error_line(args.command, f"internal error ({type(exc).__name__}: {exc}); "
+                   "rerun with BATCHLFD_DEBUG=1 for the traceback")  # fmt: skip
+        return 70
+
+
+def error_line(command: str, message) -> None:
+    """One line on stderr whatever the message holds: newlines folded, characters the
+    terminal cannot take (a lone surrogate in a file name) escaped."""
+    text = " ".join(str(message).split("\n"))
+    line = f"batchlfd {command}: error: {text}\n"
+    encoding = getattr(sys.stderr, "encoding", None) or "utf-8"
+    sys.stderr.write(line.encode(encoding, "backslashreplace").decode(encoding))
+    sys.stderr.flush()
 
 
 def entry() -> int:

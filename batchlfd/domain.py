@@ -24,6 +24,7 @@ from unified_planning.shortcuts import (
 )
 
 from batchlfd.errors import DomainError
+from batchlfd.files import atomic_write_text
 from batchlfd.learning import ActionSchema, SourceEpisode
 from batchlfd.scene import GRIPPER, TABLE
 from batchlfd.symbols import PREDICATES
@@ -99,10 +100,10 @@ def write_domain(schemas, out_dir: str | Path, name: str = "batchlfd") -> tuple[
     out.mkdir(parents=True, exist_ok=True)
     problem = build_domain(schemas, name)
     domain_path = out / "domain.pddl"
-    PDDLWriter(problem).write_domain(str(domain_path))
+    atomic_write_text(domain_path, PDDLWriter(problem).get_domain())
     actions_path = out / "actions.json"
-    actions_path.write_text(
-        json.dumps({"actions": [schema_to_json(s) for s in schemas]}, indent=2) + "\n"
+    atomic_write_text(
+        actions_path, json.dumps({"actions": [schema_to_json(s) for s in schemas]}, indent=2) + "\n"
     )
     return domain_path, actions_path
 

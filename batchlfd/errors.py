@@ -27,3 +27,7 @@ class PlanningError(BatchLfdError):
 
 class DeviceError(BatchLfdError):
     """The requested Warp device is not available."""
+
+
+class UsageError(BatchLfdError):
+    """A command-line argument has a value the command cannot use (exit code 2)."""

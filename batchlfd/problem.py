@@ -45,6 +45,13 @@ def scenario_goal(scenario: Scenario, goal: str, device: str = "cpu") -> frozens
     return goal_of(arrangement_state(scenario, scenario.goals[goal], "human", device))
 
 
+def problem_name(domain: Problem) -> str:
+    """The name to give a problem of ``domain`` so that the problem PDDLWriter writes names
+    the domain as it is written (PDDLWriter writes ``(:domain <problem name>-domain)``)."""
+    name = domain.name or "pddl"
+    return name[: -len("-domain")] if name.endswith("-domain") else name
+
+
 def build_problem(
     domain: Problem,
     cube_names: Iterable[str],

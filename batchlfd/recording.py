@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from batchlfd.errors import RecordingError
+from batchlfd.files import atomic_write_text
 from batchlfd.reference import HELD_NONE, HELD_UNKNOWN
 from batchlfd.scene import SIDES, SideFrame
 
@@ -262,20 +263,20 @@ def save_demonstration(demo: Demonstration, path: str | Path, digits: int = 5) -
     def r(v) -> list[float]:
         return [round(float(x), digits) for x in v]
 
-    with open(path, "w") as fh:
-        fh.write(json.dumps(header) + "\n")
-        for f in range(demo.frame_count):
-            h = int(demo.held[f])
-            frame = {
-                "t": round(float(demo.t_s[f]), 6),
-                "hand": {
-                    "pos": r(world_hand[f]),
-                    "closed": bool(demo.hand_closed[f]),
-                    "holds": demo.cube_names[h] if h >= 0 else None,
-                },
-                "cubes": {
-                    n: {"pos": r(world_pos[f, i]), "quat": r(world_quat[f, i])}
-                    for i, n in enumerate(demo.cube_names)
-                },
-            }
-            fh.write(json.dumps(frame, separators=(",", ":")) + "\n")
+    lines = [json.dumps(header)]
+    for f in range(demo.frame_count):
+        h = int(demo.held[f])
+        frame = {
+            "t": round(float(demo.t_s[f]), 6),
+            "hand": {
+                "pos": r(world_hand[f]),
+                "closed": bool(demo.hand_closed[f]),
+                "holds": demo.cube_names[h] if h >= 0 else None,
+            },
+            "cubes": {
+                n: {"pos": r(world_pos[f, i]), "quat": r(world_quat[f, i])}
+                for i, n in enumerate(demo.cube_names)
+            },
+        }
+        lines.append(json.dumps(frame, separators=(",", ":")))
+    atomic_write_text(path, "\n".join(lines) + "\n")

@@ -180,9 +180,11 @@ def bar(rate: float, width: int = 30) -> str:
 
 
 def print_stats(console, per_goal: dict, header: str) -> None:
+    """The statistics table; names from files and arguments are printed as they are."""
+    from rich.markup import escape
     from rich.table import Table
 
-    t = Table(title=header, title_justify="left", padding=(0, 1))
+    t = Table(title=escape(header), title_justify="left", padding=(0, 1))
     for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s"):
         t.add_column(col, no_wrap=True)
     failures = []
@@ -192,11 +194,11 @@ def print_stats(console, per_goal: dict, header: str) -> None:
             mode = "handled" if m.mode == "error-handling" else "open"
             if m.failures:
                 failures.append(
-                    f"  {goal} {mode}: "
-                    + ", ".join(f"{k} {v}" for k, v in sorted(m.failures.items()))
+                    f"  {escape(goal)} {mode}: "
+                    + ", ".join(f"{escape(k)} {v}" for k, v in sorted(m.failures.items()))
                 )
             t.add_row(
-                goal,
+                escape(goal),
                 mode,
                 f"{m.successes}/{m.worlds}",
                 f"{lo:.0%}-{hi:.0%}",
@@ -217,4 +219,4 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
         for m in modes.values():
-            console.print(f"  {goal:<8} {m.mode:<15} {bar(m.rate)} {m.rate:6.1%}")
+            console.print(f"  {escape(goal):<8} {m.mode:<15} {bar(m.rate)} {m.rate:6.1%}")

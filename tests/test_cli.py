@@ -68,33 +68,34 @@ def test_synth_writes_a_loadable_recording(tmp_path, capsys):
 
 
 def test_bad_inputs_give_one_line_errors(tmp_path, capsys, domain_dir):
+    """Bad files exit 1, bad argument values 2 (README, exit codes); one line each."""
     bad = tmp_path / "bad.jsonl"
     bad.write_text(Path(DEMOS[0]).read_text().replace('"t":', '"time":', 1))
     one_line_error(capsys, 1, ["learn", str(bad), "-o", str(tmp_path)], "bad.jsonl:2: t: missing field")
-    one_line_error(capsys, 1, ["synth", "thesis", "--goal", "goal9", "-o", str(tmp_path / "x.jsonl")],
+    one_line_error(capsys, 2, ["synth", "thesis", "--goal", "goal9", "-o", str(tmp_path / "x.jsonl")],
                    "unknown goal 'goal9'")
-    one_line_error(capsys, 1, ["plan", "--domain", str(domain_dir / "domain.pddl"), "--goal", "nope"],
+    one_line_error(capsys, 2, ["plan", "--domain", str(domain_dir / "domain.pddl"), "--goal", "nope"],
                    "goals.nope: unknown goal")
     notpddl = tmp_path / "domain.pddl"
     notpddl.write_text("(define (domain")
     one_line_error(capsys, 1, ["plan", "--domain", str(notpddl), "--goal", "goal1"], "not a readable PDDL domain")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "0"], "--worlds must be at least 1")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal7", "--worlds", "2"], "unknown goal 'goal7'")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--batch", "0"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "0"], "--worlds must be at least 1")
+    one_line_error(capsys, 2, ["stats", "--goal", "goal7", "--worlds", "2"], "unknown goal 'goal7'")
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--batch", "0"],
                    "--batch must be at least 1")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--dt-ms", "3"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--dt-ms", "3"],
                    "--dt-ms: physics step 3 ms must divide the 20 ms control frame")
-    one_line_error(capsys, 1, ["bench", "rollouts", "--preset", "gentle"],
+    one_line_error(capsys, 2, ["bench", "rollouts", "--preset", "gentle"],
                    "unknown perturbation preset 'gentle'")
-    one_line_error(capsys, 1, ["bench", "rollouts", "--rollouts-per-world", "0"],
+    one_line_error(capsys, 2, ["bench", "rollouts", "--rollouts-per-world", "0"],
                    "rollouts per world must be at least 1")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "drop=1.5"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "drop=1.5"],
                    "outside [0, 1]")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "wobble=0.1"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "wobble=0.1"],
                    "unknown perturbation 'wobble'")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "gentle"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--perturb", "gentle"],
                    "neither a preset")
-    one_line_error(capsys, 1, ["stats", "--goal", "goal1", "--worlds", "2", "--device", "cuda:7"],
+    one_line_error(capsys, 2, ["stats", "--goal", "goal1", "--worlds", "2", "--device", "cuda:7"],
                    "device 'cuda:7' is not available")
 
 

@@ -28,6 +28,10 @@ from batchlfd.sim.worlds import ArmWorlds, Observation, world_indices
 REACH_M = 0.9
 
 
+# A perturbation moves a cube by at most this (m): farther is off the table.
+MAX_MAGNITUDE_M = 1.0
+
+
 @dataclass(frozen=True)
 class PerturbationSpec:
     """(rate in [0, 1], magnitude >= 0 [m]) per perturbation; see the module docstring."""
@@ -44,8 +48,11 @@ class PerturbationSpec:
             rate, magnitude = getattr(self, f.name)
             if not 0.0 <= rate <= 1.0:
                 raise ValueError(f"perturbation {f.name!r}: rate {rate} is outside [0, 1]")
-            if not magnitude >= 0.0:
-                raise ValueError(f"perturbation {f.name!r}: magnitude {magnitude} must be >= 0")
+            if not 0.0 <= magnitude <= MAX_MAGNITUDE_M:
+                raise ValueError(
+                    f"perturbation {f.name!r}: magnitude {magnitude} m is outside "
+                    f"[0, {MAX_MAGNITUDE_M:g}] m"
+                )
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

@@ -70,6 +70,10 @@ class SimError(RuntimeError):
     """Invalid simulation setup or command (message says what to change)."""
 
 
+# More physics steps per control frame than this (a step under 0.2 ms) only costs time.
+MAX_SUBSTEPS = 100
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Physics and controller settings; SI units. Durations are nominal per phase [s]."""
@@ -151,6 +155,11 @@ class SimConfig:
         phase machine and IK run once per frame): substeps = frame / dt_s, which must be
         a whole number."""
         frame = cls().frame_dt_s
+        if dt_s > 0 and frame / dt_s > MAX_SUBSTEPS:
+            raise SimError(
+                f"physics step {dt_s * 1e3:g} ms is too short: at most {MAX_SUBSTEPS} steps per "
+                f"{frame * 1e3:g} ms control frame (at least {frame / MAX_SUBSTEPS * 1e3:g} ms)"
+            )
         substeps = round(frame / dt_s) if dt_s > 0 else 0
         if substeps < 1 or abs(substeps * dt_s - frame) > 1e-9:
             raise SimError(

@@ -1,0 +1,57 @@
+"""Files batchlfd writes: checked before any work is done, replaced atomically when written.
+
+A result written halfway (a crash, a full disk, Ctrl-C) never replaces a good file: the text
+goes to a temporary file beside the target, which is then renamed over it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from batchlfd.errors import BatchLfdError
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same directory + rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _writable_dir(directory: Path, what: str) -> None:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".batchlfd-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise BatchLfdError(f"{what}: cannot write in {directory} ({exc.strerror})") from None
+
+
+def check_output_file(path: str | Path, what: str) -> Path:
+    """An output file we can write: not a directory or a device, in a directory we can
+    create and write in. Raises BatchLfdError naming ``what`` (the flag) and the path."""
+    path = Path(path)
+    if path.is_dir():
+        raise BatchLfdError(f"{what}: {path} is a directory, not a file")
+    if path.exists() and not path.is_file():
+        raise BatchLfdError(f"{what}: {path} is not a regular file")
+    _writable_dir(path.parent, what)
+    return path
+
+
+def check_output_dir(path: str | Path, what: str) -> Path:
+    """An output directory we can create and write in (not an existing file)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise BatchLfdError(f"{what}: {path} exists and is not a directory")
+    _writable_dir(path, what)
+    return path
