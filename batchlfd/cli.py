@@ -598,12 +598,15 @@ def write_results(args, scenario, device, per_goal, unfinished=()) -> None:
 
 def cmd_tui(args) -> int:
     from batchlfd.tui.app import make_app
+    from batchlfd.tui.screens.rollouts import load_results
 
+    if args.results:
+        load_results(args.results)  # a missing or malformed file: one line, exit 1
     app = make_app(
         scenario=args.scenario, demos=args.demo or None, domain=args.domain, results=args.results
     )
     app.run()
-    return 0
+    return app.return_code or 0  # Textual sets 1 when the app ended on an error
 
 
 def cmd_bench(args) -> int:

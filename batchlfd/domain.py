@@ -133,9 +133,44 @@ def schema_to_json(s: ActionSchema) -> dict:
     }
 
 
+def check_schema(s: ActionSchema) -> None:
+    """That a schema speaks batchlfd's vocabulary: known predicates with their arity, typed
+    parameters of our types, arguments that are parameters or the constants table and gripper
+    of the right type. Raises DomainError naming the action and the literal."""
+    kinds = dict(s.parameters)
+    for p, t in s.parameters:
+        if t not in TYPE_NAMES:
+            raise DomainError(f"action {s.name}: parameter {p} has unknown type {t!r} "
+                              f"(known: {', '.join(TYPE_NAMES)})")  # fmt: skip
+    constants = {TABLE: "surface", GRIPPER: "hand"}
+    for kind, lits in (("precondition", s.preconditions), ("effect", s.effects)):
+        for pred, args, value in sorted(lits):
+            text = f"{kind} {pred}({', '.join(args)})"
+            if not isinstance(value, bool):
+                raise DomainError(f"action {s.name}: {text}: value must be true or false")
+            if pred not in PREDICATES:
+                raise DomainError(f"action {s.name}: {text}: unknown predicate "
+                                  f"(known: {', '.join(PREDICATES)})")  # fmt: skip
+            sig = PREDICATES[pred]
+            if len(args) != len(sig):
+                raise DomainError(f"action {s.name}: {text}: takes {len(sig)} arguments")
+            for a, t in zip(args, sig, strict=True):
+                got = kinds.get(a, constants.get(a))
+                if got is None:
+                    raise DomainError(f"action {s.name}: {text}: {a!r} is neither a parameter "
+                                      "nor table or gripper")  # fmt: skip
+                if got != t:
+                    raise DomainError(f"action {s.name}: {text}: {a} is a {got}, expected a {t}")
+
+
 def schema_from_json(d: dict) -> ActionSchema:
     def lits(ls):
-        return frozenset((x["predicate"], tuple(x["args"]), bool(x["value"])) for x in ls)
+        out = set()
+        for x in ls:
+            if not isinstance(x["value"], bool) or not isinstance(x["args"], list):
+                raise TypeError(f"literal {x!r}: args must be a list, value true or false")
+            out.add((str(x["predicate"]), tuple(str(a) for a in x["args"]), x["value"]))
+        return frozenset(out)
 
     return ActionSchema(
         name=d["name"],
@@ -161,14 +196,25 @@ def schema_from_json(d: dict) -> ActionSchema:
 def load_actions(path: str | Path) -> list[ActionSchema]:
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-        return [schema_from_json(d) for d in data["actions"]]
+        data = json.loads(path.read_text(encoding="utf-8"))
+        schemas = [schema_from_json(d) for d in data["actions"]]
     except OSError as exc:
         raise DomainError(f"{path}: cannot read ({exc.strerror})") from None
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise DomainError(
-            f"{path}: not a batchlfd actions file ({type(exc).__name__}: {exc})"
-        ) from None
+    except UnicodeDecodeError as exc:
+        raise DomainError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except RecursionError:
+        raise DomainError(f"{path}: nested too deeply to be an actions file") from None
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+        what = f"missing field {exc}" if isinstance(exc, KeyError) else str(exc).splitlines()[0][:200]
+        raise DomainError(f"{path}: not a batchlfd actions file ({what})") from None
+    if not schemas:
+        raise DomainError(f"{path}: the actions file has no actions")
+    for sc in schemas:
+        try:
+            check_schema(sc)
+        except DomainError as exc:
+            raise DomainError(f"{path}: {exc}") from None
+    return schemas
 
 
 def read_domain(path: str | Path) -> Problem:
@@ -177,16 +223,27 @@ def read_domain(path: str | Path) -> Problem:
     if not path.is_file():
         raise DomainError(f"{path}: no such domain file")
     try:
+        path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DomainError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise DomainError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
         problem = PDDLReader().parse_problem(str(path))
     except Exception as exc:  # the PDDL grammar raises several unrelated exception types
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DomainError(f"{path}: not a readable PDDL domain ({first})") from None
-    known = {f.name: len(f.signature) for f in problem.fluents}
-    for name, arity in known.items():
-        if name not in PREDICATES or len(PREDICATES[name]) != arity:
+    for f in problem.fluents:
+        sig = tuple(p.type.name if p.type.is_user_type() else str(p.type) for p in f.signature)
+        if f.name not in PREDICATES or sig != PREDICATES[f.name]:
             raise DomainError(
-                f"{path}: predicate {name}/{arity} is not one of batchlfd's ({', '.join(PREDICATES)})"
+                f"{path}: predicate {f.name}({', '.join(sig)}) is not one of batchlfd's "
+                f"({', '.join(f'{n}({chr(44).join(t)})' for n, t in PREDICATES.items())})"
             )
+    unknown = [t.name for t in problem.user_types if t.name not in TYPE_NAMES]
+    if unknown:
+        raise DomainError(f"{path}: type {unknown[0]!r} is not one of batchlfd's "
+                          f"({', '.join(TYPE_NAMES)})")  # fmt: skip
     if not problem.actions:
         raise DomainError(f"{path}: the domain has no actions")
     # Make sure every batchlfd fluent exists so problems can state any observed atom.

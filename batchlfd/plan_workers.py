@@ -33,6 +33,13 @@ from typing import NoReturn
 from batchlfd.errors import PlanningError
 
 
+def child_path() -> list[str]:
+    """The caller's import path for its children, less the working directory (and the
+    empty entry that stands for it): children import only what the caller installed."""
+    cwd = os.path.realpath(os.getcwd())
+    return [p for p in sys.path if p and os.path.isabs(p) and os.path.realpath(p) != cwd]
+
+
 class PlanWorkers:
     """Up to `count` worker processes planning with one domain (its PDDL text) and planner."""
 
@@ -49,7 +56,7 @@ class PlanWorkers:
     def start(self, n: int) -> None:
         """Start children until there are `n` (at most `count`) without waiting for them: each
         imports its planner and reads the domain while the caller goes on."""
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(child_path()))
         while len(self._children) < min(n, self.count):
             fds = []
             try:
@@ -58,7 +65,9 @@ class PlanWorkers:
                 ans_r, ans_w = os.pipe()
                 fds += [ans_r, ans_w]
                 child = subprocess.Popen(
-                    [sys.executable, "-m", "batchlfd.plan_workers", str(req_r), str(ans_w)],
+                    # -P: the working directory is not put first on the child's sys.path, so a
+                    # module of the same name there (unified_planning/, ...) is never imported.
+                    [sys.executable, "-P", "-m", "batchlfd.plan_workers", str(req_r), str(ans_w)],
                     pass_fds=(req_r, ans_w),
                     stdin=subprocess.DEVNULL,
                     env=env,

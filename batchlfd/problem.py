@@ -12,7 +12,7 @@ from collections.abc import Iterable
 
 from unified_planning.shortcuts import Object, Problem
 
-from batchlfd.errors import ScenarioError
+from batchlfd.errors import DomainError, ScenarioError
 from batchlfd.scene import Arrangement, Scenario
 from batchlfd.symbols import Atom, State
 
@@ -63,7 +63,9 @@ def build_problem(
     every other atom false) and ``goal`` as a conjunction of positive atoms."""
     problem = domain.clone()
     problem.name = name
-    cube_type = next(t for t in problem.user_types if t.name == "cube")
+    cube_type = next((t for t in problem.user_types if t.name == "cube"), None)
+    if cube_type is None:
+        raise DomainError(f"domain {domain.name}: has no type cube for the cubes")
     for c in cube_names:
         if problem.has_object(c):
             raise ScenarioError(f"cube name {c!r} collides with a domain constant")

@@ -6,10 +6,12 @@ terminal (Warp prints to stderr when it initialises); the CLI runs ``make_app(..
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import ClassVar
 
+from platformdirs import user_downloads_path
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.widgets import Footer, TabbedContent, TabPane
@@ -109,6 +111,14 @@ class BatchlfdApp(App):
             **{title: list(PANES[tab].BINDINGS) for tab, title in self.TABS},
         }
         self.push_screen(HelpScreen(sections))
+
+    def deliver_screenshot(self, filename=None, path=None, time_format=None):
+        """Screenshots go to the user's Downloads folder where there is one, else into the
+        working directory (Textual would fail on a missing Downloads folder)."""
+        if path is None:
+            downloads = user_downloads_path()
+            path = str(downloads) if downloads.is_dir() else os.getcwd()
+        return super().deliver_screenshot(filename, path, time_format)
 
     def on_jump_to_frames(self, message: JumpToFrames) -> None:
         if self.pane("demo").show_frames(message.demo, message.frame):

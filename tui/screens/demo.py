@@ -23,11 +23,11 @@ from batchlfd.tui.widgets.timeline import Timeline
 class DemoPane(Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("right", "step(1)", "Next frame"),
-        Binding("left", "step(-1)", "Prev frame"),
+        Binding("left", "step(-1)", "Prev frame", show=False),
         Binding("shift+right", "step(10)", "+10 frames", show=False),
         Binding("shift+left", "step(-10)", "-10 frames", show=False),
         Binding("n", "episode(1)", "Next episode"),
-        Binding("p", "episode(-1)", "Prev episode"),
+        Binding("p", "episode(-1)", "Prev episode", show=False),
         Binding("d", "next_demo", "Next demo"),
     ]
     frame: reactive[int] = reactive(0)

@@ -24,14 +24,14 @@ from batchlfd.tui.widgets.scene_view import SceneView
 
 class RecordPane(Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("up,w", "move(-1, 0)", "Move hand", key_display="arrows/waxd"),
+        Binding("up,w", "move(-1, 0)", "Move hand", key_display="arrows"),
         # w a x d rather than w a s d: s saves.
         Binding("down,x", "move(1, 0)", "Hand down (+x)", show=False),
         Binding("left,a", "move(0, -1)", "Hand left (-y)", show=False),
         Binding("right,d", "move(0, 1)", "Hand right (+y)", show=False),
         Binding("g", "grab", "Grab/release"),
-        Binding("s", "save", "Save & learn"),
-        Binding("c", "clear", "Clear recording"),
+        Binding("s", "save", "Save"),
+        Binding("c", "clear", "Clear"),
     ]
 
     class Learned(Message):
