@@ -26,6 +26,7 @@ from batchlfd.scene import (
     Table,
     yaw_quat,
 )
+from batchlfd.symbols import cube_name_problem
 
 DEFAULT_SCENARIO = "thesis"
 # Cubes resting side by side closer than this (between faces) count as two cubes in one place.
@@ -53,10 +54,20 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
         raise ScenarioError(
             f"{path}: no such scenario file (shipped: {', '.join(shipped_scenarios())})"
         )
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a directory, not a scenario file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{label}: not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{label}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{label}: nested too deeply to be a scenario") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise ScenarioError(f"{label}: not valid TOML: {str(exc).splitlines()[0][:120]}") from None
     return parse_scenario(data, label=label, source=str(path))
 
 
@@ -68,6 +79,13 @@ class _Reader:
 
     def fail(self, key: str, problem: str) -> ScenarioError:
         return ScenarioError(f"{self.label}: {key}: {problem}")
+
+    def only(self, data: dict, allowed: tuple[str, ...], full: str) -> None:
+        """Refuse keys other than ``allowed`` (a typo would otherwise be silently ignored)."""
+        extra = sorted(set(data) - set(allowed))
+        if extra:
+            where = f"{full}.{extra[0]}" if full else extra[0]
+            raise self.fail(where, f"unknown key (expected {', '.join(allowed)})")
 
     def table(self, data: dict, key: str, full: str, required: bool = True) -> dict:
         if key not in data:
@@ -86,9 +104,9 @@ class _Reader:
             return default
         value = data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(full, f"expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise self.fail(full, f"must be finite, got {value!r}")
+            raise self.fail(full, f"expected a number, got {_shown(value)}")
+        if not _finite(value):
+            raise self.fail(full, f"must be a finite number, got {_shown(value)}")
         return float(value)
 
     def vector(self, data: dict, key: str, full: str, n: int, default=None) -> tuple[float, ...]:
@@ -100,9 +118,9 @@ class _Reader:
         ok = isinstance(value, list) and len(value) == n
         ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
         if not ok:
-            raise self.fail(full, f"expected {n} numbers, got {value!r}")
-        if not all(math.isfinite(v) for v in value):
-            raise self.fail(full, f"must be finite, got {value!r}")
+            raise self.fail(full, f"expected {n} numbers, got {_shown(value)}")
+        if not all(_finite(v) for v in value):
+            raise self.fail(full, f"must be finite numbers, got {_shown(value)}")
         return tuple(float(v) for v in value)
 
     def string(self, data: dict, key: str, full: str, default: str | None = None) -> str:
@@ -116,17 +134,27 @@ class _Reader:
         return value
 
 
+TOP_KEYS = ("scenario", "table", "robot", "sides", "cubes", "robot_start", "human_start", "goals",
+            "perturbations")  # fmt: skip
+
+
 def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str = "") -> Scenario:
     r = _Reader(label)
+    r.only(data, TOP_KEYS, "")
     meta = r.table(data, "scenario", "scenario", required=False)
+    r.only(meta, ("name", "description"), "scenario")
     name = r.string(meta, "name", "scenario.name", default=Path(label).stem)
 
     tbl = r.table(data, "table", "table")
+    r.only(tbl, ("size_m", "height_m"), "table")
     table = Table(
         size_m=r.vector(tbl, "size_m", "table.size_m", 2),  # type: ignore[arg-type]
         height_m=r.number(tbl, "height_m", "table.height_m", default=0.75),
     )
+    if not min(table.size_m) > 0:
+        raise r.fail("table.size_m", f"must be positive, got {list(table.size_m)}")
     rob = r.table(data, "robot", "robot")
+    r.only(rob, ("model", "base_m", "reach_m"), "robot")
     robot = Robot(
         model=r.string(rob, "model", "robot.model", default="Doosan A0509"),
         base_m=r.vector(rob, "base_m", "robot.base_m", 3, default=(0.0, 0.0, 0.0)),  # type: ignore[arg-type]
@@ -139,6 +167,7 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     sides = {}
     for side in SIDES:
         s = r.table(sides_t, side, f"sides.{side}")
+        r.only(s, ("origin_m", "yaw_deg", "area_m"), f"sides.{side}")
         area = r.vector(s, "area_m", f"sides.{side}.area_m", 4, default=(0.2, 0.8, -0.45, 0.45))
         if not (area[0] < area[1] and area[2] < area[3]):
             raise r.fail(
@@ -155,6 +184,11 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
         raise r.fail(
             f"sides.{sorted(unknown_sides)[0]}", f"unknown side (expected {', '.join(SIDES)})"
         )
+    for side, frame in sides.items():
+        off = off_table(table, sides, frame)
+        if off is not None:
+            raise r.fail(f"sides.{side}.area_m", f"corner {off} (world xy) lies off the table "
+                         f"(size_m {list(table.size_m)}, centred between the sides' origins)")  # fmt: skip
 
     cubes_raw = data.get("cubes")
     if not isinstance(cubes_raw, list) or not cubes_raw:
@@ -164,11 +198,13 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
         key = f"cubes[{i}]"
         if not isinstance(c, dict):
             raise r.fail(key, "expected a table")
+        r.only(c, ("name", "edge_m", "color"), key)
         cname = r.string(c, "name", f"{key}.name")
-        if not cname.isidentifier() or cname in (TABLE, "gripper"):
-            raise r.fail(f"{key}.name", f"{cname!r} is not a usable cube name")
-        if any(x.name == cname for x in cubes):
-            raise r.fail(f"{key}.name", f"duplicate cube {cname!r}")
+        problem = cube_name_problem(cname)
+        if problem:
+            raise r.fail(f"{key}.name", problem)
+        if any(x.name.lower() == cname.lower() for x in cubes):
+            raise r.fail(f"{key}.name", f"duplicate cube {cname!r} (names ignore case in PDDL)")
         edge = r.number(c, "edge_m", f"{key}.edge_m")
         if not 0.005 <= edge <= 0.5:
             raise r.fail(f"{key}.edge_m", f"edge {edge} m is outside 0.005..0.5 m")
@@ -291,3 +327,30 @@ def parse_arrangement(
                 )
     ordered = tuple(placements[c] for c in cube_edges)
     return Arrangement(placements=ordered, poses=poses)
+
+
+def off_table(table: Table, sides: dict[str, SideFrame], frame: SideFrame) -> str | None:
+    """The first corner of ``frame``'s area (world xy, rounded) that lies off the table, or
+    None. The table top is ``size_m`` (x, y) centred between the sides' origins."""
+    origins = [f.origin_m for f in sides.values()]
+    cx = sum(o[0] for o in origins) / len(origins)
+    cy = sum(o[1] for o in origins) / len(origins)
+    hx, hy = table.size_m[0] / 2, table.size_m[1] / 2
+    xmin, xmax, ymin, ymax = frame.area_m
+    for x, y in ((xmin, ymin), (xmin, ymax), (xmax, ymin), (xmax, ymax)):
+        wx, wy, _ = frame.to_world((x, y, 0.0))
+        if abs(wx - cx) > hx + 1e-9 or abs(wy - cy) > hy + 1e-9:
+            return f"[{wx:.3f}, {wy:.3f}]"
+    return None
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _shown(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."

@@ -52,6 +52,29 @@ PLAIN_WORDS = {
 }
 
 
+# Words a cube may not be called: the world's other objects, the PDDL types and predicates
+# (unified-planning refuses an object named like a type or fluent), and PDDL's keywords.
+RESERVED_NAMES = frozenset({
+    TABLE, GRIPPER, "cube", "surface", "hand", "object", *PREDICATES,
+    "and", "or", "not", "imply", "exists", "forall", "when", "either", "define", "domain",
+    "problem", "action", "parameters", "precondition", "effect", "init", "goal", "objects",
+    "types", "constants", "predicates", "requirements", "increase", "decrease", "number",
+})  # fmt: skip
+CUBE_NAME = "a letter, then letters, digits or _"
+
+
+def cube_name_problem(name) -> str | None:
+    """Why ``name`` cannot name a cube (None: it can). Cube names become PDDL objects."""
+    if not isinstance(name, str) or not name:
+        return f"expected a cube name, got {name!r}"
+    if len(name) > 64 or not name.isascii() or not name.isidentifier() or name.startswith("_"):
+        shown = name if len(name) <= 40 else name[:37] + "..."
+        return f"{shown!r} is not a usable cube name ({CUBE_NAME}, at most 64)"
+    if name.lower() in RESERVED_NAMES:
+        return f"{name!r} is reserved (the table, the gripper, a type, a predicate or PDDL word)"
+    return None
+
+
 def atom_text(atom: Atom) -> str:
     name, args = atom
     return f"{name}({', '.join(args)})"

@@ -53,7 +53,18 @@ def write(tmp_path, text):
          r"goals\.goal3\.blue\.on: 'yellow' already carries 'green': two cubes in one place"),
         ("edge_m = 0.05\ncolor = \"#d62728\"", "edge_m = \"big\"\ncolor = \"#d62728\"",
          r"cubes\[0\]\.edge_m: expected a number"),
-        ("[robot]", "[robot]\nreach_m = -1.0\n[unused]", r"robot\.reach_m: must be positive"),
+        ("reach_m = 0.9", "reach_m = -1.0", r"robot\.reach_m: must be positive"),
+        ("[robot]", "[robot]\nreach_m = -1.0\n[unused]", r"bad\.toml: unused: unknown key"),
+        ("size_m = [2.0, 1.0]", "size_m = [2.0, 1.0]\nlength_m = 3", r"table\.length_m: unknown key"),
+        ("size_m = [2.0, 1.0]", "size_m = [2.0, 0.0]", r"table\.size_m: must be positive"),
+        ("size_m = [2.0, 1.0]", "size_m = [1.2, 1.0]", r"sides\.(robot|human)\.area_m: corner .* off the table"),
+        ('name = "red"\nedge_m = 0.05', 'name = "red"\nedge_m = 0.05\nmass_kg = 1', r"cubes\[0\]\.mass_kg: unknown key"),
+        ('name = "red"', 'name = "cube"', r"cubes\[0\]\.name: 'cube' is reserved"),
+        ('name = "red"', 'name = "is_above"', r"cubes\[0\]\.name: 'is_above' is reserved"),
+        ('name = "green"', 'name = "RED"', r"cubes\[1\]\.name: duplicate cube 'RED'"),
+        ("reach_m = 0.9", "reach_m = " + "9" * 400, r"robot\.reach_m: must be a finite number"),
+        ("reach_m = 0.9", "reach_m = " + "9" * 5000, r"bad\.toml: not valid TOML"),
+        ("reach_m = 0.9", "reach_m = inf", r"robot\.reach_m: must be a finite number"),
     ],
 )
 def test_bad_scenarios_give_one_line_errors(tmp_path, old, new, message):
@@ -64,6 +75,19 @@ def test_bad_scenarios_give_one_line_errors(tmp_path, old, new, message):
     text = str(info.value)
     assert "\n" not in text
     assert re.search(message, text), text
+
+
+def test_unreadable_scenarios_give_one_line_errors(tmp_path):
+    (tmp_path / "utf16.toml").write_bytes(THESIS.encode("utf-16"))
+    (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
+    (tmp_path / "deep.toml").write_text("x = " + "[" * 100_000 + "]" * 100_000)
+    (tmp_path / "adir.toml").mkdir()
+    for name, pattern in (("utf16.toml", "not UTF-8 text"), ("binary.toml", "not UTF-8 text"),
+                          ("deep.toml", "nested too deeply|not valid TOML"),
+                          ("adir.toml", "is a directory")):  # fmt: skip
+        with pytest.raises(ScenarioError, match=pattern) as info:
+            load_scenario(tmp_path / name)
+        assert "\n" not in str(info.value) and name in str(info.value)
 
 
 def test_not_toml(tmp_path):
