@@ -119,7 +119,7 @@ def synthesise_steps(
     """:func:`synthesise`, also returning the frame ranges of each executed move."""
     if goal not in scenario.goals:
         raise ScenarioError(
-            f"{scenario.name}: unknown goal {goal!r} (known: {', '.join(scenario.goals)})"
+            f"{_label(scenario)}: unknown goal {goal!r} (known: {', '.join(scenario.goals)})"
         )
     if not rate_hz > 0 or not math.isfinite(rate_hz):
         raise ValueError(f"rate_hz must be positive, got {rate_hz}")
@@ -156,6 +156,11 @@ def synthesise_steps(
         },
     )
     return SynthResult(demo, steps, sim.home, sim.home_bystander, sim.home_hesitation)
+
+
+def _label(scenario: Scenario) -> str:
+    """The scenario's file where it came from one (errors name the file)."""
+    return scenario.source or scenario.name
 
 
 # --- Task planning -------------------------------------------------------------------------
@@ -263,12 +268,12 @@ def plan_moves(
             # preferring one whose tower holds a cube needed next.
             cands = [c for c in order if w.clear(c) and not in_place(c) and w.support[c] != TABLE]
             if not cands:
-                raise ScenarioError(f"{scenario.name}: the planner is stuck (no move found)")
+                raise ScenarioError(f"{_label(scenario)}: the planner is stuck (no move found)")
             c = cands[0]
             move = Move(c, w.support[c], TABLE, free_spot(c))
         w.apply(move)
         moves.append(move)
-    raise ScenarioError(f"{scenario.name}: the planner did not reach the goal")
+    raise ScenarioError(f"{_label(scenario)}: the planner did not reach the goal")
 
 
 def _free_spot(
@@ -295,7 +300,7 @@ def _free_spot(
     if not ok.any():
         ok = hard
     if not ok.any():
-        raise ScenarioError(f"{scenario.name}: no free table spot left on the human side")
+        raise ScenarioError(f"{_label(scenario)}: no free table spot left on the human side")
     # A person puts a cube aside near where it was, but clearly apart (15-19 cm), so that
     # it is well clear of its old tower on the way.
     d = np.hypot(*(cand - np.asarray(near_xy)).T)
@@ -782,7 +787,7 @@ class _Performer:
                 cand = _control_through(a, via, b)
                 if clearance(cand) >= AVOID_XY_M:
                     return cand
-        raise ScenarioError("no way round the towers for the carried cube")
+        raise ScenarioError(f"{_label(self.sc)}: no way round the towers for the carried cube")
 
 
 # --- Tracking noise ------------------------------------------------------------------------
