@@ -88,7 +88,8 @@ def learn_from_analyses(
     usable = [a for a in analyses if a.recognition.episodes]
     if not usable:
         raise RecognitionError("; ".join(empty) if empty else "no demonstrations given")
-    skipped = [f"{why}; skipped" for why in empty]
+    skipped = [w for a in analyses for w in (a.raw or a.demo).warnings]
+    skipped += [f"{why}; skipped" for why in empty]
     learned = learn([(a.demo, a.tables, a.recognition.episodes) for a in usable], mode, thresholds)
     learned = replace(learned, warnings=(*skipped, *learned.warnings))
     return learned, list(analyses)

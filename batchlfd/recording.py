@@ -29,6 +29,7 @@ from batchlfd.errors import RecordingError
 from batchlfd.files import atomic_write_text
 from batchlfd.reference import HELD_NONE, HELD_UNKNOWN
 from batchlfd.scene import SIDES, SideFrame
+from batchlfd.symbols import cube_name_problem
 
 FORMAT = "batchlfd-demo"
 VERSION = 1
@@ -57,6 +58,7 @@ class Demonstration:
     cube_pos_m: np.ndarray
     cube_quat_xyzw: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()  # what loading let pass (a cut-off last line)
 
     @property
     def frame_count(self) -> int:
@@ -88,21 +90,41 @@ class _Line:
     def number(self, obj: dict, key: str, full: str) -> float:
         v = self.get(obj, key, full)
         if isinstance(v, bool) or not isinstance(v, int | float):
-            raise self.fail(full, f"expected a number, got {v!r}")
-        if not math.isfinite(v):
-            raise self.fail(full, f"not finite ({v})")
+            raise self.fail(full, f"expected a number, got {_shown(v)}")
+        if not _finite(v):
+            raise self.fail(full, f"not a finite number ({_shown(v)})")
         return float(v)
 
     def vector(self, obj: dict, key: str, full: str, n: int) -> list[float]:
         v = self.get(obj, key, full)
         if not isinstance(v, list) or len(v) != n:
-            raise self.fail(full, f"expected {n} numbers, got {v!r}")
+            raise self.fail(full, f"expected {n} numbers, got {_shown(v)}")
         for x in v:
             if isinstance(x, bool) or not isinstance(x, int | float):
-                raise self.fail(full, f"expected {n} numbers, got {v!r}")
-            if not math.isfinite(x):
-                raise self.fail(full, f"not finite ({v})")
+                raise self.fail(full, f"expected {n} numbers, got {_shown(v)}")
+            if not _finite(x):
+                raise self.fail(full, f"not finite numbers ({_shown(v)})")
         return [float(x) for x in v]
+
+    def boolean(self, obj: dict, key: str, full: str, default: bool | None = None) -> bool:
+        if default is not None and key not in obj:
+            return default
+        v = self.get(obj, key, full)
+        if not isinstance(v, bool):
+            raise self.fail(full, f"expected true or false, got {_shown(v)}")
+        return v
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _shown(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _parse_json(path: str, lineno: int, text: str) -> Any:
@@ -113,38 +135,94 @@ def _parse_json(path: str, lineno: int, text: str) -> Any:
         raise RecordingError(
             f"{path}:{lineno}: not valid JSON ({exc.msg} at column {exc.colno})"
         ) from None
+    except RecursionError:
+        raise RecordingError(f"{path}:{lineno}: nested too deeply to be a frame") from None
+    except ValueError as exc:  # an integer of more than 4,300 digits
+        raise RecordingError(f"{path}:{lineno}: not valid JSON ({str(exc).split('(')[0].strip()})") from None
 
 
-def load_demonstration(path: str | Path) -> Demonstration:
-    """Read and validate a recording; raises RecordingError naming file, line and field."""
-    path = str(path)
+def read_lines(path: str) -> list[tuple[int, str]]:
+    """The non-empty lines of a recording with their numbers, split on newlines only (a
+    U+2028 inside a JSON string is not a line break). Raises RecordingError for a file that
+    cannot be read or is not UTF-8 text."""
     try:
-        text = Path(path).read_text()
+        data = Path(path).read_bytes()
+    except IsADirectoryError:
+        raise RecordingError(f"{path}: is a directory, not a recording") from None
     except OSError as exc:
         raise RecordingError(f"{path}: cannot read ({exc.strerror})") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip()]
-    if not lines:
-        raise RecordingError(f"{path}: empty file (expected a header line and frames)")
-    hl, htext = lines[0]
-    header = _parse_json(path, hl, htext)
-    h = _Line(path, hl)
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{path}: not UTF-8 text (byte {exc.start}; a recording is "
+                             "UTF-8 JSON Lines)") from None  # fmt: skip
+    if "\x00" in text:
+        raise RecordingError(f"{path}: binary data (a NUL byte), not JSON Lines")
+    return [(i + 1, ln.rstrip("\r")) for i, ln in enumerate(text.split("\n")) if ln.strip()]
+
+
+def _known(names) -> str:
+    shown = ", ".join(names[:8])
+    return shown + (f" and {len(names) - 8} more" if len(names) > 8 else "")
+
+
+@dataclass(frozen=True)
+class Header:
+    """A checked header line. ``meta`` holds the keys kept in ``Demonstration.meta``."""
+
+    rate_hz: float
+    side: str
+    frame: SideFrame
+    cube_names: tuple[str, ...]
+    edges_m: tuple[float, ...]
+    held_known: bool
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def index(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.cube_names)}
+
+    @classmethod
+    def of(cls, demo: Demonstration) -> Header:
+        return cls(demo.rate_hz, demo.side, demo.frame, demo.cube_names,
+                   tuple(float(e) for e in demo.edges_m),
+                   bool((demo.held != HELD_UNKNOWN).all()), dict(demo.meta))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class RawFrame:
+    """A checked frame line, in the recorder's world frame as sent: ``hand_pos_m`` (3,),
+    ``held`` a cube index, HELD_NONE or HELD_UNKNOWN, ``cube_pos_m`` (cube_count, 3),
+    ``cube_quat_xyzw`` (cube_count, 4) normalised."""
+
+    t_s: float
+    hand_pos_m: np.ndarray
+    closed: bool
+    held: int
+    cube_pos_m: np.ndarray
+    cube_quat_xyzw: np.ndarray
+
+
+def parse_header(path: str, lineno: int, text: str) -> Header:
+    """Check a header line; raises RecordingError ``PATH:LINE: FIELD: problem``."""
+    header = _parse_json(path, lineno, text)
+    h = _Line(path, lineno)
     if not isinstance(header, dict):
         raise h.fail("header", "expected a JSON object")
     if header.get("format") != FORMAT:
-        raise h.fail("format", f"expected {FORMAT!r}, got {header.get('format')!r}")
-    if header.get("version") != VERSION:
-        raise h.fail(
-            "version", f"unsupported version {header.get('version')!r} (expected {VERSION})"
-        )
+        raise h.fail("format", f"expected {FORMAT!r}, got {_shown(header.get('format'))}")
+    version = header.get("version")
+    if isinstance(version, bool) or version != VERSION:
+        raise h.fail("version", f"unsupported version {_shown(version)} (expected {VERSION})")
     units = h.get(header, "units", "units")
     if not isinstance(units, dict) or units.get("length") != "m" or units.get("time") != "s":
-        raise h.fail("units", f'expected {{"length": "m", "time": "s"}}, got {units!r}')
+        raise h.fail("units", f'expected {{"length": "m", "time": "s"}}, got {_shown(units)}')
     rate = h.number(header, "rate_hz", "rate_hz")
     if rate <= 0:
         raise h.fail("rate_hz", f"must be positive, got {rate}")
     side = h.get(header, "side", "side")
-    if side not in SIDES:
-        raise h.fail("side", f"expected one of {', '.join(SIDES)}, got {side!r}")
+    if not isinstance(side, str) or side not in SIDES:
+        raise h.fail("side", f"expected one of {', '.join(SIDES)}, got {_shown(side)}")
     frame_t = h.get(header, "frame", "frame")
     frame = SideFrame(
         name=side,
@@ -156,89 +234,149 @@ def load_demonstration(path: str | Path) -> Demonstration:
         raise h.fail("cubes", "expected a non-empty list of {name, edge_m}")
     names: list[str] = []
     edges: list[float] = []
+    seen: set[str] = set()
     for k, c in enumerate(cubes):
         name = h.get(c, "name", f"cubes[{k}].name")
-        if not isinstance(name, str) or not name or name in names:
-            raise h.fail(f"cubes[{k}].name", f"expected a unique cube name, got {name!r}")
+        problem = cube_name_problem(name)
+        if problem:
+            raise h.fail(f"cubes[{k}].name", problem)
+        if name.lower() in seen:
+            raise h.fail(f"cubes[{k}].name", f"duplicate cube {name!r} (names ignore case in PDDL)")
+        seen.add(name.lower())
         edge = h.number(c, "edge_m", f"cubes[{k}].edge_m")
         if edge <= 0:
             raise h.fail(f"cubes[{k}].edge_m", f"must be positive, got {edge}")
         names.append(name)
         edges.append(edge)
-    held_known = bool(header.get("held_known", False))
-    index = {n: i for i, n in enumerate(names)}
-    n = len(names)
-    frames = lines[1:]
-    if not frames:
-        raise RecordingError(f"{path}: no frames after the header")
-    count = len(frames)
-    t = np.empty(count)
-    hand = np.empty((count, 3))
-    closed = np.empty(count, bool)
-    held = np.empty(count, np.int32)
-    pos = np.empty((count, n, 3))
-    quat = np.empty((count, n, 4))
-    last_t = -math.inf
-    for f, (lineno, ftext) in enumerate(frames):
-        obj = _parse_json(path, lineno, ftext)
-        ln = _Line(path, lineno)
-        if not isinstance(obj, dict):
-            raise ln.fail("frame", "expected a JSON object")
-        tf = ln.number(obj, "t", "t")
-        if tf <= last_t:
-            raise ln.fail("t", f"time does not increase ({tf} after {last_t})")
-        last_t = tf
-        t[f] = tf
-        hobj = ln.get(obj, "hand", "hand")
-        hand[f] = ln.vector(hobj, "pos", "hand.pos", 3)
-        cl = ln.get(hobj, "closed", "hand.closed")
-        if not isinstance(cl, bool):
-            raise ln.fail("hand.closed", f"expected true or false, got {cl!r}")
-        closed[f] = cl
-        holds = hobj.get("holds")
-        if holds is None:
-            held[f] = HELD_NONE if held_known else HELD_UNKNOWN
-        elif holds not in index:
-            raise ln.fail("hand.holds", f"unknown cube {holds!r} (known: {', '.join(names)})")
-        else:
-            held[f] = index[holds]
-        cobj = ln.get(obj, "cubes", "cubes")
-        if not isinstance(cobj, dict):
-            raise ln.fail("cubes", "expected an object of cube poses")
-        for cname in cobj:
-            if cname not in index:
-                raise ln.fail(f"cubes.{cname}", f"unknown cube (known: {', '.join(names)})")
-        for cname, i in index.items():
-            pose = ln.get(cobj, cname, f"cubes.{cname}")
-            pos[f, i] = ln.vector(pose, "pos", f"cubes.{cname}.pos", 3)
-            q = ln.vector(pose, "quat", f"cubes.{cname}.quat", 4)
-            norm = math.sqrt(sum(v * v for v in q))
-            if abs(norm - 1.0) > 1e-3:
-                raise ln.fail(f"cubes.{cname}.quat", f"not a unit quaternion (norm {norm:.4f})")
-            quat[f, i] = [v / norm for v in q]
-    return Demonstration(
-        path=path,
+    return Header(
         rate_hz=rate,
         side=side,
         frame=frame,
         cube_names=tuple(names),
-        edges_m=np.array(edges),
-        t_s=t,
-        hand_pos_m=frame.to_side(hand),
-        hand_closed=closed,
-        held=held,
-        cube_pos_m=frame.to_side(pos),
-        cube_quat_xyzw=frame.quat_to_side(quat),
+        edges_m=tuple(edges),
+        held_known=h.boolean(header, "held_known", "held_known", default=False),
         meta={k: v for k, v in header.items() if k not in ("cubes", "frame", "units")},
     )
 
 
-def save_demonstration(demo: Demonstration, path: str | Path, digits: int = 5) -> None:
-    """Write a recording (poses converted from the side frame back to the world frame)."""
-    world_hand = demo.frame.to_world(demo.hand_pos_m)
-    world_pos = demo.frame.to_world(demo.cube_pos_m)
-    world_quat = demo.frame.quat_to_world(demo.cube_quat_xyzw)
-    header = {
+def parse_frame(
+    header: Header,
+    path: str,
+    lineno: int,
+    text: str,
+    last_t_s: float = -math.inf,
+    index: dict[str, int] | None = None,
+) -> RawFrame:
+    """Check a frame line after ``header`` and a frame at ``last_t_s``; ``index`` (cube name
+    -> column) may be passed to save rebuilding it for every line."""
+    index = header.index if index is None else index
+    names = header.cube_names
+    obj = _parse_json(path, lineno, text)
+    ln = _Line(path, lineno)
+    if not isinstance(obj, dict):
+        raise ln.fail("frame", "expected a JSON object")
+    t = ln.number(obj, "t", "t")
+    if t <= last_t_s:
+        raise ln.fail("t", f"time does not increase ({t} after {last_t_s})")
+    hobj = ln.get(obj, "hand", "hand")
+    hand = ln.vector(hobj, "pos", "hand.pos", 3)
+    closed = ln.get(hobj, "closed", "hand.closed")
+    if not isinstance(closed, bool):
+        raise ln.fail("hand.closed", f"expected true or false, got {_shown(closed)}")
+    holds = hobj.get("holds")
+    if holds is None:
+        held = HELD_NONE if header.held_known else HELD_UNKNOWN
+    elif not isinstance(holds, str) or holds not in index:
+        raise ln.fail("hand.holds", f"unknown cube {_shown(holds)} (known: {_known(names)})")
+    else:
+        held = index[holds]
+    cobj = ln.get(obj, "cubes", "cubes")
+    if not isinstance(cobj, dict):
+        raise ln.fail("cubes", "expected an object of cube poses")
+    for cname in cobj:
+        if cname not in index:
+            raise ln.fail(f"cubes.{cname}", f"unknown cube (known: {_known(names)})")
+    pos = np.empty((len(names), 3))
+    quat = np.empty((len(names), 4))
+    for cname, i in index.items():
+        pose = ln.get(cobj, cname, f"cubes.{cname}")
+        pos[i] = ln.vector(pose, "pos", f"cubes.{cname}.pos", 3)
+        q = ln.vector(pose, "quat", f"cubes.{cname}.quat", 4)
+        norm = math.sqrt(sum(v * v for v in q))
+        if abs(norm - 1.0) > 1e-3:
+            raise ln.fail(f"cubes.{cname}.quat", f"not a unit quaternion (norm {norm:.4f})")
+        quat[i] = [v / norm for v in q]
+    return RawFrame(t, np.array(hand), closed, held, pos, quat)
+
+
+def demonstration(
+    header: Header, frames: list[RawFrame], path: str, warnings: tuple[str, ...] = ()
+) -> Demonstration:
+    """The recording of checked frames, converted into the side's frame."""
+    n = len(header.cube_names)
+    frame = header.frame
+    hand = np.array([f.hand_pos_m for f in frames]).reshape(-1, 3)
+    pos = np.array([f.cube_pos_m for f in frames]).reshape(-1, n, 3)
+    quat = np.array([f.cube_quat_xyzw for f in frames]).reshape(-1, n, 4)
+    return Demonstration(
+        path=path,
+        rate_hz=header.rate_hz,
+        side=header.side,
+        frame=frame,
+        cube_names=header.cube_names,
+        edges_m=np.array(header.edges_m),
+        t_s=np.array([f.t_s for f in frames], dtype=float),
+        hand_pos_m=frame.to_side(hand),
+        hand_closed=np.array([f.closed for f in frames], bool),
+        held=np.array([f.held for f in frames], np.int32),
+        cube_pos_m=frame.to_side(pos),
+        cube_quat_xyzw=frame.quat_to_side(quat),
+        meta=dict(header.meta),
+        warnings=warnings,
+    )
+
+
+def load_demonstration(path: str | Path) -> Demonstration:
+    """Read and validate a recording; raises RecordingError naming file, line and field.
+
+    A last line cut off by a crash (no final newline, not valid JSON) is dropped with a
+    warning in ``Demonstration.warnings``; any other bad line is an error."""
+    path = str(path)
+    lines = read_lines(path)
+    warnings: list[str] = []
+    if lines and not _ends_with_newline(path):
+        lineno, last = lines[-1]
+        try:
+            json.loads(last)
+        except (ValueError, RecursionError):
+            lines = lines[:-1]
+            warnings.append(f"{path}:{lineno}: the last line is cut off; dropped")
+    if not lines:
+        raise RecordingError(f"{path}: empty file (expected a header line and frames)")
+    header = parse_header(path, *lines[0])
+    if len(lines) < 2:
+        raise RecordingError(f"{path}: no frames after the header")
+    index = header.index
+    frames: list[RawFrame] = []
+    last_t = -math.inf
+    for lineno, text in lines[1:]:
+        frames.append(parse_frame(header, path, lineno, text, last_t, index))
+        last_t = frames[-1].t_s
+    return demonstration(header, frames, path, tuple(warnings))
+
+
+def _ends_with_newline(path: str) -> bool:
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        if fh.tell() == 0:
+            return True
+        fh.seek(-1, 2)
+        return fh.read(1) == b"\n"
+
+
+def header_json(demo: Demonstration) -> dict[str, Any]:
+    """The header line :func:`save_demonstration` writes for ``demo``."""
+    return {
         "format": FORMAT,
         "version": VERSION,
         "units": {"length": "m", "time": "s"},
@@ -259,6 +397,14 @@ def save_demonstration(demo: Demonstration, path: str | Path, digits: int = 5) -
             if k not in ("format", "version", "rate_hz", "side", "held_known")
         },
     }
+
+
+def save_demonstration(demo: Demonstration, path: str | Path, digits: int = 5) -> None:
+    """Write a recording (poses converted from the side frame back to the world frame)."""
+    world_hand = demo.frame.to_world(demo.hand_pos_m)
+    world_pos = demo.frame.to_world(demo.cube_pos_m)
+    world_quat = demo.frame.quat_to_world(demo.cube_quat_xyzw)
+    header = header_json(demo)
 
     def r(v) -> list[float]:
         return [round(float(x), digits) for x in v]
