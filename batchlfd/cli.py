@@ -223,7 +223,7 @@ def cmd_plan(args) -> int:
     start = time.perf_counter()
     out_dir = _out_dir(args.output if args.output else Path(args.domain).parent, "-o")
     domain = read_domain(args.domain)
-    scenario = load_scenario(args.scenario)
+    scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goal = _scenario_goal(scenario, args.goal, scenario_goal)
     init = robot_init_state(scenario)
     name = problem_name(domain)
@@ -724,7 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("plan", help="build the planning problem of a goal and plan it")
     s.add_argument("--domain", required=True, help="domain.pddl written by learn")
     s.add_argument("--scenario", default="thesis")
-    s.add_argument("--goal", required=True)
+    goal_arguments(s)
     s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
     s.add_argument("--timeout", type=_positive_float, default=60.0, help="planner timeout (s)")
     s.add_argument("--format", choices=("human", "json"), default="human")
@@ -844,7 +844,33 @@ def build_parser() -> argparse.ArgumentParser:
                    help="recognition: demonstrations per cell")  # fmt: skip
     s.add_argument("--format", choices=("human", "json"), default="human")
     s.set_defaults(func=cmd_bench)
+    from batchlfd.cli_ingest import add_parsers as add_ingest_parsers
+
+    add_ingest_parsers(sub)
     return p
+
+
+def goal_arguments(s: argparse.ArgumentParser, several: bool = False) -> None:
+    """--goal NAME (a goal of the scenario) or --goal-from RECORDING [--goal-at S] (the
+    human's arrangement at the end of a recording or bag, or at a time, as in the thesis)."""
+    g = s.add_mutually_exclusive_group(required=True)
+    g.add_argument("--goal", help="goal name" + ("s, comma-separated" if several else ""))
+    g.add_argument("--goal-from", metavar="RECORDING",
+                   help="the goal is the human's scene at the end of this recording or bag")  # fmt: skip
+    s.add_argument("--goal-at", type=_nonneg_float, metavar="S",
+                   help="with --goal-from: the scene at this time (s) instead of the end")  # fmt: skip
+
+
+def scenario_with_goal(args, scenario):
+    """The scenario, with the --goal-from scene added as goal ``scene`` (args.goal set)."""
+    if args.goal_from:
+        from batchlfd.goal_scene import goal_from_file, with_goal
+
+        args.goal = "scene"
+        return with_goal(scenario, args.goal, goal_from_file(args.goal_from, args.goal_at, scenario))
+    if args.goal_at is not None:
+        raise UsageError("--goal-at needs --goal-from")
+    return scenario
 
 
 def main(argv: list[str] | None = None, *, native_prints_to_stderr: bool = False) -> int:
