@@ -215,10 +215,16 @@ async def test_record_without_skill_notifies(session, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     app = BatchlfdApp(session)
     async with app.run_test(size=SIZE) as pilot:
-        await pilot.press("6", "left", "s")
+        await pilot.press("6", "s")  # nothing recorded: nothing written
+        await pilot.pause()
+        assert any("nothing recorded yet" in n.message for n in app._notifications)
+        assert not list(tmp_path.glob("*.jsonl"))
+        await pilot.press("left", "s")
         await app.workers.wait_for_complete()
         await pilot.pause()
         assert any("no complete skill" in n.message for n in app._notifications)
+        status = str(app.pane("record").query_one("#record-status").render())
+        assert "nothing learned" in status and "learning" not in status
 
 
 @sync
@@ -332,3 +338,43 @@ def test_planning_thread_stops_pyperplan_at_its_timeout(session):
     thread.join(timeout=20)
     assert not thread.is_alive() and errors and "died" in errors[0]
     assert time.monotonic() - t0 < 10 and hard._workers is None
+
+
+@sync
+async def test_escape_leaves_the_results_path_field(session):
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("5", "o")
+        assert app.focused is not None and app.focused.id == "results-path"
+        await pilot.press("x", "escape")
+        assert app.focused is None or app.focused.id != "results-path"
+        await pilot.press("2")  # the keys are the app's again
+        assert app.query_one("#tabs").active == "tab-actions"
+
+
+@sync
+async def test_screenshot_without_a_downloads_folder(session, tmp_path, monkeypatch):
+    import batchlfd.tui.app as app_module
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(app_module, "user_downloads_path", lambda: tmp_path / "no-such-dir")
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        app.deliver_screenshot("shot.svg")
+        await pilot.pause(0.5)
+    assert (tmp_path / "shot.svg").is_file()
+
+
+@sync
+async def test_quit_and_help_fit_the_footer_at_80_columns(session):
+    from textual.widgets import Footer
+
+    app = BatchlfdApp(session)
+    async with app.run_test(size=(80, 24)) as pilot:
+        for tab in "123456":
+            await pilot.press(tab)
+            await pilot.pause()
+            footer = app.screen.query_one(Footer)
+            keys = [k for k in footer.query("FooterKey") if k.region.width and k.region.right <= 80]
+            shown = {k.description for k in keys}
+            assert {"Quit", "Help"} <= shown, (tab, shown)

@@ -16,7 +16,7 @@ from textual.widgets import Static
 from batchlfd.errors import BatchLfdError
 from batchlfd.pipeline import analyse, learn_from_analyses
 from batchlfd.recording import load_demonstration, save_demonstration
-from batchlfd.tui.recorder import STEP_M, Recorder, next_recording_path
+from batchlfd.tui.recorder import PAUSE_FRAMES, STEP_M, Recorder, next_recording_path
 from batchlfd.tui.screens.actions import schema_words
 from batchlfd.tui.session import Session
 from batchlfd.tui.widgets.scene_view import SceneView
@@ -90,6 +90,11 @@ class RecordPane(Vertical, can_focus=True):
         self.redraw("cleared")
 
     def action_save(self) -> None:
+        if len(self.recorder.frames) <= PAUSE_FRAMES:  # only the still start
+            # An empty recording teaches nothing and would only be a file to delete.
+            self.notify("nothing recorded yet: move the hand, grab and release a cube",
+                        severity="warning", title="record")  # fmt: skip
+            return
         path = next_recording_path()
         try:
             save_demonstration(self.recorder.demonstration(path), path)
@@ -116,6 +121,7 @@ class RecordPane(Vertical, can_focus=True):
         if event.text is None:
             self.notify(event.error, severity="error", title="learning", timeout=8)
             self.query_one("#record-learned", Static).update(Text(event.error, "bold red"))
+            self.redraw(f"saved {event.path}; nothing learned")
             return
         self.learned_names = event.names
         names = ", ".join(event.names)
