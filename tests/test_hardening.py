@@ -32,10 +32,14 @@ class WouldRun(BaseException):
 
 @pytest.fixture(autouse=True)
 def no_batches(monkeypatch):
+    """Accepted arguments stop where the simulation would be built or run."""
+    import batchlfd.sim.worlds as worlds
+
     def refuse(*args, **kwargs):
         raise WouldRun
 
     monkeypatch.setattr(stats_module, "run_goal", refuse)
+    monkeypatch.setattr(worlds, "ArmWorlds", refuse)
 
 
 @pytest.fixture(scope="module")
