@@ -378,3 +378,28 @@ async def test_quit_and_help_fit_the_footer_at_80_columns(session):
             keys = [k for k in footer.query("FooterKey") if k.region.width and k.region.right <= 80]
             shown = {k.description for k in keys}
             assert {"Quit", "Help"} <= shown, (tab, shown)
+
+
+@sync
+async def test_names_like_markup_are_shown_as_they_are(tmp_path):
+    import shutil
+    from importlib import resources
+    from pathlib import Path
+
+    root = Path(str(resources.files("batchlfd.scenarios")))
+    text = (root / "thesis.toml").read_text().replace("[goals.goal1]", '[goals."[/]g[bold]"]')
+    (tmp_path / "odd.toml").write_text(text.replace('name = "thesis"', 'name = "[/]odd"'))
+    demo = tmp_path / "[b]demo[link=x].jsonl"
+    shutil.copy(root / "demos" / "thesis-goal1.jsonl", demo)
+    app = make_app(scenario=str(tmp_path / "odd.toml"), demos=[str(demo)], planner="pyperplan")
+    async with app.run_test(size=SIZE) as pilot:
+        for key in "123456":
+            await pilot.press(key)
+            await pilot.pause()
+        await pilot.press("4", "p")
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        app.notify("[/] a note")
+        await pilot.pause()
+        assert "[b]demo[link=x]" in static_text(app, "#demo-title")
+    assert app.return_code in (None, 0)

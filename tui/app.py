@@ -112,6 +112,11 @@ class BatchlfdApp(App):
         }
         self.push_screen(HelpScreen(sections))
 
+    def notify(self, message: str, *, title: str = "", severity="information",
+               timeout: float | None = None, markup: bool = False) -> None:  # fmt: skip
+        """Notifications show file names, cube and goal names as they are: no markup."""
+        super().notify(message, title=title, severity=severity, timeout=timeout, markup=markup)
+
     def deliver_screenshot(self, filename=None, path=None, time_format=None):
         """Screenshots go to the user's Downloads folder where there is one, else into the
         working directory (Textual would fail on a missing Downloads folder)."""

@@ -50,7 +50,7 @@ class ActionsPane(Horizontal, can_focus=True):
 
     def compose(self) -> ComposeResult:
         yield OptionList(
-            *(Option(f"{s.name} ({s.support})", id=s.name) for s in self.session.schemas),
+            *(Option(Text(f"{s.name} ({s.support})"), id=s.name) for s in self.session.schemas),
             id="schemas",
         )
         with VerticalScroll(id="schema-detail"):
@@ -83,7 +83,7 @@ class ActionsPane(Horizontal, can_focus=True):
         sources.clear_options()
         sources.add_options(
             Option(
-                f"{e.demo} #{e.index} {e.skill}({', '.join(e.objects)}) frames {e.start_frame}-{e.end_frame}"
+                Text(f"{e.demo} #{e.index} {e.skill}({', '.join(e.objects)}) frames {e.start_frame}-{e.end_frame}")
             )
             for e in s.sources
         )

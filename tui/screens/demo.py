@@ -66,7 +66,7 @@ class DemoPane(Vertical, can_focus=True):
         eps = self.query_one("#episodes", OptionList)
         eps.clear_options()
         eps.add_options(
-            Option(f"{e.index}: {e.label()}  [{e.start_frame}-{e.end_frame}]", id=str(e.index))
+            Option(Text(f"{e.index}: {e.label()}  [{e.start_frame}-{e.end_frame}]"), id=str(e.index))
             for e in a.recognition.episodes
         )
         self.frame = -1  # force a redraw even when the frame number stays the same
@@ -98,7 +98,7 @@ class DemoPane(Vertical, can_focus=True):
             Text.assemble("state: ", (phase, "bold magenta"), "   held: ", (held_name, "bold"))
         )
         atoms = format_state(state_of(a.tables, frame, demo.cube_names))
-        self.query_one("#atoms", Static).update("\n".join(atoms) or "(no true atoms)")
+        self.query_one("#atoms", Static).update(Text("\n".join(atoms) or "(no true atoms)"))
         if ep is not None:
             eps = self.query_one("#episodes", OptionList)
             idx = list(rec.episodes).index(ep)

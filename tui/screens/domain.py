@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
@@ -26,7 +27,7 @@ class DomainPane(Vertical, can_focus=True):
         with Horizontal(classes="toolbar"):
             yield Static("goal ", classes="label")
             yield Select(
-                [(g, g) for g in goals], value=goals[0], allow_blank=False, id="domain-goal"
+                [(Text(g), g) for g in goals], value=goals[0], allow_blank=False, id="domain-goal"
             )
         with Horizontal(id="pddl-columns"):
             with VerticalScroll(id="domain-scroll"):

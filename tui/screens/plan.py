@@ -54,7 +54,7 @@ class PlanPane(Vertical, can_focus=True):
         goals = self.session.goals
         with Horizontal(classes="toolbar"):
             yield Static("goal ", classes="label")
-            yield Select([(g, g) for g in goals], value=goals[0], allow_blank=False, id="plan-goal")
+            yield Select([(Text(g), g) for g in goals], value=goals[0], allow_blank=False, id="plan-goal")
             yield Static(f" planner: {self.session.planner}  (p: plan)", id="plan-status")
         with Horizontal(id="plan-body"):
             yield OptionList(id="plan-steps")
@@ -76,7 +76,7 @@ class PlanPane(Vertical, can_focus=True):
             self.query_one("#plan-goal", Select).value = goal
         goal = goal or self.goal
         self.query_one("#plan-status", Static).update(
-            f" planning {goal} with {self.session.planner} …"
+            Text(f" planning {goal} with {self.session.planner} …")
         )
         self.plan_worker(goal)
 
@@ -95,7 +95,7 @@ class PlanPane(Vertical, can_focus=True):
         steps.clear_options()
         detail = self.query_one("#plan-detail", Static)
         if event.outcome is None:
-            status.update(f" {event.goal}: error")
+            status.update(Text(f" {event.goal}: error"))
             detail.update(Text(event.error, "bold red"))
             self.notify(event.error, severity="error", title="planner")
             return
@@ -113,7 +113,7 @@ class PlanPane(Vertical, can_focus=True):
             if s.action not in schemas:
                 break
             self.states.append(apply(schemas[s.action], s.args, self.states[-1]))
-        steps.add_options(Option(f"{k + 1}. {s.text()}") for k, s in enumerate(o.plan))
+        steps.add_options(Option(Text(f"{k + 1}. {s.text()}")) for k, s in enumerate(o.plan))
         if not o.ok:
             detail.update(Text(f"{o.status}: {o.reason}", "bold red"))
         elif o.plan:
@@ -132,7 +132,7 @@ class PlanPane(Vertical, can_focus=True):
         schema = self.session.schema_by_name.get(step.action)
         detail = self.query_one("#plan-detail", Static)
         if schema is None or k + 1 >= len(self.states):
-            detail.update(f"{step.text()}: no learned schema {step.action!r} to apply")
+            detail.update(Text(f"{step.text()}: no learned schema {step.action!r} to apply"))
             return
         before, after = self.states[k], self.states[k + 1]
         bad = failed(preconditions(schema, step.args), before)

@@ -198,12 +198,12 @@ class RolloutsPane(Vertical, can_focus=True):
                     or "-"
                 )
                 table.add_row(
-                    goal,
-                    mode,
+                    Text(goal),
+                    Text(mode),
                     f"{m['success_rate']:.0%}",
                     f"{lo:.0%}-{hi:.0%}",
                     f"{m.get('mean_replans', 0):.2f}",
-                    fails,
+                    Text(fails),
                 )
                 for w in m.get("per_world", []):
                     self.worlds.append(w)
