@@ -30,6 +30,8 @@ from batchlfd.files import atomic_write_text
 from batchlfd.reference import HELD_NONE, HELD_UNKNOWN
 from batchlfd.scene import SIDES, SideFrame
 from batchlfd.symbols import cube_name_problem
+from batchlfd.values import finite as _finite
+from batchlfd.values import shown as _shown
 
 FORMAT = "batchlfd-demo"
 VERSION = 1
@@ -115,16 +117,6 @@ class _Line:
         return v
 
 
-def _finite(v) -> bool:
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an integer too large for a float
-        return False
-
-
-def _shown(v) -> str:
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _parse_json(path: str, lineno: int, text: str) -> Any:

@@ -27,6 +27,8 @@ from batchlfd.scene import (
     yaw_quat,
 )
 from batchlfd.symbols import cube_name_problem
+from batchlfd.values import finite as _finite
+from batchlfd.values import shown as _shown
 
 DEFAULT_SCENARIO = "thesis"
 # Cubes resting side by side closer than this (between faces) count as two cubes in one place.
@@ -344,13 +346,3 @@ def off_table(table: Table, sides: dict[str, SideFrame], frame: SideFrame) -> st
     return None
 
 
-def _finite(v) -> bool:
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an integer too large for a float
-        return False
-
-
-def _shown(v) -> str:
-    text = repr(v)
-    return text if len(text) <= 60 else text[:57] + "..."
