@@ -40,6 +40,11 @@ def long_recording(minutes: float, extra_cubes: int = 0) -> Demonstration:
 
 
 def run_learn_bench(minutes_list=(1, 10, 60), extra_cubes: int = 4, device: str = "cpu") -> list[dict]:
+    """The stages of :func:`batchlfd.pipeline.analyse` and learning, timed one by one: the
+    filter, the two predicate launches (Algorithm 1's and the recogniser's tolerances), the
+    recogniser and Algorithm 1 with the merge."""
+    from batchlfd.config import DEFAULT_THRESHOLDS as th
+    from batchlfd.filtering import filter_demonstration
     from batchlfd.learning import learn
     from batchlfd.pipeline import demo_tables
     from batchlfd.recognition import recognise
@@ -49,16 +54,21 @@ def run_learn_bench(minutes_list=(1, 10, 60), extra_cubes: int = 4, device: str 
     for minutes in minutes_list:
         demo = long_recording(minutes, extra_cubes)
         t0 = time.perf_counter()
-        tables = demo_tables(demo, device=device)
+        filtered = filter_demonstration(demo, th)
+        seen = filtered.demo
         t1 = time.perf_counter()
-        rec = recognise(demo, tables)
+        tables = demo_tables(seen, th.tracked(), device=device)
+        conditions = demo_tables(seen, th.recognition(), device=device)
         t2 = time.perf_counter()
-        learned = learn([(demo, tables, rec.episodes)])
+        rec = recognise(seen, tables, th, conditions, filtered.grasps)
         t3 = time.perf_counter()
+        learned = learn([(seen, tables, rec.episodes)])
+        t4 = time.perf_counter()
         rows.append({"minutes": minutes, "frames": demo.frame_count, "cubes": len(demo.cube_names),
                      "episodes": len(rec.episodes), "actions": len(learned.schemas),
-                     "predicates_s": t1 - t0, "recognition_s": t2 - t1, "learning_s": t3 - t2,
-                     "total_s": t3 - t0, "frames_per_s": demo.frame_count / (t3 - t0)})
+                     "filter_s": t1 - t0, "predicates_s": t2 - t1, "recognition_s": t3 - t2,
+                     "learning_s": t4 - t3, "total_s": t4 - t0,
+                     "frames_per_s": demo.frame_count / (t4 - t0)})  # fmt: skip
         print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 

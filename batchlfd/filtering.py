@@ -102,7 +102,7 @@ def reject_outliers(x: np.ndarray, neighbours: int, limit_m: float) -> tuple[np.
     k = min(neighbours, (n - 1) // 2)
     pad = np.concatenate([np.repeat(x[:1], k, 0), x, np.repeat(x[-1:], k, 0)])
     win = np.lib.stride_tricks.sliding_window_view(pad, 2 * k + 1, axis=0)  # (F, ..., 3, w)
-    med = np.median(win, axis=-1)
+    med = np.partition(win, k, axis=-1)[..., k]  # the median of an odd window
     bad = np.linalg.norm(x - med, axis=-1) > limit_m
     out = np.where(bad[..., None], med, x)
     return out, int(bad.sum())
