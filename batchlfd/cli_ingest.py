@@ -44,7 +44,8 @@ def _address(text: str) -> tuple[str, int]:
 
 
 def cmd_import(args) -> int:
-    from batchlfd.bags import import_bag, load_map
+    from batchlfd.bag_import import import_bag
+    from batchlfd.bag_map import load_map
     from batchlfd.recording import save_demonstration
 
     bag_map = load_map(args.map) if args.map else None
@@ -65,7 +66,8 @@ def cmd_import(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from batchlfd.bags import export_bag, load_map
+    from batchlfd.bag_export import export_bag
+    from batchlfd.bag_map import load_map
     from batchlfd.recording import load_demonstration
 
     demo = load_demonstration(args.demo)
@@ -101,7 +103,7 @@ def cmd_record(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``import``, ``export`` and ``record`` to an argparse subparsers object."""
-    from batchlfd.bags import STORAGES
+    from batchlfd.bag_map import STORAGES
 
     s = sub.add_parser("import", help="read a ROS 2 bag (MCAP or sqlite3) as a recording")
     s.add_argument("bag", help="bag directory (metadata.yaml beside .mcap/.db3) or an .mcap file")

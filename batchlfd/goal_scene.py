@@ -136,10 +136,10 @@ def goal_from_file(
 ) -> Arrangement:
     """:func:`goal_from_recording` of a recording file (.jsonl) or a ROS 2 bag (a bag
     directory or an .mcap file, read with the map that matches it, see
-    :func:`batchlfd.bags.import_bag`)."""
+    :func:`batchlfd.bag_import.import_bag`)."""
     p = Path(path)
     if p.is_dir() or p.suffix == ".mcap":
-        from batchlfd.bags import import_bag
+        from batchlfd.bag_import import import_bag
 
         demo = import_bag(p).demo
     else:

@@ -1,5 +1,5 @@
 """One line of a recording at a time: a live stream (:mod:`batchlfd.listen`) or a bag's
-header topic (:mod:`batchlfd.bags`).
+header topic (:mod:`batchlfd.bag_import`).
 
 Each line is checked by the functions the file loader itself uses
 (:func:`batchlfd.recording.parse_header`, :func:`~batchlfd.recording.parse_frame`), so a

@@ -73,7 +73,7 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
     return parse_scenario(data, label=label, source=str(path))
 
 
-class _Reader:
+class TomlReader:
     """Typed access to nested TOML tables that reports the dotted key on error."""
 
     def __init__(self, label: str) -> None:
@@ -141,7 +141,7 @@ TOP_KEYS = ("scenario", "table", "robot", "sides", "cubes", "robot_start", "huma
 
 
 def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str = "") -> Scenario:
-    r = _Reader(label)
+    r = TomlReader(label)
     r.only(data, TOP_KEYS, "")
     meta = r.table(data, "scenario", "scenario", required=False)
     r.only(meta, ("name", "description"), "scenario")
@@ -243,7 +243,7 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
 
 
 def parse_arrangement(
-    data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: _Reader
+    data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: TomlReader
 ) -> Arrangement:
     """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"}}`` to poses."""
     known = ", ".join(cube_edges)

@@ -14,14 +14,14 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from batchlfd.bags import (
+from batchlfd.bag_export import export_bag
+from batchlfd.bag_import import import_bag
+from batchlfd.bag_map import (
     DEFAULT_MAP,
     DEFAULT_MAP_TOML,
     BagError,
     BagMapError,
     ClosureSource,
-    export_bag,
-    import_bag,
     load_map,
     parse_map_text,
 )

@@ -95,7 +95,7 @@ def test_the_recording_must_have_the_scenarios_cubes(thesis, goal1):
 
 
 def test_a_goal_from_a_bag_plans_like_the_scenarios(tmp_path, thesis):
-    from batchlfd.bags import export_bag
+    from batchlfd.bag_export import export_bag
     from batchlfd.goal_scene import goal_from_file, with_goal
 
     bag = export_bag(load_demonstration(DEMOS / "thesis-goal3.jsonl"), tmp_path / "g3")

@@ -1,4 +1,4 @@
-"""ROS 2 bags in and out: tf, pose and gripper topics as a recording, read and written with
+"""ROS 2 bags in: tf, pose and gripper topics as a recording, read and written with
 ``rosbags`` (MCAP or sqlite3, no ROS install).
 
 **Import.** A map (:class:`BagMap`, a TOML file, :data:`DEFAULT_MAP_TOML`) names, for the hand
@@ -16,21 +16,13 @@ interpolated across and reported as a :class:`Gap`, not hidden. Times are the me
 header stamps (``stamps = "header"``; Bool and String have none and use the bag's log time)
 or the log time of every message (``stamps = "log"``).
 
-**Export.** A recording becomes a bag with the same messages, in the recording's world
-frame: one ``/tf`` TFMessage per frame (hand and cubes, parent ``world``), the closure as a
-Bool, the held cube as a String when the recording names it, and the recording's header line
-as a String on ``/batchlfd/recording``. Importing a bag that has that topic without a map
-uses the map that matches what export writes, so export then import gives the recording back.
-
-Errors are :class:`BagError` (a RecordingError) naming the bag, the topic and the message
-time, or :class:`BagMapError` naming the map file and key.
+Errors are :class:`~batchlfd.bag_map.BagError` (a RecordingError) naming the bag, the topic and
+the message time, or :class:`~batchlfd.bag_map.BagMapError` naming the map file and key.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
@@ -39,285 +31,26 @@ from typing import Any
 
 import numpy as np
 
-from batchlfd.errors import RecordingError
+from batchlfd.bag_map import (
+    BOOL,
+    DEFAULT_MAP,
+    END_SLACK_PERIODS,
+    HEADER_TOPIC,
+    JOINTS,
+    POSE,
+    STRING,
+    TF,
+    BagError,
+    BagImport,
+    BagMap,
+    BodySource,
+    Gap,
+    map_for_header,
+)
 from batchlfd.recording import Demonstration
-from batchlfd.recording_lines import Header, header_of, read_header
+from batchlfd.recording_lines import Header, read_header
 from batchlfd.reference import HELD_NONE, HELD_UNKNOWN
-from batchlfd.scenario import _Reader
-from batchlfd.scene import SIDES, SideFrame, quat_mul
-
-HEADER_TOPIC = "/batchlfd/recording"
-TF = "tf2_msgs/msg/TFMessage"
-POSE = "geometry_msgs/msg/PoseStamped"
-BOOL = "std_msgs/msg/Bool"
-STRING = "std_msgs/msg/String"
-JOINTS = "sensor_msgs/msg/JointState"
-STORAGES = ("mcap", "sqlite3")
-STAMPS = ("header", "log")
-# The clock may run this fraction of a period past the last message (recorded times are
-# rounded, so a recording's own last frame can fall a hair before its grid time).
-END_SLACK_PERIODS = 0.01
-
-DEFAULT_MAP_TOML = """\
-# How a ROS 2 bag maps onto a recording (this is what `batchlfd export` writes).
-world_frame = "world"          # poses are composed up to this tf frame
-tf_topic = "/tf"
-tf_static_topic = "/tf_static"
-# rate_hz = 90.0               # default: the bag's recording header, else the hand's rate
-max_gap_periods = 2.0          # a body silent for longer than this many frames is reported
-stamps = "header"              # "header": message header stamps; "log": the bag's log times
-
-[side]                         # the side's workspace frame in the world (scenario sides.*)
-name = "human"
-origin_m = [2.0, 0.0, 0.75]
-yaw_deg = 180.0
-
-[hand]
-frame = "hand"                 # a tf child frame, or: topic = "/hand/pose" (PoseStamped)
-closed_topic = "/hand/closed"  # std_msgs/msg/Bool, or sensor_msgs/msg/JointState with
-# closed_joint = "finger"      #   the joint's name and a threshold on its position:
-# closed_below = 0.01          #   closed_below = X or closed_above = X
-held_topic = "/hand/held"      # optional: std_msgs/msg/String naming the cube, "" = nothing
-
-[cubes.red]                    # cube name (its colour): a tf frame or a topic, and its edge
-frame = "red"
-edge_m = 0.05
-
-[cubes.green]
-frame = "green"
-edge_m = 0.05
-
-[cubes.blue]
-frame = "blue"
-edge_m = 0.05
-
-[cubes.yellow]
-frame = "yellow"
-edge_m = 0.05
-"""
-
-
-class BagError(RecordingError):
-    """A bag cannot be read as a recording (names the bag, the topic and the message time)."""
-
-
-class BagMapError(BagError):
-    """A bag map file is malformed (names the file and the key)."""
-
-
-@dataclass(frozen=True)
-class BodySource:
-    """Where a body's pose comes from: a tf child ``frame`` or a PoseStamped ``topic``."""
-
-    frame: str | None = None
-    topic: str | None = None
-
-    def text(self) -> str:
-        return f"tf frame {self.frame!r}" if self.frame else f"PoseStamped {self.topic}"
-
-
-@dataclass(frozen=True)
-class ClosureSource:
-    """The hand's closure: a Bool ``topic``, or a JointState ``topic`` whose ``joint`` is
-    closed when its position is below ``closed_below`` (or above ``closed_above``)."""
-
-    topic: str
-    joint: str | None = None
-    closed_below: float | None = None
-    closed_above: float | None = None
-
-    def closed(self, position: float) -> bool:
-        if self.closed_below is not None:
-            return position < self.closed_below
-        return position > self.closed_above  # type: ignore[operator]
-
-
-@dataclass(frozen=True)
-class BagMap:
-    """What in a bag is what in a recording (see :data:`DEFAULT_MAP_TOML`)."""
-
-    side: SideFrame
-    hand: BodySource
-    closure: ClosureSource
-    cubes: tuple[tuple[str, float, BodySource], ...]  # (name, edge_m, source)
-    held_topic: str | None = None
-    world_frame: str = "world"
-    tf_topic: str = "/tf"
-    tf_static_topic: str = "/tf_static"
-    rate_hz: float | None = None
-    max_gap_periods: float = 2.0
-    stamps: str = "header"
-    label: str = "<default map>"
-
-    @property
-    def cube_names(self) -> tuple[str, ...]:
-        return tuple(c[0] for c in self.cubes)
-
-    def bodies(self) -> list[tuple[str, BodySource]]:
-        return [("hand", self.hand), *((n, s) for n, _, s in self.cubes)]
-
-
-@dataclass(frozen=True)
-class Gap:
-    """A stretch (recording time, s) in which ``source`` sent nothing for ``body``."""
-
-    body: str
-    source: str
-    start_s: float
-    end_s: float
-
-    def text(self) -> str:
-        return (f"{self.body}: {self.source}: no message from {self.start_s:.3f} s to "
-                f"{self.end_s:.3f} s ({self.end_s - self.start_s:.3f} s)")  # fmt: skip
-
-
-@dataclass(frozen=True)
-class BagImport:
-    """A bag read as a recording, with the gaps found while resampling it."""
-
-    demo: Demonstration
-    gaps: tuple[Gap, ...]
-    bag_map: BagMap
-
-
-# --- the map file ------------------------------------------------------------------------
-
-
-class _MapReader(_Reader):
-    def fail(self, key: str, problem: str) -> BagMapError:  # type: ignore[override]
-        return BagMapError(f"{self.label}: {key}: {problem}")
-
-    def keys(self, data: dict, allowed: tuple[str, ...], where: str) -> None:
-        extra = sorted(set(data) - set(allowed))
-        if extra:
-            key = f"{where}.{extra[0]}" if where else extra[0]
-            raise self.fail(key, f"unknown key (expected {', '.join(allowed)})")
-
-    def source(self, data: dict, where: str) -> BodySource:
-        has_frame, has_topic = "frame" in data, "topic" in data
-        if has_frame == has_topic:
-            raise self.fail(where, "give either frame (a tf child frame) or topic (PoseStamped)")
-        if has_frame:
-            return BodySource(frame=self.name(data, "frame", f"{where}.frame").lstrip("/"))
-        return BodySource(topic=self.name(data, "topic", f"{where}.topic"))
-
-    def name(self, data: dict, key: str, full: str, default: str | None = None) -> str:
-        value = self.string(data, key, full, default)
-        if not value:
-            raise self.fail(full, "must not be empty")
-        return value
-
-
-def load_map(path: str | Path) -> BagMap:
-    """Read a map file; raises BagMapError ``FILE: KEY: problem``."""
-    label = str(path)
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise BagMapError(f"{label}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise BagMapError(f"{label}: not a text file") from None
-    return parse_map_text(text, label)
-
-
-def parse_map_text(text: str, label: str) -> BagMap:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BagMapError(f"{label}: not valid TOML: {exc}") from None
-    return parse_map(data, label)
-
-
-def parse_map(data: dict[str, Any], label: str) -> BagMap:
-    r = _MapReader(label)
-    r.keys(data, ("world_frame", "tf_topic", "tf_static_topic", "rate_hz", "max_gap_periods",
-                  "stamps", "side", "hand", "cubes"), "")  # fmt: skip
-    rate = r.number(data, "rate_hz", "rate_hz", default=0.0) or None
-    if rate is not None and rate <= 0:
-        raise r.fail("rate_hz", f"must be positive, got {rate}")
-    gap = r.number(data, "max_gap_periods", "max_gap_periods", default=2.0)
-    if gap < 1:
-        raise r.fail("max_gap_periods", f"must be at least 1 (a frame period), got {gap}")
-    stamps = r.string(data, "stamps", "stamps", default="header")
-    if stamps not in STAMPS:
-        raise r.fail("stamps", f"expected one of {', '.join(STAMPS)}, got {stamps!r}")
-
-    s = r.table(data, "side", "side")
-    r.keys(s, ("name", "origin_m", "yaw_deg"), "side")
-    side_name = r.string(s, "name", "side.name", default="human")
-    if side_name not in SIDES:
-        raise r.fail("side.name", f"expected one of {', '.join(SIDES)}, got {side_name!r}")
-    side = SideFrame(
-        name=side_name,
-        origin_m=r.vector(s, "origin_m", "side.origin_m", 3),  # type: ignore[arg-type]
-        yaw_rad=math.radians(r.number(s, "yaw_deg", "side.yaw_deg", default=0.0)),
-    )
-
-    h = r.table(data, "hand", "hand")
-    r.keys(h, ("frame", "topic", "closed_topic", "closed_joint", "closed_below",
-               "closed_above", "held_topic"), "hand")  # fmt: skip
-    hand = r.source(h, "hand")
-    closure = ClosureSource(topic=r.name(h, "closed_topic", "hand.closed_topic"))
-    if "closed_joint" in h:
-        below, above = "closed_below" in h, "closed_above" in h
-        if below == above:
-            raise r.fail("hand.closed_joint", "give one threshold: closed_below or closed_above")
-        key = "closed_below" if below else "closed_above"
-        value = r.number(h, key, f"hand.{key}")
-        closure = replace(closure, joint=r.name(h, "closed_joint", "hand.closed_joint"),
-                          **{key: value})  # fmt: skip
-    else:
-        for key in ("closed_below", "closed_above"):
-            if key in h:
-                raise r.fail(f"hand.{key}", "a threshold needs closed_joint (a JointState joint)")
-    held = r.name(h, "held_topic", "hand.held_topic") if "held_topic" in h else None
-
-    cubes_t = r.table(data, "cubes", "cubes")
-    if not cubes_t:
-        raise r.fail("cubes", "no cubes mapped (expected [cubes.NAME] tables)")
-    cubes = []
-    for name, spec in cubes_t.items():
-        where = f"cubes.{name}"
-        if not isinstance(spec, dict):
-            raise r.fail(where, 'expected a table such as {frame = "red", edge_m = 0.05}')
-        if name in ("hand", "table", "gripper"):
-            raise r.fail(where, f"{name!r} is not a usable cube name")
-        r.keys(spec, ("frame", "topic", "edge_m"), where)
-        edge = r.number(spec, "edge_m", f"{where}.edge_m")
-        if edge <= 0:
-            raise r.fail(f"{where}.edge_m", f"must be positive, got {edge}")
-        cubes.append((name, edge, r.source(spec, where)))
-    return BagMap(
-        side=side,
-        hand=hand,
-        closure=closure,
-        cubes=tuple(cubes),
-        held_topic=held,
-        world_frame=r.name(data, "world_frame", "world_frame", default="world").lstrip("/"),
-        tf_topic=r.name(data, "tf_topic", "tf_topic", default="/tf"),
-        tf_static_topic=r.name(data, "tf_static_topic", "tf_static_topic", default="/tf_static"),
-        rate_hz=rate,
-        max_gap_periods=gap,
-        stamps=stamps,
-        label=label,
-    )
-
-
-DEFAULT_MAP = parse_map_text(DEFAULT_MAP_TOML, "<default map>")
-
-
-def map_for_header(header: Header) -> BagMap:
-    """The map of what :func:`export_bag` writes for a recording with this header."""
-    return replace(
-        DEFAULT_MAP,
-        side=header.frame,
-        cubes=tuple((n, e, BodySource(frame=n))
-                    for n, e in zip(header.cube_names, header.edges_m, strict=True)),
-        held_topic=DEFAULT_MAP.held_topic if header.held_known else None,
-        rate_hz=header.rate_hz,
-        label="<the bag's recording header>",
-    )  # fmt: skip
-
+from batchlfd.scene import quat_mul
 
 # --- reading a bag -------------------------------------------------------------------------
 
@@ -719,122 +452,3 @@ def import_bag(
     return BagImport(demo, tuple(gaps), m)
 
 
-# --- writing a bag -------------------------------------------------------------------------
-
-
-def map_for_recording(demo: Demonstration) -> BagMap:
-    """The map :func:`export_bag` writes a recording with by default."""
-    return map_for_header(Header.of(demo))
-
-
-class _Messages:
-    """Builds the ROS 2 messages export writes, from poses in the world frame."""
-
-    IDENTITY = (0.0, 0.0, 0.0, 1.0)
-
-    def __init__(self, typestore) -> None:
-        self.ts, self.T = typestore, typestore.types
-
-    def cdr(self, msg) -> bytes:
-        return self.ts.serialize_cdr(msg, msg.__msgtype__)
-
-    def header(self, t_ns: int, frame_id: str):
-        stamp = self.T["builtin_interfaces/msg/Time"](sec=t_ns // 10**9, nanosec=t_ns % 10**9)
-        return self.T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
-
-    def _xyz(self, kind: str, p):
-        return self.T[kind](x=float(p[0]), y=float(p[1]), z=float(p[2]))
-
-    def _quat(self, q):
-        return self.T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]),
-                                                      z=float(q[2]), w=float(q[3]))  # fmt: skip
-
-    def transform(self, head, child: str, p, q):
-        tf = self.T["geometry_msgs/msg/Transform"](
-            translation=self._xyz("geometry_msgs/msg/Vector3", p), rotation=self._quat(q))
-        return self.T["geometry_msgs/msg/TransformStamped"](header=head, child_frame_id=child,
-                                                            transform=tf)  # fmt: skip
-
-    def pose(self, head, p, q):
-        pose = self.T["geometry_msgs/msg/Pose"](
-            position=self._xyz("geometry_msgs/msg/Point", p), orientation=self._quat(q))
-        return self.T[POSE](header=head, pose=pose)
-
-
-def _check_export(demo: Demonstration, m: BagMap) -> None:
-    where = m.label
-    if set(m.cube_names) != set(demo.cube_names):
-        raise BagMapError(f"{where}: cubes: the map has {', '.join(m.cube_names)}, the recording "
-                          f"{', '.join(demo.cube_names)}")  # fmt: skip
-    if m.closure.joint:
-        raise BagMapError(f"{where}: hand.closed_joint: export writes the closure as {BOOL}; "
-                          "a JointState map is for import only")  # fmt: skip
-    if m.held_topic and (demo.held == HELD_UNKNOWN).any():
-        raise BagMapError(f"{where}: hand.held_topic: {demo.path} does not name the held cube")
-    turn = math.remainder(m.side.yaw_rad - demo.frame.yaw_rad, math.tau)
-    if not (np.allclose(m.side.origin_m, demo.frame.origin_m) and abs(turn) < 1e-9):
-        raise BagMapError(f"{where}: side: the map's side frame differs from {demo.path}'s "
-                          f"(origin {list(demo.frame.origin_m)}, "
-                          f"yaw {math.degrees(demo.frame.yaw_rad):g} deg)")  # fmt: skip
-    if demo.frame_count and demo.t_s[0] < 0:
-        raise BagError(f"{demo.path}: times start at {demo.t_s[0]} s; bag stamps cannot be negative")
-
-
-def export_bag(
-    demo: Demonstration, path: str | Path, bag_map: BagMap | None = None, storage: str = "mcap"
-) -> Path:
-    """Write ``demo`` as a ROS 2 bag directory at ``path`` (which must not exist); returns it.
-
-    Poses go out in the recording's world frame (``demo.frame.to_world``) as the map names
-    them (default: :func:`map_for_recording`); a message's stamp and log time are its frame's
-    time in ns. The hand has no orientation in a recording: it goes out unrotated."""
-    from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-
-    path = Path(path)
-    m = bag_map or map_for_recording(demo)
-    _check_export(demo, m)
-    if storage not in STORAGES:
-        raise BagError(f"{path}: unknown storage {storage!r} (expected {', '.join(STORAGES)})")
-    if path.exists():
-        raise BagError(f"{path}: exists already, not overwriting")
-    msgs = _Messages(_typestore())
-    T = msgs.T
-    world_pos = demo.frame.to_world(demo.cube_pos_m)
-    world_quat = demo.frame.quat_to_world(demo.cube_quat_xyzw)
-    hand = demo.frame.to_world(demo.hand_pos_m)
-    index = {n: i for i, n in enumerate(demo.cube_names)}
-    # (name, source, positions (frame_count, 3), orientations (frame_count, 4))
-    bodies = [("hand", m.hand, hand, np.tile(_Messages.IDENTITY, (demo.frame_count, 1)))]
-    bodies += [(n, src, world_pos[:, index[n]], world_quat[:, index[n]]) for n, _, src in m.cubes]
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    try:
-        with Writer(path, version=8, storage_plugin=plugin) as w:
-            conn = {"header": w.add_connection(HEADER_TOPIC, STRING, typestore=msgs.ts),
-                    "closed": w.add_connection(m.closure.topic, BOOL, typestore=msgs.ts)}  # fmt: skip
-            if any(src.frame for _, src, _, _ in bodies):
-                conn["tf"] = w.add_connection(m.tf_topic, TF, typestore=msgs.ts)
-            for name, src, _, _ in bodies:
-                if src.topic:
-                    conn[name] = w.add_connection(src.topic, POSE, typestore=msgs.ts)
-            if m.held_topic:
-                conn["held"] = w.add_connection(m.held_topic, STRING, typestore=msgs.ts)
-            times_ns = [round(float(t) * 1e9) for t in demo.t_s]
-            w.write(conn["header"], times_ns[0] if times_ns else 0,
-                    msgs.cdr(T[STRING](data=json.dumps(header_of(demo)))))  # fmt: skip
-            for f, t_ns in enumerate(times_ns):
-                head = msgs.header(t_ns, m.world_frame)
-                tfs = [msgs.transform(head, src.frame, p[f], q[f])
-                       for _, src, p, q in bodies if src.frame]  # fmt: skip
-                if tfs:
-                    w.write(conn["tf"], t_ns, msgs.cdr(T[TF](transforms=tfs)))
-                for name, src, p, q in bodies:
-                    if src.topic:
-                        w.write(conn[name], t_ns, msgs.cdr(msgs.pose(head, p[f], q[f])))
-                w.write(conn["closed"], t_ns, msgs.cdr(T[BOOL](data=bool(demo.hand_closed[f]))))
-                if m.held_topic:
-                    h = int(demo.held[f])
-                    held = T[STRING](data=demo.cube_names[h] if h >= 0 else "")
-                    w.write(conn["held"], t_ns, msgs.cdr(held))
-    except WriterError as exc:
-        raise BagError(f"{path}: cannot write the bag ({exc})") from None
-    return path
