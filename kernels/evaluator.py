@@ -7,19 +7,18 @@ import warp as wp
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.kernels.predicates import (
-    CONFIG_CAPACITIES,
     HELD_NONE,
     HELD_UNKNOWN,
-    TILE_ROWS,
-    aabb_half_extents,
     evaluate_predicates,
     evaluate_predicates_packed,
+)
+from batchlfd.kernels.predicates_config import CONFIG_CAPACITIES, per_config_kernel
+from batchlfd.kernels.predicates_rows import (
+    aabb_half_extents,
     evaluate_predicates_rows,
     launch_rows_packed,
-    launch_tiled_packed,
-    per_config_kernel,
-    tiled_kernel,
 )
+from batchlfd.kernels.predicates_tile import TILE_ROWS, launch_tiled_packed, tiled_kernel
 from batchlfd.symbols import TABLE_FIELDS, PredicateTables
 
 LAYOUTS = ("packed", "bytes")

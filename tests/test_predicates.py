@@ -352,7 +352,7 @@ def test_variant_kernel_equals_per_config_kernel_on_realistic_scenes(device, var
 def test_kernel_resources(device):
     """Registers and local bytes on CUDA (from the driver), None on the CPU."""
     from batchlfd.bench_predicates import kernel_resources, kernel_resources_or_reason
-    from batchlfd.kernels.predicates import per_config_kernel
+    from batchlfd.kernels.predicates_config import per_config_kernel
 
     kernel = per_config_kernel(16)
     res = kernel_resources(kernel, device)

@@ -1,0 +1,128 @@
+"""The experimental two-pass predicate kernel (packed layout): a pass that writes every AABB
+to a scratch array, then one thread per row. No default uses it; ``bench predicates``
+compares it. Definitions: :mod:`batchlfd.kernels.predicates`."""
+
+from __future__ import annotations
+
+import warp as wp
+
+from batchlfd.kernels.predicates import HELD_UNKNOWN, aabb_half_extent, unary_bits
+from batchlfd.kernels.predicates_tile import candidate, grasp_mode, row_pair_bits
+
+
+@wp.kernel(enable_backward=False)
+def aabb_half_extents(
+    cube_half_edge: wp.array(dtype=float),
+    cube_quat_in: wp.array2d(dtype=wp.quat),
+    half_out: wp.array2d(dtype=wp.vec3),
+):
+    """Pass 1 of the two-pass kernel: each cube's AABB half extents, once."""
+    b, i = wp.tid()
+    half_out[b, i] = aabb_half_extent(cube_quat_in[b, i], cube_half_edge[i])
+
+
+@wp.kernel(enable_backward=False)
+def evaluate_predicates_rows(
+    # Model:
+    robot_base: wp.vec3,
+    reach_sq: float,
+    min_reach_sq: float,
+    contact_tol: float,
+    overlap_min: float,
+    grasp_radius_sq: float,
+    # Data in:
+    cube_pos_in: wp.array2d(dtype=wp.vec3),
+    half_in: wp.array2d(dtype=wp.vec3),
+    hand_pos_in: wp.array(dtype=wp.vec3),
+    hand_closed_in: wp.array(dtype=wp.int32),
+    held_in: wp.array(dtype=wp.int32),
+    # Data out:
+    unary_out: wp.array2d(dtype=wp.uint8),
+    above_out: wp.array2d(dtype=wp.uint32),
+    in_touch_out: wp.array2d(dtype=wp.uint32),
+    gripper_empty_out: wp.array(dtype=wp.uint8),
+):
+    """Pass 2 of the two-pass kernel, dim=(batch, n): row i of configuration b from the
+    positions and the half extents of pass 1 (the n threads of a configuration read the
+    same cube at the same step, so the loads broadcast). C(k, j) for the k in C(i, .) is
+    recomputed (few k: only cubes below i in xy contact)."""
+    b, i = wp.tid()
+    n = cube_pos_in.shape[1]
+    pi = cube_pos_in[b, i]
+    hi = half_in[b, i]
+    grasp = grasp_mode(b, hand_closed_in, held_in)
+    search = grasp == HELD_UNKNOWN
+    if search:
+        grasp = -1
+    hand = hand_pos_in[b]
+    best = float(3.0e38)
+    touch = wp.uint32(0)
+    cand = wp.uint32(0)
+    lower = wp.uint32(0)
+    rested = bool(False)
+    for j in range(n):
+        pj = cube_pos_in[b, j]
+        if search:
+            dx = pj[0] - hand[0]
+            dy = pj[1] - hand[1]
+            dz = pj[2] - hand[2]
+            dsq = dx * dx + dy * dy + dz * dz
+            if dsq <= grasp_radius_sq and dsq < best:
+                best = dsq
+                grasp = j
+        if j != i:
+            bits = row_pair_bits(pi, hi, pj, half_in[b, j], contact_tol, overlap_min)
+            bit = wp.uint32(1) << wp.uint32(j)
+            if (bits & 1) != 0:
+                touch = touch | bit
+            if (bits & 2) != 0:
+                cand = cand | bit
+            if (bits & 4) != 0:
+                lower = lower | bit
+            if (bits & 8) != 0:
+                rested = True
+    if i == 0:
+        gripper_empty_out[b] = wp.uint8(grasp < 0)
+    unary_out[b, i] = unary_bits(
+        i, pi, hi, grasp, rested, robot_base, reach_sq, min_reach_sq, contact_tol
+    )
+    in_touch_out[b, i] = touch
+    above = lower
+    if above != wp.uint32(0):
+        for k in range(n):
+            if (cand & (wp.uint32(1) << wp.uint32(k))) != wp.uint32(0):
+                pk = cube_pos_in[b, k]
+                hk = half_in[b, k]
+                for j in range(n):
+                    bit = wp.uint32(1) << wp.uint32(j)
+                    # Nested: Warp evaluates both operands of "and", so this skips the test.
+                    if (above & bit) != wp.uint32(0) and j != k:  # noqa: SIM102
+                        if candidate(pk, hk, cube_pos_in[b, j], half_in[b, j], contact_tol,
+                                     overlap_min):  # fmt: skip
+                            above = above & ~bit
+    above_out[b, i] = above
+
+
+def launch_rows_packed(model: tuple, inputs: tuple, outputs: tuple, device: str,
+                       scratch=None, record_cmd: bool = False):  # fmt: skip
+    """The two-pass kernel (arguments as :func:`launch_tiled_packed`): pass 1 writes the
+    (batch, n) vec3 half extents to `scratch` (allocated when None or of another shape),
+    pass 2 the packed tables. Returns the scratch array for reuse and, with `record_cmd`
+    (then nothing runs), the two recorded launches, in order."""
+    pos, quat, hand, closed, held = inputs
+    batch, n = pos.shape
+    if n > 32:
+        raise ValueError(f"the packed layout takes up to 32 cubes, not {n}")
+    if scratch is None or scratch.shape != (batch, n):
+        scratch = wp.empty((batch, n), dtype=wp.vec3, device=device)
+    first = wp.launch(aabb_half_extents, dim=(batch, n), inputs=[model[0], quat],
+                      outputs=[scratch], device=device, record_cmd=record_cmd)  # fmt: skip
+    second = wp.launch(
+        evaluate_predicates_rows,
+        dim=(batch, n),
+        inputs=[*model[1:], pos, scratch, hand, closed, held],
+        outputs=list(outputs),
+        device=device,
+        record_cmd=record_cmd,
+    )
+    return (scratch, [first, second]) if record_cmd else scratch
