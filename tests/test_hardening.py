@@ -407,7 +407,7 @@ def test_results_files_are_checked_before_the_ui_starts(tmp_path, capsys):
             path.write_text(json.dumps(data))
         code, err = run(capsys, ["tui", "--results", str(path)])
         assert code == 1 and name in err and len(err.strip().splitlines()) == 1, (name, err)
-    from batchlfd.tui.screens.rollouts import load_results
+    from batchlfd.results import load_results
 
     path = tmp_path / "good.json"
     path.write_text(json.dumps(good))

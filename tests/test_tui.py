@@ -205,7 +205,7 @@ async def test_record_pick_and_release_and_learn(session, tmp_path, monkeypatch)
         await pilot.press("s")
         await app.workers.wait_for_complete()
         await pilot.pause()
-        assert (tmp_path / "recorded-1.jsonl").exists()
+        assert (tmp_path / "recordings" / "recorded-1.jsonl").exists()
         assert {"pick", "release"} <= set(record.learned_names)
         assert any("learned" in n.message for n in app._notifications)
 
@@ -403,3 +403,308 @@ async def test_names_like_markup_are_shown_as_they_are(tmp_path):
         await pilot.pause()
         assert "[b]demo[link=x]" in static_text(app, "#demo-title")
     assert app.return_code in (None, 0)
+
+
+# Issue 25: playback, record -> learn -> plan, Fig. 6 and the world list.
+
+
+def rich_results_file(directory, name="results.json"):
+    """Two goals; goal1 has failures of two causes, a failed check and replans."""
+
+    def world(w, outcome, events, replans=0, actions=2):
+        return {"world": w, "outcome": outcome, "replans": replans, "actions": actions,
+                "events": events}  # fmt: skip
+
+    plan = {"kind": "plan", "status": "solved", "plan": ["pick(green)", "stack(green, red)"]}
+    act = {"kind": "action", "action": "pick(green)", "status": "done", "steps": 1500}
+    bad_post = {"kind": "check", "check": "post", "action": "pick(green)", "ok": False,
+                "failed": ["is_grasped(green) expected true"]}  # fmt: skip
+    stop = {"kind": "stop", "outcome": "success"}
+    unsolvable = {"kind": "stop", "outcome": "unsolvable", "reason": "no plan",
+                  "seen": ["green on the table beside red"]}  # fmt: skip
+
+    def mode(name, successes, ci, wall_s, per_world, failures):
+        return {"mode": name, "worlds": 3, "successes": successes, "success_rate": successes / 3,
+                "wilson95": ci, "mean_replans": 0.0, "failures": failures, "wall_s": wall_s,
+                "per_world": per_world}  # fmt: skip
+
+    data = {
+        "scenario": "thesis", "worlds": 3, "batch": 3, "perturb": "default", "seed": 7,
+        "device": "cpu", "max_replans": 5,
+        "goals": {
+            "goal1": {
+                "open-loop": mode("open-loop", 1, [0.06, 0.79], 12.5, [
+                    world(0, "success", [plan, act, stop]),
+                    world(1, "goal-not-reached", [plan, act, {"kind": "perturbation", "cube":
+                          "green", "what": "drop"}, {"kind": "stop", "outcome": "goal-not-reached"}]),
+                    world(2, "goal-not-reached", [plan, {"kind": "stop", "outcome": "goal-not-reached"}]),
+                ], {"goal-not-reached": 2}),
+                "error-handling": mode("error-handling", 2, [0.21, 0.94], 20.5, [
+                    world(0, "success", [plan, act, bad_post, plan, act, stop], replans=1, actions=4),
+                    world(1, "unsolvable", [plan, act, bad_post, unsolvable], replans=2, actions=1),
+                    world(2, "success", [plan, act, stop]),
+                ], {"unsolvable": 1}),
+            },
+            "goal2": {
+                "open-loop": mode("open-loop", 3, [0.44, 1.0], 9.0, [], {}),
+                "error-handling": mode("error-handling", 3, [0.44, 1.0], 9.5, [], {}),
+            },
+        },
+    }  # fmt: skip
+    path = directory / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+@sync
+async def test_play_pause_follows_the_recordings_timestamps(session):
+    from batchlfd.tui.playback import frame_at
+
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        demo = app.pane("demo")
+        demo.clock = clock = FakeClock()
+        t_s = demo.analysis.demo.t_s
+        await pilot.press("space")
+        assert demo.playing and "▶" in static_text(app, "#demo-title")
+        clock.now_s += 1.5
+        demo.tick()
+        assert demo.frame == frame_at(t_s, t_s[0] + 1.5) > 0
+        await pilot.press("space")  # pause
+        assert not demo.playing and "▶" not in static_text(app, "#demo-title")
+        paused_at = demo.frame
+        clock.now_s += 5.0
+        demo.tick()
+        await pilot.pause()
+        assert demo.frame == paused_at
+        # Playing on past the end stops at the last frame; play from there starts again.
+        await pilot.press("space")
+        clock.now_s += float(t_s[-1] - t_s[0]) + 1.0
+        demo.tick()
+        assert demo.frame == demo.analysis.demo.frame_count - 1 and not demo.playing
+        await pilot.press("space")
+        assert demo.frame == 0 and demo.playing
+        await pilot.press("space")
+
+
+@sync
+async def test_home_end_and_go_to_a_frame_or_a_time(session):
+    from batchlfd.tui.playback import frame_at
+
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        demo = app.pane("demo")
+        last = demo.analysis.demo.frame_count - 1
+        await pilot.press("end")
+        assert demo.frame == last and f"frame {last}/{last}" in static_text(app, "#demo-title")
+        await pilot.press("home")
+        assert demo.frame == 0
+        await pilot.press("g")
+        assert type(app.screen).__name__ == "GoToScreen"
+        await pilot.press(*"frame 630", "enter")
+        assert demo.frame == 630 and type(app.screen).__name__ != "GoToScreen"
+        await pilot.press("g", *"7.0 s", "enter")
+        t_s = demo.analysis.demo.t_s
+        assert demo.frame == frame_at(t_s, t_s[0] + 7.0) and abs(t_s[demo.frame] - 7.0) < 0.05
+        await pilot.press("g", *"99999", "enter")
+        await pilot.pause()
+        assert demo.frame == frame_at(t_s, t_s[0] + 7.0)
+        assert any(f"frames 0-{last}" in n.message for n in app._notifications)
+        await pilot.press("g", "1", "escape")
+        assert type(app.screen).__name__ != "GoToScreen" and demo.frame != 1
+
+
+def test_parse_position():
+    import numpy as np
+
+    from batchlfd.tui.playback import parse_position
+
+    t_s = np.arange(100) / 10.0  # 10 Hz, 9.9 s
+    assert parse_position("42", t_s) == 42
+    assert parse_position("frame 42", t_s) == 42
+    assert parse_position("f42", t_s) == 42
+    assert parse_position("7.0 s", t_s) == 70
+    assert parse_position("7s", t_s) == 70
+    assert parse_position("t=7.05", t_s) == 70  # the frame at or before the time
+    assert parse_position("2.5", t_s) == 25
+    for bad in ("frame 100", "12 s", "soon", "-3"):
+        with pytest.raises(ValueError, match=r"frames 0-99|lasts 9.90 s|say a frame"):
+            parse_position(bad, t_s)
+
+
+@sync
+async def test_previous_and_next_demonstration(session):
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        demo = app.pane("demo")
+        await pilot.press("d")
+        assert demo.demo_index == 1
+        await pilot.press("D")
+        assert demo.demo_index == 0
+        await pilot.press("D")  # before the first: the last
+        assert demo.demo_index == len(session.analyses) - 1
+        assert f"({len(session.analyses)}/{len(session.analyses)})" in static_text(app, "#demo-title")
+
+
+@sync
+async def test_saved_recording_joins_the_demos_and_is_learned_and_planned(session, tmp_path):
+    from batchlfd.tui.recorder import STEP_M
+
+    record_dir = tmp_path / "takes"
+    app = BatchlfdApp(session, record_dir=record_dir)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("6")
+        recorder = app.pane("record").recorder  # the keys of the test above, without the keys
+        for _ in range(6):
+            recorder.move(STEP_M, 0.0)
+        recorder.grab_or_release()
+        for _ in range(4):
+            recorder.move(0.0, STEP_M)
+        recorder.grab_or_release()
+        await pilot.press("s")
+        for _ in range(2):  # learning, then planning with the new domain (nobody pressed p)
+            await app.workers.wait_for_complete()
+            await pilot.pause()
+        saved = record_dir / "recorded-1.jsonl"
+        assert saved.is_file()
+        new = app.session
+        assert new is not session and len(session.analyses) == 3  # the caller's is untouched
+        assert [a.demo.name for a in new.analyses][-1] == "recorded-1" and len(new.analyses) == 4
+        assert app.pane("record").learned_names and set(app.pane("record").learned_names) <= {
+            s.name for s in new.schemas
+        }
+        demo = app.pane("demo")
+        assert "recorded-1" in static_text(app, "#demo-title") and "(4/4)" in static_text(
+            app, "#demo-title"
+        )
+        actions = app.pane("actions")
+        assert actions.session is new and actions.current is new.schemas[0]
+        assert actions.current.name == "pick"
+        assert any(e.demo == "recorded-1" for e in actions.current.sources)
+        sources = app.query_one("#sources", OptionList)
+        prompts = [str(sources.get_option_at_index(i).prompt) for i in range(sources.option_count)]
+        assert any(p.startswith("recorded-1 #0 pick(green)") for p in prompts), prompts
+        assert app.query_one("#domain-text").pddl_text == new.domain_text()
+        plan = app.pane("plan")
+        assert plan.session is new and plan.outcome is not None and plan.outcome.status == "solved"
+        assert "4 demos" in app.sub_title
+        demo.show_frames("recorded-1", 5)
+        assert demo.frame == 5
+
+
+def test_demo_paths_add_to_the_shipped_ones_unless_only(tmp_path):
+    from batchlfd.tui.session import demo_paths, shipped_demos
+
+    extra = tmp_path / "mine.jsonl"
+    shipped = shipped_demos()
+    assert demo_paths() == shipped
+    assert demo_paths([extra]) == [*shipped, extra]
+    assert demo_paths([extra, shipped[0]]) == [*shipped, extra]  # one file counts once
+    assert demo_paths([extra], only=True) == [extra]
+
+
+def test_tui_options_are_checked_before_the_ui_starts(tmp_path, capsys):
+    from batchlfd.cli import main
+
+    assert main(["tui", "--only"]) == 2
+    assert "--only needs --demo" in capsys.readouterr().err
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    assert main(["tui", "--record-dir", str(a_file)]) == 2
+    assert "--record-dir" in capsys.readouterr().err
+
+
+@sync
+async def test_rollouts_filter_and_sort_worlds(session, tmp_path):
+    app = BatchlfdApp(session, results=str(rich_results_file(tmp_path)))
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("5")
+        rollouts = app.pane("rollouts")
+        assert len(rollouts.worlds) == len(rollouts.shown) == 6
+        names = list(rollouts.filters)
+        assert names == ["all", "failed", "cause goal-not-reached", "cause unsolvable",
+                         "failed checks", "replanned", "success"]  # fmt: skip
+        expected = {"failed": 3, "cause goal-not-reached": 2, "cause unsolvable": 1,
+                    "failed checks": 2, "replanned": 2, "success": 3}  # fmt: skip
+        for name in names[1:]:
+            await pilot.press("f")
+            assert rollouts.filter_name == name
+            assert len(rollouts.shown) == expected[name], name
+            assert f"{expected[name]} of 6 worlds" in static_text(app, "#world-filter")
+        await pilot.press("F", "F", "F")  # back to cause unsolvable
+        assert [r.outcome for r in rollouts.shown] == ["unsolvable"]
+        await pilot.press("f", "f", "f", "f")  # round to all
+        assert rollouts.filter_name == "all"
+        await pilot.press("s")
+        assert rollouts.sort_name == "replans ↓"
+        assert [r.replans for r in rollouts.shown] == [2, 1, 0, 0, 0, 0]
+        assert "goal1 EH 1" in str(app.query_one("#worlds").get_row_at(0)[0])
+        await pilot.press("s", "s")
+        assert rollouts.sort_name == "outcome"
+        assert [r.outcome for r in rollouts.shown][:3] == [
+            "goal-not-reached", "goal-not-reached", "unsolvable"
+        ]  # fmt: skip
+
+
+@sync
+async def test_rollouts_show_the_run_and_why_a_world_failed(session, tmp_path):
+    app = BatchlfdApp(session, results=str(rich_results_file(tmp_path)))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("5")
+        details = static_text(app, "#run-details")
+        for part in ("thesis", "perturbations default", "seed 7", "device cpu", "wall 51.5 s"):
+            assert part in details
+        await pilot.press("w", "down")  # goal1 open-loop world 1: no checks, the stop says
+        summary = static_text(app, "#world-summary").splitlines()
+        assert summary[0].startswith("stop  goal-not-reached")
+        await pilot.press("down", "down", "down")  # goal1 error-handling world 1
+        summary = static_text(app, "#world-summary").splitlines()
+        assert summary[0] == "✗ post-check pick(green): is_grasped(green) expected true"
+        assert "unsolvable" in summary[-1] and "mode wall 20.5 s" in " ".join(summary)
+        box = app.query_one("#world-summary")
+        assert box.region.height >= 1 and box.region.bottom <= 24 - 1  # above the footer
+
+
+@sync
+async def test_fig6_shows_each_goal_and_mode_with_its_interval(session, tmp_path):
+    app = BatchlfdApp(session, results=str(rich_results_file(tmp_path)))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.press("5")
+        chart = app.query_one("#fig6")
+        assert chart.region.height > 0  # at 80 columns Fig. 6 shows, the table after c
+        lines = str(chart.render()).splitlines()
+        bars = [line for line in lines if "▕" in line]
+        assert len(bars) == 4
+        for line, (goal, mode, ci) in zip(bars, [
+            ("goal1", "OL", "33% 6%-79%"), ("", "EH", "67% 21%-94%"),
+            ("goal2", "OL", "100% 44%-100%"), ("", "EH", "100% 44%-100%"),
+        ], strict=True):  # fmt: skip
+            assert line.split()[0] == (goal or mode) and f" {mode} " in f" {line} "
+            assert line.rstrip().endswith(ci) and "●" in line
+        assert "├" in bars[0] and "┤" in bars[0]
+        await pilot.press("c")
+        assert chart.region.height == 0 and app.query_one("#rates").region.height > 0
+
+
+def test_snapshot_demo_80x24(snap_compare, session):
+    assert snap_compare(BatchlfdApp(session), terminal_size=(80, 24), press=["n", "right"])
+
+
+def test_snapshot_demo_120x40(snap_compare, session):
+    assert snap_compare(BatchlfdApp(session), terminal_size=(120, 40), press=["d", "n", "n"])
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)], ids=["80x24", "120x40"])
+def test_snapshot_rollouts(snap_compare, session, tmp_path, monkeypatch, size):
+    monkeypatch.chdir(tmp_path)  # the path shown is the same on every machine
+    rich_results_file(tmp_path)
+    app = BatchlfdApp(session, results="results.json")
+    assert snap_compare(app, terminal_size=size, press=["5", "w", "down", "down", "down", "down"])

@@ -17,7 +17,7 @@ from textual.binding import Binding, BindingType
 from textual.widgets import Footer, TabbedContent, TabPane
 
 from batchlfd.tui.commands import BatchlfdCommands
-from batchlfd.tui.messages import JumpToFrames
+from batchlfd.tui.messages import JumpToFrames, Relearned
 from batchlfd.tui.screens.actions import ActionsPane
 from batchlfd.tui.screens.demo import DemoPane
 from batchlfd.tui.screens.domain import DomainPane
@@ -60,11 +60,18 @@ class BatchlfdApp(App):
         Binding("ctrl+q", "quit", "Quit"),
     ]
 
-    def __init__(self, session: Session, results: str | None = None) -> None:
+    def __init__(
+        self, session: Session, results: str | None = None, record_dir: str | Path | None = None
+    ) -> None:
         super().__init__()
         self.session = session
         self.results = results
-        self.sub_title = f"scenario {session.scenario.name}, {len(session.analyses)} demos, planner {session.planner}"
+        self.record_dir = record_dir
+        self.set_sub_title()
+
+    def set_sub_title(self) -> None:
+        s = self.session
+        self.sub_title = f"scenario {s.scenario.name}, {len(s.analyses)} demos, planner {s.planner}"
 
     def compose(self) -> ComposeResult:
         with TabbedContent(id="tabs"):
@@ -72,6 +79,8 @@ class BatchlfdApp(App):
                 with TabPane(title, id=f"tab-{tab}"):
                     if tab == "rollouts":
                         yield RolloutsPane(self.results, id=tab)
+                    elif tab == "record":
+                        yield RecordPane(self.session, self.record_dir, id=tab)
                     else:
                         yield PANES[tab](self.session, id=tab)
         yield Footer()
@@ -105,6 +114,18 @@ class BatchlfdApp(App):
         self.action_open_tab("plan")
         self.pane("plan").action_plan(goal)
 
+    def action_demo_go_to(self) -> None:
+        self.action_open_tab("demo")
+        self.pane("demo").action_go_to()
+
+    def action_demo_play(self) -> None:
+        self.action_open_tab("demo")
+        self.pane("demo").action_play()
+
+    def action_rollouts_chart(self) -> None:
+        self.action_open_tab("rollouts")
+        self.pane("rollouts").action_chart()
+
     def action_help(self) -> None:
         sections = {
             "everywhere": [b for b in self.BINDINGS if b.description],
@@ -125,6 +146,19 @@ class BatchlfdApp(App):
             path = str(downloads) if downloads.is_dir() else os.getcwd()
         return super().deliver_screenshot(filename, path, time_format)
 
+    def on_relearned(self, message: Relearned) -> None:
+        """Saved recordings joined the session: every screen takes the new session (the
+        Demonstration screen shows the newest recording, the Plan screen plans again)."""
+        if message.session is not None:
+            old, self.session = self.session, message.session
+            newest = self.session.analyses[-1].demo.name
+            self.pane("demo").set_session(self.session, show=newest)
+            for tab in ("actions", "domain", "plan", "record"):
+                self.pane(tab).set_session(self.session)
+            self.set_sub_title()
+            old.close()  # its planner worker; the new session starts its own
+        self.pane("record").show_learned(message)
+
     def on_jump_to_frames(self, message: JumpToFrames) -> None:
         if self.pane("demo").show_frames(message.demo, message.frame):
             self.action_open_tab("demo")
@@ -138,7 +172,11 @@ def make_app(
     domain: str | Path | None = None,
     results: str | Path | None = None,
     planner: str = "pyperplan",
+    record_dir: str | Path | None = None,
 ) -> BatchlfdApp:
-    """Load and learn everything (the slow part, before the UI starts) and build the app."""
+    """Load and learn everything (the slow part, before the UI starts) and build the app.
+    ``demos``: exactly these recordings (None: the shipped ones); ``record_dir``: where the
+    Record screen saves (None: ``recordings/`` under the working directory, made at the first
+    save)."""
     session = load_session(scenario, demos, domain, planner)
-    return BatchlfdApp(session, str(results) if results is not None else None)
+    return BatchlfdApp(session, str(results) if results is not None else None, record_dir)

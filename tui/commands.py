@@ -1,4 +1,5 @@
-"""Command palette: open a screen, plan a goal."""
+"""Command palette: open a screen, plan a goal, go to a frame or time, switch the Rollouts
+chart."""
 
 from __future__ import annotations
 
@@ -22,6 +23,14 @@ class BatchlfdCommands(Provider):
             )
             for goal in app.session.goals
         ]
+        out += [
+            ("Go to a frame or time", app.action_demo_go_to,
+             "on the Demonstration screen: frame 630, or 7.0 s"),
+            ("Play/pause the demonstration", app.action_demo_play,
+             "at the recording's own speed"),
+            ("Rollouts: Fig. 6 or table", app.action_rollouts_chart,
+             "success per goal and mode with Wilson intervals, or the table of numbers"),
+        ]  # fmt: skip
         return out
 
     async def discover(self) -> Hits:

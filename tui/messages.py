@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from textual.message import Message
+
+if TYPE_CHECKING:
+    from batchlfd.tui.session import Session
 
 
 class JumpToFrames(Message):
@@ -11,3 +16,17 @@ class JumpToFrames(Message):
     def __init__(self, demo: str, frame: int) -> None:
         super().__init__()
         self.demo, self.frame = demo, frame
+
+
+class Relearned(Message):
+    """Saved recordings (``paths``) joined the session's demonstrations: ``session`` is the
+    session with them, its domain learned again from all recordings (None when learning
+    failed: ``error`` says why). ``taught`` names the actions the new recordings support;
+    ``error`` is also set when they taught nothing (the session then has them, unlearned)."""
+
+    def __init__(
+        self, session: Session | None, paths: tuple[str, ...], taught: tuple[str, ...] = (),
+        error: str = "",
+    ) -> None:  # fmt: skip
+        super().__init__()
+        self.session, self.paths, self.taught, self.error = session, paths, taught, error

@@ -10,7 +10,7 @@ import threading
 import warnings
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -35,6 +35,19 @@ warnings.filterwarnings("ignore", message="Pyperplan does not support timeout")
 def shipped_demos() -> list[Path]:
     root = resources.files("batchlfd.scenarios").joinpath("demos")
     return sorted(Path(str(p)) for p in root.iterdir() if p.name.endswith(".jsonl"))
+
+
+def demo_paths(extra: Sequence[str | Path] = (), only: bool = False) -> list[Path]:
+    """The recordings a session starts with: the shipped ones, then ``extra`` (a file given
+    twice counts once); with ``only``, ``extra`` alone."""
+    paths = [Path(p) for p in extra] if only else [*shipped_demos(), *map(Path, extra)]
+    seen: set[Path] = set()
+    out = []
+    for p in paths:
+        if p.resolve() not in seen:
+            seen.add(p.resolve())
+            out.append(p)
+    return out
 
 
 def action_pddl(text: str, name: str) -> str:
@@ -120,6 +133,22 @@ class Session:
                 self._workers = None
             finally:
                 self._workers_lock.release()
+
+    def with_recordings(self, added: Sequence[DemoAnalysis]) -> Session:
+        """A new session whose demonstrations are these and ``added``, and whose domain is
+        learned again from all of them (a ``--domain`` file given at start is then no longer
+        used). When no added recording has a recognised skill, the domain stays as it was.
+        This session, its planner worker included, is left as it is; slow (learning), so
+        the TUI calls it in a worker thread. Raises RecognitionError when nothing is learned."""
+        analyses = [*self.analyses, *added]
+        if not any(a.recognition.episodes for a in added):
+            return replace(self, analyses=analyses, goal_atoms=dict(self.goal_atoms))
+        learned, analyses = learn_from_analyses(analyses)
+        return replace(
+            self, analyses=analyses, schemas=learned.schemas,
+            domain=build_domain(list(learned.schemas)), learned=learned,
+            goal_atoms=dict(self.goal_atoms),
+        )  # fmt: skip
 
     def demo_index(self, name: str) -> int | None:
         for i, a in enumerate(self.analyses):

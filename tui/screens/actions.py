@@ -65,13 +65,35 @@ class ActionsPane(Horizontal, can_focus=True):
     def focus_default(self) -> None:
         self.query_one("#schemas", OptionList).focus()
 
+    def set_session(self, session: Session) -> None:
+        """The actions of a new session; the one shown stays shown where it still exists."""
+        shown = self.current.name if self.current is not None else None
+        self.session = session
+        schemas = self.query_one("#schemas", OptionList)
+        schemas.clear_options()
+        schemas.add_options(Option(Text(f"{s.name} ({s.support})"), id=s.name)
+                            for s in session.schemas)  # fmt: skip
+        names = [s.name for s in session.schemas]
+        self.current = None
+        if names:
+            index = names.index(shown) if shown in names else 0
+            schemas.highlighted = index
+            self.show_schema(session.schemas[index])
+        else:
+            self.show_empty()
+
     def on_mount(self) -> None:
         if self.session.schemas:
             self.show_schema(self.session.schemas[0])
         else:
-            self.query_one("#schema-words", Static).update(
-                "no learned actions (domain without actions.json)"
-            )
+            self.show_empty()
+
+    def show_empty(self) -> None:
+        self.query_one("#schema-words", Static).update(
+            "no learned actions (domain without actions.json)"
+        )
+        self.query_one("#schema-pddl", PddlView).show("")
+        self.query_one("#sources", OptionList).clear_options()
 
     def show_schema(self, s: ActionSchema) -> None:
         self.current = s

@@ -1,8 +1,11 @@
-"""Demonstration: scrub a recording frame by frame or episode by episode, with the scene,
-the recogniser's phase, the true atoms and the recognised episodes."""
+"""Demonstration: play a recording at its real speed or scrub it frame by frame, episode
+by episode or to a frame or time, with the scene, the recogniser's phase, the true atoms and
+the recognised episodes."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import ClassVar
 
 from rich.text import Text
@@ -15,6 +18,8 @@ from textual.widgets.option_list import Option
 
 from batchlfd.recognition import Phase
 from batchlfd.symbols import format_state, state_of
+from batchlfd.tui.playback import Playback, parse_position
+from batchlfd.tui.screens.goto import GoToScreen
 from batchlfd.tui.session import Session
 from batchlfd.tui.widgets.scene_view import SceneView
 from batchlfd.tui.widgets.timeline import Timeline
@@ -22,20 +27,33 @@ from batchlfd.tui.widgets.timeline import Timeline
 
 class DemoPane(Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("right", "step(1)", "Next frame"),
+        Binding("space", "play", "Play/pause"),
+        Binding("right", "step(1)", "Next frame", show=False),
         Binding("left", "step(-1)", "Prev frame", show=False),
         Binding("shift+right", "step(10)", "+10 frames", show=False),
         Binding("shift+left", "step(-10)", "-10 frames", show=False),
-        Binding("n", "episode(1)", "Next episode"),
+        Binding("home", "go(0)", "First frame", show=False),
+        Binding("end", "go(-1)", "Last frame", show=False),
+        Binding("g", "go_to", "Go to frame/time"),
+        Binding("n", "episode(1)", "Next episode", show=False),
         Binding("p", "episode(-1)", "Prev episode", show=False),
-        Binding("d", "next_demo", "Next demo"),
+        Binding("d", "demo(1)", "Next demo"),
+        Binding("D,shift+d", "demo(-1)", "Prev demo", key_display="shift+d", show=False),
     ]
+    REDRAW_HZ = 30.0  # playback redraws at most this often; frames follow the timestamps
     frame: reactive[int] = reactive(0)
 
     def __init__(self, session: Session, **kwargs) -> None:
         super().__init__(**kwargs)
         self.session = session
         self.demo_index = 0
+        self.clock: Callable[[], float] = time.monotonic  # wall-clock seconds (tests set it)
+        self.playback: Playback | None = None
+        self._timer = None
+
+    @property
+    def playing(self) -> bool:
+        return self.playback is not None
 
     @property
     def analysis(self):
@@ -56,7 +74,16 @@ class DemoPane(Vertical, can_focus=True):
     def on_mount(self) -> None:
         self.load_demo(0)
 
+    def set_session(self, session: Session, show: str | None = None) -> None:
+        """Show the demonstrations of a new session: recording ``show`` if given, else the
+        one shown before (by name), else the first."""
+        name = show or (self.analysis.demo.name if self.session.analyses else None)
+        self.session = session
+        index = session.demo_index(name) if name else None
+        self.load_demo(index or 0, self.frame if index is not None and show is None else 0)
+
     def load_demo(self, index: int, frame: int = 0) -> None:
+        self.pause(redraw=False)  # another recording: playback stops
         if not self.session.analyses:
             self.query_one("#demo-title", Static).update("no demonstrations loaded")
             return
@@ -84,10 +111,11 @@ class DemoPane(Vertical, can_focus=True):
         ep = self.episode_at(frame)
         self.query_one("#demo-title", Static).update(
             Text.assemble(
+                ("▶ " if self.playing else "", "bold green"),
                 (f"{demo.name}", "bold"),
                 f"  ({self.demo_index + 1}/{len(self.session.analyses)})  ",
                 (f"frame {frame}/{demo.frame_count - 1}", "bold cyan"),
-                f"  t={demo.t_s[frame]:.2f} s  ",
+                f"  t={demo.t_s[frame] - demo.t_s[0]:.2f}/{demo.t_s[-1] - demo.t_s[0]:.2f} s  ",
                 (f"episode {ep.index}: {ep.label()}" if ep else "between episodes", "italic"),
             )
         )
@@ -111,9 +139,73 @@ class DemoPane(Vertical, can_focus=True):
                 return e
         return None
 
+    def seek(self, frame: int) -> None:
+        """Show ``frame`` (clamped to the recording); playback goes on from there."""
+        if not self.session.analyses:
+            return
+        self.frame = min(max(0, frame), self.analysis.demo.frame_count - 1)
+        if self.playing:
+            self.playback = Playback(self.analysis.demo.t_s, self.frame, self.clock())
+
     def action_step(self, delta: int) -> None:
+        self.seek(self.frame + delta)
+
+    def action_go(self, frame: int) -> None:
+        """Frame ``frame``; a negative one counts from the end (-1: the last)."""
         if self.session.analyses:
-            self.frame = min(max(0, self.frame + delta), self.analysis.demo.frame_count - 1)
+            self.seek(frame if frame >= 0 else self.analysis.demo.frame_count + frame)
+
+    def action_play(self) -> None:
+        if self.playing:
+            self.pause()
+        elif self.session.analyses:
+            demo = self.analysis.demo
+            if self.frame >= demo.frame_count - 1:
+                self.frame = 0  # from the end, play starts again
+            self.playback = Playback(demo.t_s, self.frame, self.clock())
+            self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self.tick)
+            self.refresh_title()
+
+    def pause(self, redraw: bool = True) -> None:
+        if self._timer is not None:
+            self._timer.stop()
+            self._timer = None
+        if self.playback is not None:
+            self.playback = None
+            if redraw:
+                self.refresh_title()
+
+    def tick(self) -> None:
+        """Show the frame of now; stop at the end of the recording."""
+        if self.playback is None:
+            return
+        now = self.clock()
+        frame = self.playback.frame(now)
+        if frame != self.frame:
+            self.frame = frame
+        if self.playback.done(now):
+            self.pause()
+
+    def refresh_title(self) -> None:
+        if self.session.analyses and self.frame >= 0:
+            frame, self.frame = self.frame, -1
+            self.frame = frame
+
+    def action_go_to(self) -> None:
+        if not self.session.analyses:
+            return
+        demo = self.analysis.demo
+        hint = (f"{demo.name}: frames 0-{demo.frame_count - 1}, "
+                f"{demo.t_s[-1] - demo.t_s[0]:.2f} s (enter: go, esc: cancel)")  # fmt: skip
+        self.app.push_screen(GoToScreen(hint), self.go_to)
+
+    def go_to(self, text: str | None) -> None:
+        if not text or not text.strip() or not self.session.analyses:
+            return
+        try:
+            self.seek(parse_position(text, self.analysis.demo.t_s))
+        except ValueError as exc:
+            self.notify(str(exc), severity="warning", title="go to")
 
     def action_episode(self, delta: int) -> None:
         if not self.session.analyses:
@@ -122,15 +214,15 @@ class DemoPane(Vertical, can_focus=True):
         if delta > 0:
             later = [s for s in starts if s > self.frame]
             if later:
-                self.frame = later[0]
+                self.seek(later[0])
         else:
             earlier = [s for s in starts if s < self.frame]
             if earlier:
                 # From inside an episode, p goes to its start first, like a music player.
-                self.frame = earlier[-1]
+                self.seek(earlier[-1])
 
-    def action_next_demo(self) -> None:
-        self.load_demo(self.demo_index + 1)
+    def action_demo(self, delta: int) -> None:
+        self.load_demo(self.demo_index + delta)
 
     def show_frames(self, demo: str, frame: int) -> bool:
         index = self.session.demo_index(demo)
@@ -139,13 +231,13 @@ class DemoPane(Vertical, can_focus=True):
         if index != self.demo_index:
             self.load_demo(index, frame)
         else:
-            self.frame = frame
+            self.seek(frame)
         return True
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         event.stop()
         ep = self.analysis.recognition.episodes[event.option_index]
-        self.frame = ep.start_frame
+        self.seek(ep.start_frame)
 
     def on_timeline_seek(self, event: Timeline.Seek) -> None:
-        self.frame = event.frame
+        self.seek(event.frame)

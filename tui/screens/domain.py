@@ -41,6 +41,12 @@ class DomainPane(Vertical, can_focus=True):
         self.query_one("#domain-text", PddlView).show(self.session.domain_text())
         self.show_goal(self.session.goals[0])
 
+    def set_session(self, session: Session) -> None:
+        """The domain of a new session (learned again), and its problem for the goal shown."""
+        self.session = session
+        self.query_one("#domain-text", PddlView).show(session.domain_text())
+        self.show_goal(str(self.query_one("#domain-goal", Select).value))
+
     def show_goal(self, goal: str) -> None:
         try:
             text = self.session.problem_text(goal)

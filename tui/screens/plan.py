@@ -13,6 +13,7 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.message import Message
 from textual.widgets import OptionList, Select, Static
 from textual.widgets.option_list import Option
+from textual.worker import get_current_worker
 
 from batchlfd.errors import BatchLfdError
 from batchlfd.planning import PlanOutcome
@@ -80,14 +81,30 @@ class PlanPane(Vertical, can_focus=True):
         )
         self.plan_worker(goal)
 
+    def set_session(self, session: Session) -> None:
+        """A new session. Where its domain was learned again, the plan shown is stale: the
+        selected goal is planned again with the new domain."""
+        relearned = session.domain is not self.session.domain
+        self.session = session
+        if not relearned:
+            return
+        self.outcome, self.states = None, []
+        self.query_one("#plan-steps", OptionList).clear_options()
+        self.query_one("#plan-detail", Static).update(
+            Text(f"domain learned again from {len(session.analyses)} recordings")
+        )
+        self.action_plan()
+
     @work(thread=True, exclusive=True)
     def plan_worker(self, goal: str) -> None:
+        worker = get_current_worker()
+        session = self.session
         try:
-            outcome = self.session.plan(goal)
+            message = self.Planned(goal, session.plan(goal))
         except BatchLfdError as exc:
-            self.post_message(self.Planned(goal, None, str(exc)))
-            return
-        self.post_message(self.Planned(goal, outcome))
+            message = self.Planned(goal, None, str(exc))
+        if not worker.is_cancelled:  # a newer plan (another goal or domain) replaced this one
+            self.post_message(message)
 
     def on_plan_pane_planned(self, event: Planned) -> None:
         status = self.query_one("#plan-status", Static)

@@ -1,8 +1,10 @@
-"""Record: drive the hand over the human-side table, grab and release cubes, save the
-recording and learn from it at once."""
+"""Record: drive the hand over the human-side table, grab and release cubes, and save the
+recording; it joins the session's demonstrations, which are learned from again (in a worker
+thread), and the Demonstration, Learned actions, Domain and Plan screens follow."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import ClassVar
 
 from rich.text import Text
@@ -10,16 +12,19 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.message import Message
 from textual.widgets import Static
+from textual.worker import get_current_worker
 
 from batchlfd.errors import BatchLfdError
-from batchlfd.pipeline import analyse, learn_from_analyses
+from batchlfd.pipeline import analyse, nothing_recognised
 from batchlfd.recording import load_demonstration, save_demonstration
+from batchlfd.tui.messages import Relearned
 from batchlfd.tui.recorder import PAUSE_FRAMES, STEP_M, Recorder, next_recording_path
 from batchlfd.tui.screens.actions import schema_words
 from batchlfd.tui.session import Session
 from batchlfd.tui.widgets.scene_view import SceneView
+
+DEFAULT_RECORD_DIR = Path("recordings")  # under the working directory, made at the first save
 
 
 class RecordPane(Vertical, can_focus=True):
@@ -30,22 +35,17 @@ class RecordPane(Vertical, can_focus=True):
         Binding("left,a", "move(0, -1)", "Hand left (-y)", show=False),
         Binding("right,d", "move(0, 1)", "Hand right (+y)", show=False),
         Binding("g", "grab", "Grab/release"),
-        Binding("s", "save", "Save"),
-        Binding("c", "clear", "Clear"),
+        Binding("s", "save", "Save & learn"),
+        Binding("c", "clear", "Clear", show=False),
     ]
 
-    class Learned(Message):
-        def __init__(
-            self, path: str, text: Text | None, error: str = "", names: tuple[str, ...] = ()
-        ) -> None:
-            super().__init__()
-            self.path, self.text, self.error, self.names = path, text, error, names
-
-    def __init__(self, session: Session, **kwargs) -> None:
+    def __init__(self, session: Session, record_dir: str | Path | None = None, **kwargs) -> None:
         super().__init__(**kwargs)
         self.session = session
+        self.record_dir = Path(record_dir) if record_dir is not None else DEFAULT_RECORD_DIR
         self.recorder = Recorder(session.scenario)
         self.learned_names: tuple[str, ...] = ()
+        self.pending: list[str] = []  # saved, not yet in the session
 
     def compose(self) -> ComposeResult:
         sc = self.session.scenario
@@ -54,12 +54,18 @@ class RecordPane(Vertical, can_focus=True):
             yield SceneView.for_scenario(sc, id="record-scene")
             with VerticalScroll(id="record-learned-box"):
                 yield Static(
-                    "arrows/wasd (x for down) move the hand, g grabs/releases, s saves and learns",
+                    Text(
+                        "arrows/wasd (x for down) move the hand, g grabs/releases, s saves into "
+                        f"{self.record_dir}/ and learns from every recording"
+                    ),
                     id="record-learned",
                 )
 
     def on_mount(self) -> None:
         self.redraw()
+
+    def set_session(self, session: Session) -> None:
+        self.session = session
 
     def redraw(self, note: str = "") -> None:
         r = self.recorder
@@ -95,36 +101,56 @@ class RecordPane(Vertical, can_focus=True):
             self.notify("nothing recorded yet: move the hand, grab and release a cube",
                         severity="warning", title="record")  # fmt: skip
             return
-        path = next_recording_path()
         try:
+            self.record_dir.mkdir(parents=True, exist_ok=True)
+            path = next_recording_path(self.record_dir)
             save_demonstration(self.recorder.demonstration(path), path)
         except OSError as exc:
-            self.notify(f"{path}: cannot write ({exc.strerror})", severity="error", title="record")
+            where = exc.filename or self.record_dir
+            self.notify(f"{where}: cannot write ({exc.strerror})", severity="error", title="record")
             return
+        self.pending.append(str(path))
         self.redraw(f"saved {path}, learning …")
-        self.learn_worker(str(path))
+        self.learn_worker(self.session, tuple(self.pending))
 
     @work(thread=True, exclusive=True)
-    def learn_worker(self, path: str) -> None:
+    def learn_worker(self, session: Session, paths: tuple[str, ...]) -> None:
+        """The session with the recordings at ``paths`` added and learned from (a later save
+        cancels this worker and learns with its recordings too)."""
+        worker = get_current_worker()
         try:
-            learned, _ = learn_from_analyses([analyse(load_demonstration(path))])
+            added = [analyse(load_demonstration(p)) for p in paths]
+            relearned = session.with_recordings(added)
         except BatchLfdError as exc:
-            self.post_message(self.Learned(path, None, str(exc)))
-            return
-        text = Text()
-        text.append(f"learned from {path}:\n", "bold")
-        for s in learned.schemas:
-            text.append_text(schema_words(s))
-        self.post_message(self.Learned(path, text, names=tuple(s.name for s in learned.schemas)))
+            message = Relearned(None, paths, error=str(exc))
+        else:
+            names = {a.demo.name for a in added}
+            taught = tuple(s.name for s in relearned.schemas
+                           if any(e.demo in names for e in s.sources))  # fmt: skip
+            empty = [f"{a.demo.path}: no complete skill recognised ({nothing_recognised(a)})"
+                     for a in added if not a.recognition.episodes]  # fmt: skip
+            message = Relearned(relearned, paths, taught, "; ".join(empty))
+        if not worker.is_cancelled:
+            self.post_message(message)
 
-    def on_record_pane_learned(self, event: Learned) -> None:
-        if event.text is None:
+    def show_learned(self, event: Relearned) -> None:
+        """What the saved recordings taught, after the app has taken the new session."""
+        self.pending = [p for p in self.pending if p not in event.paths]
+        saved = ", ".join(event.paths)
+        if event.error:
             self.notify(event.error, severity="error", title="learning", timeout=8)
             self.query_one("#record-learned", Static).update(Text(event.error, "bold red"))
-            self.redraw(f"saved {event.path}; nothing learned")
+            self.redraw(f"saved {saved}; nothing learned")
             return
-        self.learned_names = event.names
-        names = ", ".join(event.names)
-        self.notify(f"learned {names} from {event.path}", title="learning")
-        self.query_one("#record-learned", Static).update(event.text)
-        self.redraw(f"saved {event.path}")
+        self.learned_names = event.taught
+        count = len(self.session.analyses)
+        self.notify(f"learned {', '.join(event.taught)} from {saved}; domain learned again "
+                    f"from {count} recordings", title="learning")  # fmt: skip
+        text = Text()
+        text.append(f"saved {saved}\nlearned from all {count} recordings", "bold")
+        text.append(" (* supported by the new recording):\n")
+        for s in self.session.schemas:
+            text.append("* " if s.name in event.taught else "  ", "bold green")
+            text.append_text(schema_words(s))
+        self.query_one("#record-learned", Static).update(text)
+        self.redraw(f"saved {saved}")

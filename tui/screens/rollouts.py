@@ -1,98 +1,41 @@
-"""Rollouts: a statistics results JSON (``batchlfd stats`` output) as a success-rate table and
-bar chart; pick a world to replay its event log with failed checks in red.
+"""Rollouts: a statistics results JSON (``batchlfd stats`` output) as Fig. 6 (success per
+goal and mode with its Wilson interval) and a table; the run's details; its worlds, filtered
+and sorted by outcome, failure cause and replans; a world's event log, with why it failed
+(the first failed check, else the stop) on its first line and failed checks in red.
 
 Starting a batch from the UI is not offered: run ``batchlfd stats`` and open its JSON here.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import ClassVar
 
 from rich.text import Text
+from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import DataTable, Input, OptionList, Static
-from textual.widgets.option_list import Option
+from textual.widgets import DataTable, Input, Static
 
-from batchlfd.errors import BatchLfdError
+from batchlfd.charts import fig6_rows, run_details
 from batchlfd.report import event_line
+from batchlfd.results import ResultsError, load_results
+from batchlfd.tui.widgets.interval_chart import IntervalChart
+from batchlfd.tui.worlds import (
+    COLUMNS,
+    MODE_SHORT,
+    SORTS,
+    WorldRow,
+    filters,
+    select,
+    why,
+    world_rows,
+)
+
+__all__ = ["ResultsError", "RolloutsPane", "event_text", "load_results", "world_summary"]
 
 MODES = ("open-loop", "error-handling")
-
-
-class ResultsError(BatchLfdError, ValueError):
-    """A results file that cannot be read or is not a stats results JSON."""
-
-
-# The fields each event kind needs (README, "Statistics results"), and their JSON types.
-EVENT_FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
-    "plan": {"status": str, "plan": list},
-    "check": {"check": str, "action": str, "ok": bool},
-    "action": {"action": str},
-    "perturbation": {"cube": str, "what": str},
-    "stop": {"outcome": str},
-}
-
-
-def load_results(path: str | Path) -> dict:
-    """Read and check a ``stats --out`` file: every goal and mode with a success rate in
-    [0, 1], every per-world log with the fields the Rollouts tab shows. Raises ResultsError
-    naming the file and the first bad field."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise ResultsError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except RecursionError:
-        raise ResultsError(f"{path}: nested too deeply to be a results file") from None
-    except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
-        where = f" at line {exc.lineno}" if isinstance(exc, json.JSONDecodeError) else ""
-        raise ResultsError(f"{path}: not valid JSON ({str(exc).split(':')[0]}{where})") from None
-    goals = data.get("goals") if isinstance(data, dict) else None
-    if not isinstance(goals, dict) or not goals:
-        raise ResultsError(
-            f'{path}: expected {{"goals": {{goal: {{"open-loop": ..., "error-handling": ...}}}}}}'
-        )
-    for goal, modes in goals.items():
-        if not isinstance(modes, dict):
-            raise ResultsError(f"{path}: goals.{goal}: expected an object of modes")
-        for mode, m in modes.items():
-            key = f"goals.{goal}.{mode}"
-            rate = m.get("success_rate") if isinstance(m, dict) else None
-            if isinstance(rate, bool) or not isinstance(rate, int | float):
-                raise ResultsError(f"{path}: {key}: missing success_rate")
-            if not 0.0 <= rate <= 1.0:
-                raise ResultsError(f"{path}: {key}.success_rate: {rate} is not a fraction in [0, 1]")
-            _check_worlds(path, key, m.get("per_world", []))
-    return data
-
-
-def _check_worlds(path: Path, key: str, worlds) -> None:
-    if not isinstance(worlds, list):
-        raise ResultsError(f"{path}: {key}.per_world: expected a list")
-    for i, w in enumerate(worlds):
-        if not isinstance(w, dict):
-            raise ResultsError(f"{path}: {key}.per_world[{i}]: expected an object")
-        events = w.get("events", [])
-        if not isinstance(events, list):
-            raise ResultsError(f"{path}: {key}.per_world[{i}].events: expected a list")
-        for j, ev in enumerate(events):
-            at = f"{key}.per_world[{i}].events[{j}]"
-            kind = ev.get("kind") if isinstance(ev, dict) else None
-            if kind not in EVENT_FIELDS:
-                raise ResultsError(f"{path}: {at}.kind: expected one of {', '.join(EVENT_FIELDS)}")
-            for name, want in EVENT_FIELDS[kind].items():
-                if not isinstance(ev.get(name), want):
-                    raise ResultsError(f"{path}: {at}.{name}: missing or not a {_type_name(want)}")
-
-
-def _type_name(want) -> str:
-    return {str: "string", list: "list", bool: "boolean"}.get(want, "value")
+TALL_ROWS = 30  # from this pane height the table shows above Fig. 6; below it, c switches
 
 
 def event_text(ev: dict) -> Text:
@@ -108,55 +51,87 @@ def event_text(ev: dict) -> Text:
     return Text(line + "\n", style)
 
 
-def bar_chart(goals: dict, width: int = 20) -> Text:
+def world_summary(row: WorldRow, wall_s: float | None) -> Text:
+    """The top of a world's events: why it failed (the first failed check, else the stop),
+    or what it recovered from, then what it was."""
     out = Text()
-    for goal, modes in goals.items():
-        for mode, m in modes.items():
-            rate = float(m["success_rate"])
-            full = round(rate * width)
-            out.append(f"{goal} {mode}\n", "bold")
-            out.append("█" * full, "green" if mode == "error-handling" else "blue")
-            out.append("·" * (width - full), "dim")
-            out.append(f" {rate:6.1%}\n")
+    if row.failed:
+        out.append(why(row) + "\n", "bold red")
+    elif row.failed_checks:
+        out.append(f"{why(row)} (recovered)\n", "bold yellow")
+    else:
+        out.append("✓ success\n", "bold green")
+    wall = f", mode wall {wall_s:.1f} s" if wall_s is not None else ""
+    out.append(f"{row.goal} {row.mode} world {row.world}: ", "bold")
+    out.append(row.outcome, "bold green" if not row.failed else "bold red")
+    out.append(f", {row.actions} actions, {row.replans} replans{wall}")
     return out
+
+
+def _number(value) -> float | None:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 class RolloutsPane(Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("o", "open", "Open results"),
-        Binding("w", "worlds", "Worlds"),
+        Binding("f", "filter(1)", "Filter"),
+        Binding("F,shift+f", "filter(-1)", "Previous filter", key_display="shift+f", show=False),
+        Binding("s", "sort(1)", "Sort", show=False),
+        Binding("S,shift+s", "sort(-1)", "Previous sort", key_display="shift+s", show=False),
+        Binding("c", "chart", "Fig. 6 / table", show=False),
+        Binding("w", "worlds", "Worlds", show=False),
         Binding("escape", "leave_field", "Leave the path field", show=False),
     ]
 
     def __init__(self, results: str | None = None, **kwargs) -> None:
         super().__init__(**kwargs)
         self.results_path = results
-        self.worlds: list[dict] = []
+        self.rows: list[WorldRow] = []
+        self.shown: list[WorldRow] = []
+        self.filters = filters([])
+        self.filter_name = "all"
+        self.sort_name = "file order"
+        self.wall_s: dict[tuple[str, str], float | None] = {}
+        self.add_class("-chart")
+
+    @property
+    def worlds(self) -> list[dict]:
+        """Every world of the file, as its JSON."""
+        return [r.raw for r in self.rows]
 
     def compose(self) -> ComposeResult:
         yield Input(
-            placeholder="results JSON path (enter to open)",
+            placeholder="results JSON path (o, then enter to open)",
             value=self.results_path or "",
             id="results-path",
         )
+        yield Static("no results loaded", id="run-details")
         with Horizontal(id="rollout-top"):
-            yield DataTable(id="rates", cursor_type="row")
-            yield Static("no results loaded", id="chart")
+            yield DataTable(id="rates", cursor_type="none", zebra_stripes=True)
+            yield IntervalChart(id="fig6")
+        yield Static(id="world-filter")
         with Horizontal(id="rollout-bottom"):
-            yield OptionList(id="worlds")
-            with VerticalScroll(id="events-box"):
-                yield Static("select a world", id="events")
+            yield DataTable(id="worlds", cursor_type="row")
+            with Vertical(id="world-view"):
+                yield Static(id="world-summary")
+                with VerticalScroll(id="events-box"):
+                    yield Static("select a world", id="events")
 
     def on_mount(self) -> None:
         table = self.query_one("#rates", DataTable)
-        table.add_columns("goal", "mode", "success", "95% CI", "replans", "failures")
+        table.add_columns("goal", "mode", "success", "95% CI", "replans", "failures", "wall s")
+        self.query_one("#worlds", DataTable).add_columns(*COLUMNS)
         if self.results_path:
-            self.open_results(self.results_path)
+            self.open_results(self.results_path, announce=False)
+
+    def on_resize(self, event: events.Resize) -> None:
+        self.set_class(event.size.height >= TALL_ROWS, "-tall")
 
     def focus_default(self) -> None:
         """The world list (or the pane), never the path field: keys stay the app's."""
-        worlds = self.query_one("#worlds", OptionList)
-        if worlds.option_count:
+        worlds = self.query_one("#worlds", DataTable)
+        if worlds.row_count:
             worlds.focus()
         else:
             self.focus()
@@ -168,17 +143,27 @@ class RolloutsPane(Vertical, can_focus=True):
         self.query_one("#results-path", Input).focus()
 
     def action_worlds(self) -> None:
-        worlds = self.query_one("#worlds", OptionList)
-        worlds.focus()
-        if worlds.option_count and worlds.highlighted is None:
-            worlds.highlighted = 0
+        self.query_one("#worlds", DataTable).focus()
+
+    def action_chart(self) -> None:
+        self.toggle_class("-chart")
+
+    def action_filter(self, delta: int) -> None:
+        names = list(self.filters)
+        self.filter_name = names[(names.index(self.filter_name) + delta) % len(names)]
+        self.show_worlds()
+
+    def action_sort(self, delta: int) -> None:
+        names = list(SORTS)
+        self.sort_name = names[(names.index(self.sort_name) + delta) % len(names)]
+        self.show_worlds()
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
         if event.value.strip():
             self.open_results(event.value.strip())
 
-    def open_results(self, path: str) -> bool:
+    def open_results(self, path: str, announce: bool = True) -> bool:
         try:
             data = load_results(path)
         except ResultsError as exc:
@@ -187,49 +172,83 @@ class RolloutsPane(Vertical, can_focus=True):
         goals = data["goals"]
         table = self.query_one("#rates", DataTable)
         table.clear()
-        worlds = self.query_one("#worlds", OptionList)
-        worlds.clear_options()
-        self.worlds = []
+        self.wall_s = {}
         for goal, modes in goals.items():
             for mode, m in modes.items():
-                lo, hi = (m.get("wilson95") or [0.0, 1.0])[:2]
-                fails = (
-                    ", ".join(f"{k} {v}" for k, v in sorted((m.get("failures") or {}).items()))
-                    or "-"
-                )
+                ci = m.get("wilson95")
+                lo, hi = ci[:2] if isinstance(ci, list) and len(ci) >= 2 else (0.0, 1.0)
+                failures = m.get("failures") if isinstance(m.get("failures"), dict) else {}
+                fails = ", ".join(f"{k} {v}" for k, v in sorted(failures.items())) or "-"
+                wall = self.wall_s[goal, mode] = _number(m.get("wall_s"))
                 table.add_row(
                     Text(goal),
-                    Text(mode),
+                    Text(MODE_SHORT.get(mode, mode)),
                     f"{m['success_rate']:.0%}",
                     f"{lo:.0%}-{hi:.0%}",
-                    f"{m.get('mean_replans', 0):.2f}",
+                    f"{_number(m.get('mean_replans')) or 0.0:.2f}",
                     Text(fails),
+                    f"{wall:.1f}" if wall is not None else "-",
                 )
-                for w in m.get("per_world", []):
-                    self.worlds.append(w)
-                    bad = sum(
-                        1
-                        for e in w.get("events", [])
-                        if e.get("kind") == "check" and e.get("ok") is False
-                    )
-                    label = Text(f"{goal} {mode} world {w.get('world')}: {w.get('outcome')}")
-                    if bad:
-                        label.append(f" ({bad} failed checks)", "red")
-                    worlds.add_option(Option(label))
-        self.query_one("#chart", Static).update(bar_chart(goals))
+        self.query_one("#fig6", IntervalChart).show(fig6_rows(data))
+        self.query_one("#run-details", Static).update(self.details(data))
+        self.rows = world_rows(data)
+        self.filters = filters(self.rows)
+        if self.filter_name not in self.filters:
+            self.filter_name = "all"
+        self.show_worlds()
         self.results_path = path
-        self.notify(f"opened {path}", title="results")
+        if announce:
+            self.notify(f"opened {path}", title="results")
         return True
 
-    def on_option_list_option_highlighted(self, event: OptionList.OptionHighlighted) -> None:
-        event.stop()
-        w = self.worlds[event.option_index]
-        out = Text()
-        out.append(
-            f"world {w.get('world')}: {w.get('outcome')}, {w.get('actions', 0)} actions, "
-            f"{w.get('replans', 0)} replans\n",
-            "bold",
+    def details(self, data: dict) -> Text:
+        """The run in one line: scenario, perturbations, seed, device, rollouts, wall time."""
+        parts = [run_details(data)] if run_details(data) else []
+        if isinstance(data.get("worlds"), int):
+            parts.append(f"{data['worlds']} rollouts a goal and mode")
+        walls = [w for w in self.wall_s.values() if w is not None]
+        if walls:
+            parts.append(f"wall {sum(walls):.1f} s in all")
+        out = Text(", ".join(parts) or "(the file names no scenario, seed or device)")
+        if data.get("interrupted"):
+            unfinished = ", ".join(map(str, data.get("unfinished_goals", []))) or "-"
+            out.append(f"; interrupted, not run: {unfinished}", "bold yellow")
+        return out
+
+    def show_worlds(self) -> None:
+        """The world list under the current filter and sort; the first world's events."""
+        self.shown = select(self.rows, self.filters[self.filter_name], SORTS[self.sort_name])
+        worlds = self.query_one("#worlds", DataTable)
+        worlds.clear()
+        for r in self.shown:
+            cells = [Text(f(r)) for f in COLUMNS.values()]
+            cells[list(COLUMNS).index("outcome")].stylize("red" if r.failed else "green")
+            worlds.add_row(*cells, key=str(r.order))
+        self.query_one("#world-filter", Static).update(
+            Text.assemble(
+                (f"{len(self.shown)} of {len(self.rows)} worlds", "bold"),
+                "  f filter: ", (self.filter_name, "bold cyan"),
+                "  s sort: ", (self.sort_name, "bold cyan"),
+            )
+        )  # fmt: skip
+        if self.shown:
+            worlds.move_cursor(row=0)
+            self.show_world(self.shown[0])
+        else:
+            self.query_one("#world-summary", Static).update(Text("no world matches", "dim"))
+            self.query_one("#events", Static).update("")
+
+    def show_world(self, row: WorldRow) -> None:
+        self.query_one("#world-summary", Static).update(
+            world_summary(row, self.wall_s.get((row.goal, row.mode)))
         )
-        for ev in w.get("events", []):
+        out = Text()
+        for ev in row.events:
             out.append_text(event_text(ev))
-        self.query_one("#events", Static).update(out)
+        self.query_one("#events", Static).update(out or Text("(no events)", "dim"))
+        self.query_one("#events-box", VerticalScroll).scroll_home(animate=False)
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        event.stop()
+        if event.data_table.id == "worlds" and event.row_key.value is not None:
+            self.show_world(self.rows[int(event.row_key.value)])

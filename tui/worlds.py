@@ -1,0 +1,122 @@
+"""Which rollouts failed, and why? The worlds of a results file as rows the Rollouts screen
+filters, sorts and shows in columns. No widgets here.
+
+A row keeps its world's JSON (``raw``): a new per-world field becomes a column by adding an
+entry to ``COLUMNS`` (and, if wanted, to ``SORTS`` or ``filters``), nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from batchlfd.report import event_line
+
+MODE_SHORT = {"open-loop": "OL", "error-handling": "EH"}
+
+
+@dataclass(frozen=True)
+class WorldRow:
+    """One rollout: its goal and mode, and the fields of its ``per_world`` entry."""
+
+    goal: str
+    mode: str
+    order: int  # position in the file: the "file order" sort and a stable tie-break
+    raw: dict = field(compare=False)
+
+    @property
+    def world(self):
+        return self.raw.get("world")
+
+    @property
+    def outcome(self) -> str:
+        return str(self.raw.get("outcome", "?"))
+
+    @property
+    def replans(self) -> int:
+        return _count(self.raw.get("replans"))
+
+    @property
+    def actions(self) -> int:
+        return _count(self.raw.get("actions"))
+
+    @property
+    def events(self) -> list[dict]:
+        return self.raw.get("events", [])
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome != "success"
+
+    @property
+    def failed_checks(self) -> list[dict]:
+        return [e for e in self.events if e.get("kind") == "check" and e.get("ok") is False]
+
+    @property
+    def stop(self) -> dict | None:
+        stops = [e for e in self.events if e.get("kind") == "stop"]
+        return stops[-1] if stops else None
+
+
+def _count(value) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) else 0
+
+
+def world_rows(results: dict) -> list[WorldRow]:
+    """Every world of every goal and mode, in the file's order."""
+    rows = []
+    for goal, modes in results["goals"].items():
+        for mode, m in modes.items():
+            for w in m.get("per_world", []):
+                rows.append(WorldRow(goal, mode, len(rows), w))
+    return rows
+
+
+def why(row: WorldRow) -> str:
+    """The first failed check, else the stop with its reason, in one line."""
+    if row.failed_checks:
+        ev = row.failed_checks[0]
+        failed = "; ".join(ev.get("failed", [])) or "failed"
+        return f"✗ {ev['check']}-check {ev['action']}: {failed}"
+    stop = row.stop
+    if stop is not None:
+        return event_line(stop)
+    return f"stop  {row.outcome} (no stop event)"
+
+
+# Columns of the world list: header -> the cell of a row.
+COLUMNS: dict[str, Callable[[WorldRow], str]] = {
+    "world": lambda r: f"{r.goal} {MODE_SHORT.get(r.mode, r.mode)} {r.world}",
+    "outcome": lambda r: r.outcome,
+    "replans": lambda r: str(r.replans),
+    "✗": lambda r: str(len(r.failed_checks)) if r.failed_checks else "",
+}
+
+# Orders of the world list: name -> sort key (ascending; ties keep the file's order).
+SORTS: dict[str, Callable[[WorldRow], object]] = {
+    "file order": lambda r: r.order,
+    "replans ↓": lambda r: -r.replans,
+    "failed checks ↓": lambda r: -len(r.failed_checks),
+    "outcome": lambda r: (not r.failed, r.outcome),
+    "actions ↓": lambda r: -r.actions,
+}
+
+
+def filters(rows: list[WorldRow]) -> dict[str, Callable[[WorldRow], bool]]:
+    """The filters that fit these rows: name -> keep the row. One per failure cause (the
+    outcomes other than success present), then checks and replans."""
+    out: dict[str, Callable[[WorldRow], bool]] = {
+        "all": lambda r: True,
+        "failed": lambda r: r.failed,
+    }
+    for cause in sorted({r.outcome for r in rows if r.failed}):
+        out[f"cause {cause}"] = lambda r, c=cause: r.outcome == c
+    out["failed checks"] = lambda r: bool(r.failed_checks)
+    out["replanned"] = lambda r: r.replans > 0
+    out["success"] = lambda r: not r.failed
+    return out
+
+
+def select(rows: list[WorldRow], keep: Callable[[WorldRow], bool],
+           key: Callable[[WorldRow], object]) -> list[WorldRow]:  # fmt: skip
+    return sorted((r for r in rows if keep(r)), key=lambda r: (key(r), r.order))
