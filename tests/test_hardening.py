@@ -40,6 +40,18 @@ def no_batches(monkeypatch):
 
     monkeypatch.setattr(stats_module, "run_goal", refuse)
     monkeypatch.setattr(worlds, "ArmWorlds", refuse)
+    from batchlfd import (
+        bench_learn,
+        bench_planner,
+        bench_predicates,
+        bench_recognition,
+        bench_rollouts,
+    )
+
+    for module, name in ((bench_predicates, "run_predicate_bench"), (bench_rollouts, "run_rollout_bench"),
+                         (bench_rollouts, "step_sweep"), (bench_planner, "fig7"),
+                         (bench_learn, "run_learn_bench"), (bench_recognition, "run_recognition_bench")):  # fmt: skip
+        monkeypatch.setattr(module, name, refuse)
 
 
 @pytest.fixture(scope="module")
@@ -196,8 +208,6 @@ def test_fuzz_arguments(tmp_path, capsys, learned, monkeypatch):
             argv += ["--domain", str(learned / "domain.pddl")]
         for flag in rng.sample(list(FLAGS[command]), rng.randint(1, 4)):
             argv += [flag, rng.choice(VALUES[FLAGS[command][flag]])]
-        if command == "bench" and not any(v in argv for v in ("0", "-1", "x", "inf", "nan")):
-            continue  # valid bench arguments would run the benchmark
         if command == "synth" and "-o" not in argv:
             argv += ["-o", "synth.jsonl"]
         code, err = run(capsys, argv)
