@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import warnings
@@ -18,52 +17,15 @@ from rich.console import Console
 from rich.markup import escape
 
 from batchlfd import streams
+from batchlfd.arguments import nonneg_float as _nonneg_float
+from batchlfd.arguments import nonneg_int as _nonneg_int
+from batchlfd.arguments import positive_float as _positive_float
+from batchlfd.arguments import positive_int as _positive_int
+from batchlfd.arguments import whole as _whole
 from batchlfd.errors import BatchLfdError, UsageError
 
 console = Console(highlight=False)
 err_console = Console(stderr=True, highlight=False)
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
-    return v
-
-
-def _whole(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        shown = text if len(text) <= 40 else text[:37] + "..."
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {shown!r}") from None
-
-
-def _positive_int(text: str) -> int:
-    v = _whole(text)
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {v}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    v = _whole(text)
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be zero or more, got {v}")
-    return v
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be non-negative and finite, got {text}")
-    return v
 
 
 # --- synth -------------------------------------------------------------------------------
@@ -462,94 +424,209 @@ def _sim_config(dt_ms: float):
         raise UsageError(f"--dt-ms: {exc}") from None
 
 
-def cmd_stats(args) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+def _stats_outputs(out: str) -> tuple[Path, Path]:
+    """(the results file, the shard directory) of `--out`: a directory (one that exists, or
+    a name ending in a slash) holds both, the results as results.json; a file FILE.json
+    has its shards in FILE.shards/ beside it. Both are checked before any work."""
+    path = Path(out)
+    if out.endswith(("/", os.sep)) or path.is_dir():
+        directory = _out_dir(path, "--out")
+        return _out_file(directory / "results.json", "--out"), directory
+    results = _out_file(path, "--out")
+    shards = results.with_suffix(".shards") if results.suffix else results.with_name(results.name + ".shards")
+    return results, _out_dir(shards, "--out")
 
+
+def _shard_size(args, actors: int | None) -> tuple[int, bool]:
+    """(rollouts per shard, whether --shard-rollouts gave it): by default one shard per goal
+    and mode in one process, and on Ray one per actor (at least --batch)."""
+    if args.shard_rollouts is not None:
+        return args.shard_rollouts, True
+    if actors is None:
+        return args.worlds, False
+    return max(args.batch or 1, -(-args.worlds // actors)), False
+
+
+def cmd_stats(args) -> int:
+    from contextlib import ExitStack
+
+    from batchlfd import shards as sh
     from batchlfd.interrupts import sigterm_interrupts
     from batchlfd.planning import Planner
     from batchlfd.scenario import load_scenario
-    from batchlfd.stats import run_goal
 
-    if args.worlds < 1:
-        raise UsageError(f"--worlds must be at least 1, got {args.worlds}")
-    if args.batch is not None and args.batch < 1:
-        raise UsageError(f"--batch must be at least 1, got {args.batch}")
-    slots = min(args.batch or args.worlds, args.worlds)
-    if args.out:
-        _out_file(args.out, "--out")
+    for flag, value in (("--worlds", args.worlds), ("--batch", args.batch),
+                        ("--shard-rollouts", args.shard_rollouts), ("--ray-actors", args.ray_actors)):  # fmt: skip
+        if value is not None and value < 1:
+            raise UsageError(f"{flag} must be at least 1, got {value}")
+    if args.ray_actors is not None and args.ray is None:
+        raise UsageError("--ray-actors needs --ray")
+    if args.resume and not args.out:
+        raise UsageError("--resume needs --out: the run's directory, or the FILE.json beside its FILE.shards/")
+    results_path, shard_dir = _stats_outputs(args.out) if args.out else (None, None)
     config = _sim_config(args.dt_ms)
     scenario = load_scenario(args.scenario)
     goals = _goals(args.goal, scenario)
     spec = _perturbations(args.perturb, scenario)
-    device = _device(args.device)
-    _check_batch_size(args.worlds, slots, device, len(goals))
-    schemas, domain = _schemas(args, scenario)
-    planner = Planner(domain, scenario.cube_names, args.planner)
-    planner.start_workers(slots)  # while the simulation is built
-    per_goal = {}
+    if args.ray is None:
+        device = _device(args.device or "cpu")
     quiet = args.format == "json"
+    out_console = err_console if quiet else console
+    with ExitStack() as stack:
+        if args.ray is None:
+            kind, actors = ("cuda" if device.startswith("cuda") else "cpu"), None
+        else:
+            from batchlfd import ray_stats
+
+            cluster = stack.enter_context(ray_stats.Cluster(args.ray or None))
+            kind, actors = ray_stats.actor_plan(cluster, args.device, args.ray_actors)
+            device = "cuda:0" if kind == "cuda" else "cpu"  # each actor's own
+        shard_rollouts, explicit = _shard_size(args, actors)
+        _check_batch_size(args.worlds, min(args.batch or args.worlds, args.worlds),
+                          device if actors is None else "ray", len(goals))  # fmt: skip
+        schemas, domain = _schemas(args, scenario)
+        planner = Planner(domain, scenario.cube_names, args.planner)
+        params = sh.run_parameters(
+            scenario=scenario, domain_digest=planner.digest, planner=args.planner,
+            perturbations=spec.as_dict(), seed=args.seed, worlds=args.worlds,
+            max_replans=args.max_replans, start_jitter_m=args.start_jitter_m, dt_ms=args.dt_ms,
+            solver="mujoco_warp" if kind == "cuda" else "mujoco_cpu",
+        )  # fmt: skip
+        store = None
+        if shard_dir is not None:
+            store = sh.ShardStore(shard_dir, params)
+            shard_rollouts = store.open(args.resume, shard_rollouts, explicit)
+        plan = sh.plan_shards(goals, args.worlds, shard_rollouts)
+        smallest = sh.smallest_shard(args.worlds, shard_rollouts)
+        slots = min(args.batch or smallest, smallest)
+        results = sh.RunResults(goals, plan)
+        for shard in plan:
+            done = store.get(shard) if store is not None else None
+            if done is not None:
+                results.add(done)
+        extra = {"shards": {"rollouts_per_shard": shard_rollouts, "count": len(plan),
+                            **({"dir": str(shard_dir)} if shard_dir is not None else {})}}  # fmt: skip
+        if actors is not None:
+            extra["ray"] = {"address": args.ray or "local", "actors": actors, "device": kind}
+        shown_device = device if actors is None else f"ray:{kind}"
+        written: set[str] = set()
+
+        def finished(done) -> None:
+            """A shard is in: keep its file; once a goal is whole, rewrite the results."""
+            if store is not None:
+                store.write(done)
+            results.add(done)
+            if results_path is not None and results.goal_done(done.shard.goal) and done.shard.goal not in written:
+                written.add(done.shard.goal)
+                write_results(args, scenario, shown_device, results.per_goal(), path=results_path,
+                              slots=slots, extra=extra)  # fmt: skip
+
+        try:
+            with sigterm_interrupts():
+                if actors is None:
+                    _stats_here(args, scenario, goals, spec, device, config, schemas, planner,
+                                plan, slots, results, finished, out_console)  # fmt: skip
+                else:
+                    cache = _stats_on_ray(args, scenario, spec, device, config, schemas, plan,
+                                          slots, actors, kind, results, finished, out_console)  # fmt: skip
+                    extra["ray"]["shared_plan_cache"] = cache
+        except KeyboardInterrupt:
+            # Ctrl-C, or the SIGTERM of `timeout`: the goals that finished are still reported
+            # (and, with --out, were written as each finished, as was every finished shard).
+            per_goal = results.per_goal()
+            unfinished = [g for g in goals if g not in per_goal]
+            if results_path is not None and per_goal:
+                write_results(args, scenario, shown_device, per_goal, unfinished, path=results_path,
+                              slots=slots, extra=extra)  # fmt: skip
+            _report_stats(args, scenario, shown_device, slots, per_goal, unfinished, results_path)
+            during = f" during {unfinished[0]}" if unfinished else ""
+            done = ", ".join(per_goal) or "none"
+            print(f"batchlfd stats: interrupted{during}; goals finished: {done}", file=sys.stderr)
+            return 130
+        per_goal = results.per_goal()
+        if results_path is not None:
+            write_results(args, scenario, shown_device, per_goal, path=results_path, slots=slots, extra=extra)
+    _report_stats(args, scenario, shown_device, slots, per_goal, results_path=results_path)
+    return 0
+
+
+def _stats_here(args, scenario, goals, spec, device, config, schemas, planner, plan, slots,
+                results, finished, out_console) -> None:  # fmt: skip
+    """Every shard not yet done, one after another in this process, on one set of worlds."""
+    import time
+
+    from rich.markup import escape
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from batchlfd import stats
+    from batchlfd.shards import ShardResult, worker_name
+
+    todo = [s for s in plan if s not in results.done]
+    if todo:
+        planner.start_workers(slots)  # while the simulation is built
     progress = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=err_console if quiet else console,
-    )
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+        console=out_console,
+    )  # fmt: skip
+    base: dict = {}  # (goal, mode) -> rollouts of its finished shards
+    for s in plan:
+        base.setdefault((s.goal, s.mode), 0)
+        if s in results.done:
+            base[(s.goal, s.mode)] += s.rollouts
     tasks = {}
 
     def report(goal, mode, done, total, _executor=None):
         key = (goal, mode)
         if key not in tasks:
-            tasks[key] = progress.add_task(f"{goal} {mode}", total=total)
-        progress.update(tasks[key], completed=done)
+            tasks[key] = progress.add_task(escape(f"{goal} {mode}"), total=args.worlds)
+        progress.update(tasks[key], completed=base.get(key, 0) + done)
 
     sim = None
-    try:
-        with progress, sigterm_interrupts():
-            for goal in goals:
-                if sim is None:
-                    from batchlfd.sim.worlds import ArmWorlds
+    with progress:
+        for shard in todo:
+            if sim is None:
+                from batchlfd.sim.worlds import ArmWorlds
 
-                    sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
-                per_goal[goal] = run_goal(
-                    scenario,
-                    goal,
-                    schemas,
-                    args.worlds,
-                    spec,
-                    args.seed,
-                    device,
-                    args.max_replans,
-                    planner,
-                    sim_worlds=sim,
-                    progress=report,
-                    jitter_m=args.start_jitter_m,
-                    batch=slots,
-                )
-                if args.out:
-                    write_results(args, scenario, device, per_goal)
-    except KeyboardInterrupt:
-        # Ctrl-C, or the SIGTERM of `timeout`: the goals that finished are still reported
-        # (and, with --out, were written as each finished); the goal under way is lost.
-        unfinished = [g for g in goals if g not in per_goal]
-        if args.out and per_goal:
-            write_results(args, scenario, device, per_goal, unfinished)
-        _report_stats(args, scenario, device, slots, per_goal, unfinished)
-        during = f" during {unfinished[0]}" if unfinished else ""
-        done = ", ".join(per_goal) or "none"
-        print(f"batchlfd stats: interrupted{during}; goals finished: {done}", file=sys.stderr)
-        return 130
-    _report_stats(args, scenario, device, slots, per_goal)
-    return 0
+                sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
+            started = time.time()
+            res = stats.run_goal(
+                scenario, shard.goal, schemas, args.worlds, spec, args.seed, device,
+                args.max_replans, planner, sim_worlds=sim, progress=report,
+                jitter_m=args.start_jitter_m, batch=slots, modes=(shard.mode,),
+                rollouts=(shard.start, shard.stop),
+            )  # fmt: skip
+            base[(shard.goal, shard.mode)] += shard.rollouts
+            finished(ShardResult(shard, res[shard.mode], started, time.time(), worker_name(device)))
 
 
-def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> None:
+def _stats_on_ray(args, scenario, spec, device, config, schemas, plan, slots, actors, kind,
+                  results, finished, out_console) -> dict:  # fmt: skip
+    """Every shard not yet done on `actors` Ray actors, with their progress; returns the
+    shared plan cache's counts."""
+    from batchlfd import ray_stats
+    from batchlfd.planning import default_workers
+
+    todo = [s for s in plan if s not in results.done]
+    if not todo:
+        return {}
+    setup = ray_stats.WorkerSetup(
+        scenario=scenario, schemas=tuple(schemas), planner=args.planner, planner_timeout_s=60.0,
+        planner_workers=max(1, default_workers() // actors), spec=spec, seed=args.seed,
+        max_replans=args.max_replans, jitter_m=args.start_jitter_m, config=config, slots=slots,
+        device=device, worlds=args.worlds,
+    )  # fmt: skip
+    resumed = [s for s in plan if s in results.done]
+    with ray_stats.ClusterProgress(out_console, plan, args.worlds, resumed) as progress:
+        return ray_stats.run_on_ray(setup, todo, actors, kind, finished, progress)
+
+
+def _report_stats(args, scenario, device, slots, per_goal, unfinished=(), results_path=None) -> None:
     """The statistics of the goals in `per_goal`: a table and chart, or JSON; `unfinished`
     names the goals an interrupt left out."""
     from batchlfd.stats import print_stats
 
     if args.format == "json":
-        print(json.dumps(results_json(args, scenario, device, per_goal, False, unfinished)))
+        print(json.dumps(results_json(args, scenario, device, per_goal, False, unfinished, slots)))
         return
     at_once = f" ({slots} at once)" if slots < args.worlds else ""
     header = (
@@ -562,17 +639,18 @@ def _report_stats(args, scenario, device, slots, per_goal, unfinished=()) -> Non
         print_stats(console, per_goal, header)
     else:
         console.print(header, markup=False)
-    if args.out and per_goal:
-        console.print(f"wrote {args.out}", markup=False)
+    if results_path is not None and per_goal:
+        console.print(f"wrote {results_path}", markup=False)
 
 
-def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=()) -> dict:
+def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=(), slots=None,
+                 extra=None) -> dict:  # fmt: skip
     """The statistics as JSON; `unfinished` names the goals an interrupt left out."""
     interrupted = {"interrupted": True, "unfinished_goals": list(unfinished)} if unfinished else {}
     return {
         "scenario": scenario.name,
         "worlds": args.worlds,
-        "batch": min(args.batch or args.worlds, args.worlds),
+        "batch": slots if slots is not None else min(args.batch or args.worlds, args.worlds),
         "perturb": args.perturb,
         "seed": args.seed,
         "device": device,
@@ -583,17 +661,19 @@ def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=
             g: {m: r.to_json(with_worlds) for m, r in modes.items()}
             for g, modes in per_goal.items()
         },
+        **(extra or {}),
         **interrupted,
     }
 
 
-def write_results(args, scenario, device, per_goal, unfinished=()) -> None:
+def write_results(args, scenario, device, per_goal, unfinished=(), path=None, slots=None,
+                  extra=None) -> None:  # fmt: skip
     """Written after every goal (to a temporary file, then renamed): an interrupted batch
     keeps every goal already finished, and says which it left out (`unfinished_goals`)."""
     from batchlfd.files import atomic_write_text
 
-    result = results_json(args, scenario, device, per_goal, unfinished=unfinished)
-    atomic_write_text(args.out, json.dumps(result) + "\n")
+    result = results_json(args, scenario, device, per_goal, unfinished=unfinished, slots=slots, extra=extra)
+    atomic_write_text(path or args.out, json.dumps(result) + "\n")
 
 
 def cmd_tui(args) -> int:
@@ -767,7 +847,12 @@ def build_parser() -> argparse.ArgumentParser:
             "--perturb", default="default", help="a scenario preset or name=rate[:magnitude],..."
         )
         s.add_argument("--seed", type=_nonneg_int, default=0)
-        s.add_argument("--device", default="cpu", help="cpu or cuda[:N]")
+        s.add_argument(
+            "--device",
+            default=None if name == "stats" else "cpu",
+            help="cpu or cuda[:N]" + (" (default cpu; with --ray, GPUs where the cluster has them)"
+                                      if name == "stats" else ""),
+        )  # fmt: skip
         s.add_argument("--max-replans", type=_nonneg_int, default=5)
         s.add_argument("--planner", choices=list(PLANNERS), default=DEFAULT_PLANNER)
         if name == "stats":
@@ -779,7 +864,33 @@ def build_parser() -> argparse.ArgumentParser:
                 "next rollout (default: all at once)",
             )
             s.add_argument("--format", choices=("human", "json"), default="human")
-            s.add_argument("--out", help="write results (per-world outcomes included) as JSON")
+            s.add_argument(
+                "--out",
+                help="write results (per-world outcomes included) as JSON, and each finished "
+                "shard at once: FILE.json with its shards in FILE.shards/, or DIR/ (results.json)",
+            )
+            s.add_argument(
+                "--resume",
+                action="store_true",
+                help="skip the shards --out already holds (refused if written with other parameters)",
+            )
+            s.add_argument(
+                "--shard-rollouts",
+                type=_whole,
+                help="rollouts per shard (default: all of a goal and mode; on Ray, one shard per actor)",
+            )
+            s.add_argument(
+                "--ray",
+                nargs="?",
+                const="",
+                metavar="ADDRESS",
+                help="run the shards on Ray: the cluster at ADDRESS, or a local Ray instance",
+            )
+            s.add_argument(
+                "--ray-actors",
+                type=_whole,
+                help="Ray actors (default: one per GPU, or 2 CPU actors without GPUs)",
+            )
             s.add_argument(
                 "--dt-ms",
                 type=_positive_float,
@@ -841,6 +952,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--sweep", action="store_true", help="rollouts: step throughput only, graph and none"
     )
     s.add_argument(
+        "--ray", nargs="?", const="", metavar="ADDRESS",
+        help="rollouts: rollouts/min on 1, 2, 4, 8 Ray actors (GPUs, or CPUs without) of the "
+        "cluster at ADDRESS or a local one; --worlds is per actor",
+    )  # fmt: skip
+    s.add_argument("--ray-actors", type=_whole, help="rollouts --ray: at most this many actors")
+    s.add_argument(
         "--planners", nargs="+", choices=list(PLANNERS), default=list(PLANNERS), help="planner"
     )
     s.add_argument("--runs", type=_positive_int, default=5, help="planner: runs per domain size")
@@ -853,7 +970,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--demos", type=_positive_int, default=100,
                    help="recognition: demonstrations per cell")  # fmt: skip
     s.add_argument("--format", choices=("human", "json"), default="human")
-    s.set_defaults(func=cmd_bench)
+    from batchlfd.bench_rollouts import with_ray
+
+    s.set_defaults(func=with_ray(cmd_bench))  # bench rollouts --ray: batchlfd.bench_rollouts
     from batchlfd.charts import add_chart_parser
     from batchlfd.cli_ingest import add_parsers as add_ingest_parsers
 

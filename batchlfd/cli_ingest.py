@@ -10,20 +10,10 @@ problems on stderr) and returns an exit code. Bad input raises a
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
+from batchlfd.arguments import positive_float as _positive_float
 from batchlfd.errors import RecordingError
-
-
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text}")
-    return v
 
 
 def _gap_periods(text: str) -> float:

@@ -86,11 +86,17 @@ class PlanOutcome:
 
 @dataclass
 class PlanCache:
-    """(domain digest, init, goal, planner) -> outcome, with hit/miss counters."""
+    """(domain digest, init, goal, planner) -> outcome, with hit/miss counters.
+
+    `shared`, if set, is a cache other processes use too (e.g. a Ray actor, see
+    `batchlfd.ray_stats`): an object with ``get_many(keys) -> {key: outcome}`` and
+    ``put_many({key: outcome})``. :meth:`Planner.plan_many` looks a round's new states up
+    there before it plans them, and publishes the outcomes it planned."""
 
     entries: dict = field(default_factory=dict)
     hits: int = 0
     misses: int = 0
+    shared: object | None = None
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -368,8 +374,16 @@ class Planner:
         for i, init in enumerate(inits):
             if not goal <= init and (self.digest, init, goal, self.planner) not in self.cache.entries:
                 new.setdefault(init, []).append(i)
+        shared = self.cache.shared
+        if shared is not None and new:
+            # States another process has planned: cache hits here, not planner calls.
+            found = shared.get_many([(self.digest, init, goal, self.planner) for init in new])
+            self.cache.entries.update(found)
+            new = {i: w for i, w in new.items() if (self.digest, i, goal, self.planner) not in found}
         if self.workers < 2 or len(new) < 2:
-            return [self.plan(init, goal) for init in inits]
+            outs = [self.plan(init, goal) for init in inits]
+            self._publish(new, goal)
+            return outs
         try:
             solved = self._workers_pool().solve(list(new), goal)
         except PlanningError:
@@ -386,7 +400,17 @@ class Planner:
                 if out.status != "timeout":
                     self.cache.hits += 1
                 outs[i] = replace(out, cached=True) if out.status != "timeout" else out
+        self._publish(new, goal)
         return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
+
+    def _publish(self, inits, goal: frozenset[Atom]) -> None:
+        """Give the shared cache (if any) the outcomes planned here for `inits`."""
+        if self.cache.shared is None:
+            return
+        keys = [(self.digest, init, goal, self.planner) for init in inits]
+        items = {k: self.cache.entries[k] for k in keys if k in self.cache.entries}
+        if items:
+            self.cache.shared.put_many(items)
 
     def _workers_pool(self):
         if self._pool is None:

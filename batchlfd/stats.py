@@ -41,18 +41,19 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 @dataclass
 class ModeResult:
     mode: str  # "open-loop" or "error-handling"
-    worlds: int
+    worlds: int  # rollouts
     successes: int
     mean_replans: float
     planner_calls: int
     cache_hits: int
     failures: dict
     wall_s: float
-    world_steps: int
+    world_steps: int  # physics steps summed over the rollouts, each from its start to its stop
     logs: list
     timing: dict = field(default_factory=dict)  # wall seconds by part (BatchExecutor.timing)
     slots: int = 0  # worlds simulated at once (0: one per rollout)
-    slot_rollout: list = field(default_factory=list)  # the rollout each world ran last
+    slot_rollout: list = field(default_factory=list)  # the log each world ran last
+    batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
 
     @property
     def rate(self) -> float:
@@ -81,20 +82,72 @@ class ModeResult:
             out["per_world"] = [log.to_json() for log in self.logs]
         return out
 
+    @classmethod
+    def from_json(cls, data: dict, rollout_steps: Sequence[int] | None = None) -> ModeResult:
+        """The result `to_json()` wrote (with its per-world logs); `rollout_steps` gives each
+        log's world-steps, which the per-world JSON does not carry."""
+        from batchlfd.execution import WorldLog
+
+        steps = list(rollout_steps) if rollout_steps is not None else [0] * len(data["per_world"])
+        logs = [
+            WorldLog(w["world"], list(w["events"]), w["outcome"], w["replans"], w["actions"], n)
+            for w, n in zip(data["per_world"], steps, strict=True)
+        ]
+        return cls(
+            mode=data["mode"], worlds=data["worlds"], successes=data["successes"],
+            mean_replans=data["mean_replans"], planner_calls=data["planner_calls"],
+            cache_hits=data["cache_hits"], failures=dict(data["failures"]), wall_s=data["wall_s"],
+            world_steps=data["world_steps"], logs=logs, timing=dict(data["timing_s"]),
+            slots=data["slots"],
+        )  # fmt: skip
+
+
+def summarise(logs: Sequence) -> dict:
+    """What a mode's statistics are made of, from its rollouts' logs in rollout order: the
+    same logs give the same numbers however they were split into shards."""
+    return {
+        "worlds": len(logs),
+        "successes": sum(log.success for log in logs),
+        "mean_replans": float(np.mean([log.replans for log in logs])) if logs else 0.0,
+        "failures": dict(Counter(log.outcome for log in logs if not log.success)),
+        "world_steps": sum(int(log.steps) for log in logs),
+    }
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's output function on uint64 arrays (wrapping arithmetic)."""
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def rollout_uniform(seed: int, rollouts: np.ndarray, count: int) -> np.ndarray:
+    """(len(rollouts), count) numbers uniform in [0, 1) that depend on (seed, rollout, k)
+    only: a counter-based hash, so a shard draws its own rollouts' numbers, equal to those
+    the whole run draws for them."""
+    key = _splitmix64(np.array([int(seed) & 0xFFFFFFFFFFFFFFFF], np.uint64))
+    r = _splitmix64(key ^ np.asarray(rollouts, np.uint64).reshape(-1, 1))
+    bits = _splitmix64(r + np.arange(count, dtype=np.uint64)[None, :])
+    return (bits >> np.uint64(11)).astype(np.float64) * 2.0**-53
+
 
 def start_poses(
-    scenario: Scenario, worlds: int, jitter_m: float, seed: int
+    scenario: Scenario, worlds: int, jitter_m: float, seed: int, first_rollout: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Robot-side start poses for every world, optionally with per-world xy jitter of the towers."""
+    """Robot-side start poses of rollouts `first_rollout` .. `first_rollout + worlds - 1`,
+    optionally with an xy jitter of each tower drawn per rollout from (seed, rollout) alone
+    (`rollout_uniform`), so a rollout starts alike in any shard and any batch."""
     names = scenario.cube_names
     pos = np.repeat(scenario.robot_start.positions(names)[None], worlds, axis=0)
     quat = np.repeat(scenario.robot_start.quats(names)[None], worlds, axis=0)
     if jitter_m > 0:
-        rng = np.random.default_rng(seed)
-        for tower in scenario.robot_start.stacks():
+        towers = scenario.robot_start.stacks()
+        rollouts = np.arange(first_rollout, first_rollout + worlds)
+        u = rollout_uniform(seed, rollouts, 2 * len(towers)).reshape(worlds, len(towers), 2)
+        for t, tower in enumerate(towers):
             idx = [names.index(c) for c in tower]
-            shift = rng.uniform(-jitter_m, jitter_m, size=(worlds, 1, 2))
-            pos[:, idx, :2] += shift
+            pos[:, idx, :2] += ((2.0 * u[:, t] - 1.0) * jitter_m)[:, None, :]
     return pos, quat
 
 
@@ -114,11 +167,14 @@ def run_goal(
     modes: Sequence[str] = ("open-loop", "error-handling"),
     on_event: Callable[[str, int, dict], None] | None = None,
     batch: int | None = None,
+    rollouts: tuple[int, int] | None = None,
 ) -> dict:
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
-    "error-handling": ModeResult}. `on_event(mode, world, event)` sees each event as it
-    happens. With `batch` < `worlds`, only `batch` worlds are simulated at once and each
-    one that stops takes the next rollout (`sim_worlds`, if given, has `batch` worlds).
+    "error-handling": ModeResult}. `on_event(mode, rollout, event)` sees each event as it
+    happens. With `rollouts=(first, stop)`, only those rollouts of the run's `worlds` run (a
+    shard: their start poses and perturbations are theirs in the whole run). With `batch`
+    below the shard's rollouts, only `batch` worlds are simulated at once and each one that
+    stops takes the next rollout (`sim_worlds`, if given, has that many worlds).
     `progress(goal, mode, done, total, executor)` is called as rollouts stop; the
     BatchExecutor carries the live `timing` and `outcomes`."""
     from batchlfd.execution import BatchExecutor
@@ -127,13 +183,17 @@ def run_goal(
     from batchlfd.sim.perturbations import Perturber
     from batchlfd.sim.worlds import ArmWorlds
 
+    first, stop = (0, worlds) if rollouts is None else (int(rollouts[0]), int(rollouts[1]))
+    if not 0 <= first < stop <= worlds:
+        raise ValueError(f"rollouts {first}..{stop - 1} are not within the run's {worlds}")
+    count = stop - first
     goal_atoms = scenario_goal(scenario, goal)
-    slots = min(batch or worlds, worlds)
+    slots = min(batch or count, count)
     sim = sim_worlds or ArmWorlds(scenario.edges_m, slots, device=device)
     if sim.world_count != slots:
         raise ValueError(f"the simulation has {sim.world_count} worlds, expected {slots}")
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
-    pos, quat = start_poses(scenario, worlds, jitter_m, seed)
+    pos, quat = start_poses(scenario, count, jitter_m, seed, first)
     results = {}
     for mode in modes:
         eh = {"open-loop": False, "error-handling": True}[mode]
@@ -153,23 +213,21 @@ def run_goal(
             progress=(lambda done, total, m=mode, ex=ex: progress(goal, m, done, total, ex))
             if progress
             else None,
-            starts=(pos, quat) if slots < worlds else None,
+            starts=(pos, quat) if slots < count else None,
+            first_rollout=first,
         )
         wall = time.perf_counter() - t0
         results[mode] = ModeResult(
             mode=mode,
-            worlds=worlds,
-            successes=sum(log.success for log in logs),
-            mean_replans=float(np.mean([log.replans for log in logs])) if logs else 0.0,
+            **summarise(logs),
             planner_calls=planner.calls - calls0,
             cache_hits=planner.cache.hits - hits0,
-            failures=dict(Counter(log.outcome for log in logs if not log.success)),
             wall_s=wall,
-            world_steps=(sim.step_count - steps0) * slots,
             logs=logs,
             timing={k: round(v, 3) for k, v in ex.timing.items()},
             slots=slots,
             slot_rollout=[int(r) for r in ex.slot_rollout],
+            batch_steps=sim.step_count - steps0,
         )
     return results
 

@@ -218,10 +218,10 @@ def test_fuzz_arguments(tmp_path, capsys, learned, monkeypatch):
 
 
 def test_outputs_are_checked_before_any_work(tmp_path, capsys):
-    a_dir = tmp_path / "adir"
-    a_dir.mkdir()
+    a_file = tmp_path / "afile"
+    a_file.write_text("x")
     for out, message in (("/proc/x/s.json", "--out: cannot write in /proc/x"),
-                         (str(a_dir), "is a directory")):  # fmt: skip
+                         (f"{a_file}/s.json", "--out: cannot write in")):  # fmt: skip
         code, err = run(capsys, ["stats", "--goal", "goal1", "--worlds", "1", "--out", out])
         assert code == 2 and message in err, err  # WouldRun was never reached
 

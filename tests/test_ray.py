@@ -1,0 +1,95 @@
+"""Statistics on Ray: a local cluster of 2 CPU actors gives the single-process answer, picks
+up a directory a single process left unfinished, and survives a killed actor."""
+
+import json
+import logging
+import os
+import time
+
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from test_shards import REFERENCE, comparable, reference_result  # noqa: E402
+
+from batchlfd import ray_stats  # noqa: E402
+from batchlfd.cli import main  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A quiet local Ray instance of 2 CPUs for this module (the CLI joins it)."""
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR)
+    yield
+    ray.shutdown()
+
+
+def test_ray_arguments_are_checked_with_one_line(local_ray, capsys):
+    base = ["stats", "--goal", "goal1", "--worlds", "2", "--planner", "pyperplan"]
+    assert main([*base, "--ray-actors", "2"]) == 2
+    assert capsys.readouterr().err.strip() == "batchlfd stats: error: --ray-actors needs --ray"
+    assert main([*base, "--ray", "--ray-actors", "5"]) == 2
+    assert capsys.readouterr().err.strip() == "batchlfd stats: error: --ray-actors 5: the Ray cluster has 2 CPUs"
+    assert main([*base, "--ray", "--device", "cuda"]) == 2
+    assert capsys.readouterr().err.strip() == "batchlfd stats: error: --device cuda: the Ray cluster has no GPU"
+
+
+@pytest.mark.slow
+def test_ray_finishes_a_single_process_run_through_a_killed_actor_with_its_results(
+    local_ray, tmp_path_factory, monkeypatch, capsys
+):
+    """A single process writes the first of 4 shards (2 rollouts each) and is stopped; the
+    run is resumed on 2 CPU actors, one of which is killed in the middle of a shard (Ray
+    restarts it and runs the shard again). Every rollout's outcome, replans and events and
+    the merged statistics equal the reference run's (4 worlds in one process)."""
+    import batchlfd.stats as stats
+
+    reference = reference_result(tmp_path_factory)
+    out = tmp_path_factory.mktemp("ray") / "run"
+    real = stats.run_goal
+    calls = []
+
+    def stop_after_one(*args, **kwargs):
+        if calls:
+            raise KeyboardInterrupt
+        calls.append(kwargs["rollouts"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(stats, "run_goal", stop_after_one)
+    assert main([*REFERENCE, "--shard-rollouts", "2", "--out", f"{out}/"]) == 130
+    assert [p.name for p in out.glob("*.shard.json")] == ["goal1.open-loop.0000000-0000002.shard.json"]
+    monkeypatch.setattr(stats, "run_goal", real)
+
+    actors, seen, killed = [], {}, []
+    start_actors = ray_stats.start_actors
+    update = ray_stats.ClusterProgress.update
+
+    def recorded(*args, **kwargs):
+        actors.extend(start_actors(*args, **kwargs))
+        return actors
+
+    def kill_mid_shard(self, snapshot):
+        now = time.monotonic()
+        for shard, (actor, done, total) in snapshot["shards"].items():
+            first = seen.setdefault(shard, now)
+            if not killed and done < total and now - first > 2.0:  # a shard 2 s under way
+                ray.kill(actors[actor], no_restart=False)
+                killed.append(shard)
+        update(self, snapshot)
+
+    monkeypatch.setattr(ray_stats, "start_actors", recorded)
+    monkeypatch.setattr(ray_stats.ClusterProgress, "update", kill_mid_shard)
+    capsys.readouterr()
+    assert main([*REFERENCE, "--ray", "--out", f"{out}/", "--resume"]) == 0
+    printed = json.loads(capsys.readouterr().out)  # Ray's own messages (a retried task) went to stderr
+    assert killed, "no shard was seen under way"
+    result = json.loads((out / "results.json").read_text())
+    assert result["ray"]["actors"] == 2 and result["device"] == "ray:cpu"
+    assert comparable(result) == comparable(reference)
+    for mode, m in reference["goals"]["goal1"].items():
+        assert printed["goals"]["goal1"][mode]["wilson95"] == m["wilson95"]
+    # The shard the single process wrote was kept; the other three ran on the actors.
+    workers = {p.name: json.loads(p.read_text())["worker"] for p in out.glob("*.shard.json")}
+    assert len(workers) == 4
+    assert workers["goal1.open-loop.0000000-0000002.shard.json"].split(":")[1] == str(os.getpid())
+    assert all(w.split(":")[1] != str(os.getpid()) for n, w in workers.items() if "0000002-0000004" in n or "error" in n)

@@ -1,0 +1,357 @@
+"""Shards of a statistics run: the same answer however a run is split, written as it goes,
+resumable, and refused when the parameters differ."""
+
+import json
+import re
+from importlib import resources
+from itertools import pairwise
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from batchlfd.cli import main
+from batchlfd.domain import build_domain
+from batchlfd.errors import UsageError
+from batchlfd.execution import BatchExecutor, WorldLog
+from batchlfd.kernels.evaluator import PredicateEvaluator
+from batchlfd.kernels.skills import SkillKind, SkillStatus
+from batchlfd.pipeline import learn_from_files
+from batchlfd.planning import Planner
+from batchlfd.problem import scenario_goal
+from batchlfd.scenario import load_scenario
+from batchlfd.shards import Shard, ShardResult, ShardStore, merge, plan_shards, shard_ranges
+from batchlfd.sim.worlds import Observation
+from batchlfd.stats import ModeResult, start_poses, summarise
+
+DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+CARRY = np.array([0.17, 0.0, 0.2])
+
+# The run every Newton test here (and tests/test_ray.py) compares with: 4 rollouts of goal1
+# with the default perturbations, all 4 worlds at once, one shard per mode.
+REFERENCE = ["stats", "--goal", "goal1", "--worlds", "4", "--perturb", "default",
+             "--planner", "pyperplan", "--dt-ms", "4", "--format", "json"]  # fmt: skip
+
+
+def reference_result(tmp_path_factory) -> dict:
+    """The reference run's results, computed once per test session (tests/test_ray.py reads
+    the same file)."""
+    path = tmp_path_factory.getbasetemp() / "reference-goal1" / "results.json"
+    if not path.exists():
+        assert main([*REFERENCE, "--out", str(path.parent) + "/"]) == 0
+    return json.loads(path.read_text())
+
+
+def comparable(result: dict) -> dict:
+    """What must not depend on how a run was split: per (goal, mode) the statistics and
+    every rollout's outcome, replans, actions and events. An event's `cached` flag is left
+    out: whether a state was already planned depends on which rollouts ran before it."""
+    out = {}
+    for goal, modes in result["goals"].items():
+        for mode, r in modes.items():
+            worlds = [{**w, "events": [{k: v for k, v in e.items() if k != "cached"} for e in w["events"]]}
+                      for w in r["per_world"]]  # fmt: skip
+            keys = ("worlds", "successes", "success_rate", "wilson95", "mean_replans", "failures", "world_steps")
+            out[f"{goal} {mode}"] = {k: r[k] for k in keys} | {"per_world": worlds}
+    return out
+
+
+# --- the shard plan, files and merge ------------------------------------------------------
+
+
+def test_shard_ranges_cover_the_rollouts_in_even_ranges_of_at_least_the_size():
+    for worlds in range(1, 40):
+        for size in range(1, 12):
+            ranges = shard_ranges(worlds, size)
+            assert ranges[0][0] == 0 and ranges[-1][1] == worlds
+            assert all(a[1] == b[0] for a, b in pairwise(ranges))
+            sizes = [b - a for a, b in ranges]
+            assert max(sizes) - min(sizes) <= 1
+            assert min(sizes) >= min(size, worlds)
+    names = [s.name for s in plan_shards(["goal 1/x", "goal2"], 4, 2)]
+    assert len(names) == 8 and names[-1] == "goal2.error-handling.0000002-0000004"
+    assert re.fullmatch(r"goal_1_x-[0-9a-f]{8}\.open-loop\.0000000-0000002", names[0])  # a safe file name
+
+
+def fake_logs(first: int, outcomes: list[str]) -> list[WorldLog]:
+    return [WorldLog(r, [{"kind": "stop", "outcome": o}], o, replans=r % 3, actions=4, steps=100 + 7 * r)
+            for r, o in enumerate(outcomes, start=first)]  # fmt: skip
+
+
+def fake_result(mode: str, logs: list[WorldLog], wall_s: float = 2.0) -> ModeResult:
+    return ModeResult(mode=mode, **summarise(logs), planner_calls=2, cache_hits=3, wall_s=wall_s,
+                      logs=logs, timing={"simulate": 1.5, "plan": 0.25}, slots=2)  # fmt: skip
+
+
+def test_merged_shards_give_the_unsharded_statistics():
+    outcomes = ["success", "unsolvable", "success", "goal-not-reached", "success", "physics", "success"]
+    whole = summarise(fake_logs(0, outcomes))
+    parts = [ShardResult(Shard("g", "error-handling", a, b), fake_result("error-handling", fake_logs(a, outcomes[a:b])),
+                         started_at=100.0 + a, ended_at=103.0 + a)
+             for a, b in shard_ranges(7, 2)]  # fmt: skip
+    merged = merge(parts[::-1])  # any order
+    assert {k: getattr(merged, k) for k in whole} == whole
+    assert list(merged.failures) == list(whole["failures"])  # in the order the whole run meets them
+    assert [log.world for log in merged.logs] == list(range(7))
+    assert merged.planner_calls == 6 and merged.cache_hits == 9
+    assert merged.timing == {"simulate": 4.5, "plan": 0.75}
+    assert merged.wall_s == pytest.approx(8.0)  # 100..103, 103..106 and 105..108: 100..108
+    one = parts[0]
+    assert merge([one]) is one.result
+
+
+def test_a_shard_file_reads_back_as_written(tmp_path):
+    store = ShardStore(tmp_path, {"seed": 1})
+    store.open(resume=False, shard_rollouts=2, explicit=False)
+    done = ShardResult(Shard("goal1", "open-loop", 2, 4), fake_result("open-loop", fake_logs(2, ["success", "drop"])),
+                       10.0, 12.5, "host:1:cpu")  # fmt: skip
+    store.write(done)
+    again = ShardStore(tmp_path, {"seed": 1})
+    assert again.open(resume=True, shard_rollouts=5, explicit=False) == 2  # the directory's size
+    back = again.get(done.shard)
+    assert back.result.to_json() == done.result.to_json()
+    assert [log.steps for log in back.result.logs] == [114, 121]
+    assert (back.started_at, back.ended_at, back.worker) == (10.0, 12.5, "host:1:cpu")
+    assert not list(tmp_path.glob("*.part"))  # written through a temporary file, renamed
+
+
+def test_resume_refuses_a_directory_of_other_parameters_with_one_line(tmp_path):
+    ShardStore(tmp_path, {"seed": 1, "worlds": 4}).open(resume=False, shard_rollouts=2, explicit=False)
+    with pytest.raises(UsageError) as err:
+        ShardStore(tmp_path, {"seed": 2, "worlds": 4}).open(resume=True, shard_rollouts=2, explicit=False)
+    assert "\n" not in str(err.value) and "other parameters (seed: 1 there, 2 now)" in str(err.value)
+    with pytest.raises(UsageError, match="--shard-rollouts 2, not 3"):
+        ShardStore(tmp_path, {"seed": 1, "worlds": 4}).open(resume=True, shard_rollouts=3, explicit=True)
+    # A shard file of another run's parameters among this run's: refused too.
+    other = ShardStore(tmp_path / "other", {"seed": 9})
+    other.open(resume=False, shard_rollouts=2, explicit=False)
+    done = ShardResult(Shard("goal1", "open-loop", 0, 1), fake_result("open-loop", fake_logs(0, ["success"])))
+    other.write(done)
+    (tmp_path / "other" / (done.shard.name + ".shard.json")).rename(tmp_path / (done.shard.name + ".shard.json"))
+    with pytest.raises(UsageError, match="was written by a run with other parameters"):
+        ShardStore(tmp_path, {"seed": 1, "worlds": 4}).open(resume=True, shard_rollouts=2, explicit=False)
+    # Shards without their run.json are not taken for anything, nor removed, by a resume.
+    (tmp_path / "run.json").rename(tmp_path / "run.json.bak")
+    with pytest.raises(UsageError, match=r"holds shard files but no run\.json"):
+        ShardStore(tmp_path, {"seed": 1, "worlds": 4}).open(resume=True, shard_rollouts=2, explicit=False)
+    # A fresh run (no --resume) starts over: the old shards go.
+    ShardStore(tmp_path, {"seed": 2}).open(resume=False, shard_rollouts=2, explicit=False)
+    assert not list(tmp_path.glob("*.shard.json"))
+
+
+def test_the_cli_refuses_to_resume_another_runs_directory_with_one_line(tmp_path, capsys):
+    ShardStore(tmp_path, {"seed": 1}).open(resume=False, shard_rollouts=2, explicit=False)
+    code = main(["stats", "--goal", "goal1", "--worlds", "2", "--planner", "pyperplan",
+                 "--out", str(tmp_path), "--resume"])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len([line for line in err if "error" in line]) == 1
+    assert err[-1].startswith(f"batchlfd stats: error: --resume: {tmp_path} was written by a run with other parameters")
+    assert main(["stats", "--goal", "goal1", "--worlds", "2", "--resume"]) == 2
+    assert capsys.readouterr().err.strip().endswith("--resume needs --out: the run's directory, or the FILE.json beside its FILE.shards/")
+
+
+def test_a_rollouts_start_pose_depends_on_the_rollout_alone():
+    scenario = load_scenario("thesis")
+    whole, _ = start_poses(scenario, 10, 0.02, seed=3)
+    part, _ = start_poses(scenario, 4, 0.02, seed=3, first_rollout=5)
+    more, _ = start_poses(scenario, 20, 0.02, seed=3)
+    assert np.array_equal(part, whole[5:9]) and np.array_equal(more[:10], whole)
+    assert not np.array_equal(whole[0], whole[1])
+    assert np.abs(whole - start_poses(scenario, 10, 0.0, seed=3)[0]).max() <= 0.02
+
+
+# --- the executor: a rollout's events do not depend on who runs beside it -------------------
+
+
+class RolloutWorlds:
+    """Cubes teleport when an action ends; each action of rollout r takes `durations[r]`
+    steps (`run` advances like `ArmWorlds.run`). Which rollout a world runs comes from the
+    perturber (`RolloutPerturber.restart`)."""
+
+    def __init__(self, scenario, world_count, durations):
+        self.edge = 0.05
+        self.world_count, self.cube_count = world_count, len(scenario.cube_names)
+        self.pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], world_count, 0)
+        self.held = np.full(world_count, -1)
+        self.durations = durations
+        self.rollout = np.arange(world_count)
+        self.remaining = np.zeros(world_count)
+        self.current = [None] * world_count
+        self.step_count = 0
+        self.born = np.zeros(world_count, int)  # step count at each world's rollout's start
+        self.timeline: dict[int, list[int]] = {}  # rollout -> its commands' steps since its start
+
+    def command(self, kind, a, b, xy):
+        for w in np.flatnonzero(kind):
+            self.timeline.setdefault(int(self.rollout[w]), []).append(self.step_count - int(self.born[w]))
+            self.remaining[w] = self.durations[self.rollout[w]]
+            self.current[w] = (kind[w], a[w], b[w], xy[w].copy())
+
+    def run(self, max_steps, until="all"):
+        running = self.remaining > 0
+        steps = min(max_steps, self.remaining[running].min()) if until == "any" else max_steps
+        self.step_count += int(steps)
+        self.remaining[running] -= steps
+        for w in np.flatnonzero(running & (self.remaining <= 0)):
+            self.apply(w, *self.current[w])
+        status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
+        return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
+
+    def apply(self, w, kind, a, b, xy):
+        k = SkillKind(int(kind))
+        if k in (SkillKind.PICK, SkillKind.UNSTACK):
+            self.pos[w, a], self.held[w] = CARRY, a
+        elif k == SkillKind.STACK:
+            self.pos[w, a], self.held[w] = self.pos[w, b] + [0, 0, self.edge], -1
+        else:
+            self.pos[w, a], self.held[w] = [xy[0], xy[1], self.edge / 2], -1
+
+    def reset_worlds(self, worlds, pos, quat):
+        self.pos[worlds], self.held[worlds], self.remaining[worlds] = pos, -1, 0
+        self.born[worlds] = self.step_count
+        for w in worlds:
+            self.current[w] = None
+
+    def observe(self):
+        w = self.world_count
+        return Observation(self.pos.copy(), np.tile([0, 0, 0, 1.0], (w, self.cube_count, 1)),
+                           np.tile(CARRY, (w, 1)), self.held >= 0, self.held.copy(),
+                           np.isfinite(self.pos).all(axis=(1, 2)))  # fmt: skip
+
+
+class RolloutPerturber:
+    """Faults of each rollout, as `Perturber` draws them, by the rollout and its own counts:
+    `knocks[(r, k)]` takes blue off red after rollout r's k-th action (the next action's
+    precondition check fails); `glitches[r]` is how many of rollout r's first looks show
+    blue hovering 8 mm above red (a dead end, waited out)."""
+
+    def __init__(self, worlds, knocks=(), glitches=None):
+        self.worlds, self.knocks, self.glitches = worlds, set(knocks), glitches or {}
+        self.actions = np.zeros(worlds.world_count, int)
+        self.looks = np.zeros(worlds.world_count, int)
+
+    def restart(self, worlds, rollouts):
+        self.worlds.rollout[worlds] = rollouts
+        self.actions[worlds] = 0
+        self.looks[worlds] = 0
+
+    def before_action(self, kind):
+        pass
+
+    def between_actions(self, acted, held=None):
+        moved = np.full(len(acted), -1)
+        for w in np.flatnonzero(acted):
+            self.actions[w] += 1
+            if (self.worlds.rollout[w], self.actions[w]) in self.knocks:
+                self.worlds.pos[w, 2] = [0.6, 0.3, 0.025]  # blue, from red to the table
+                moved[w] = 2
+        return moved, np.full(len(acted), -1)
+
+    def noisy(self, obs, which=None):
+        pos = obs.cube_pos_m.copy()
+        for w in range(len(pos)) if which is None else which:
+            if self.looks[w] < self.glitches.get(int(self.worlds.rollout[w]), 0):
+                pos[w, 2, 2] += 0.008
+            self.looks[w] += 1
+        return Observation(pos, *(getattr(obs, f) for f in ("cube_quat_xyzw", "hand_pos_m", "hand_closed", "held", "finite")))
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scenario = load_scenario("thesis")
+    schemas = learn_from_files(DEMOS)[0].schemas
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
+    return scenario, schemas, planner, PredicateEvaluator(scenario.edges_m)
+
+
+def rollouts(setup, slots, first, count):
+    """(rollout, outcome, replans, actions, world-steps, events, its commands' steps since its
+    start) of rollouts first..first+count-1 run on `slots` worlds, refilled."""
+    scenario, schemas, planner, evaluator = setup
+    durations = [100, 300, 170, 230, 90, 410]
+    worlds = RolloutWorlds(scenario, slots, durations)
+    # Rollout 0 loses blue while rollout 1 is mid-action; rollout 3 starts on a dead end.
+    perturber = RolloutPerturber(worlds, knocks={(0, 2), (2, 2), (4, 2)}, glitches={3: 4, 5: 2})
+    pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], count, 0)
+    quat = np.tile([0, 0, 0, 1.0], (count, len(scenario.cube_names), 1))
+    ex = BatchExecutor(worlds, planner, schemas, evaluator, perturber, settle_steps=1000)
+    logs = ex.run(scenario_goal(scenario, "goal3"), starts=(pos, quat), first_rollout=first)
+    strip = lambda events: [{k: v for k, v in e.items() if k != "cached"} for e in events]  # noqa: E731
+    return [(log.world, log.outcome, log.replans, log.actions, log.steps, strip(log.events),
+             worlds.timeline[log.world]) for log in logs]  # fmt: skip
+
+
+def test_a_rollouts_events_and_steps_do_not_depend_on_the_worlds_beside_it(setup):
+    """Before, a world whose precondition check failed waited for another world's action to
+    end before it replanned, a world waiting on a dead end looked again whenever another
+    world's action ended, and a displacement in one world made every world that had just
+    acted look again (drawing new observation noise): a rollout's steps and events depended
+    on the batch it ran in (here rollout 0's third action started 300 steps into it among 3
+    worlds, 200 alone; rollout 3's first at 210 among 3, 400 alone)."""
+    alone = [r for k in range(6) for r in rollouts(setup, 1, k, 1)]
+    assert [r[1] for r in alone] == ["success"] * 6
+    assert [r[2] for r in alone] == [1, 0, 1, 0, 1, 0]  # each knock: one replan
+    assert [r[5][0]["status"] for r in alone] == ["solved", "solved", "solved", "unsolvable", "solved", "unsolvable"]
+    assert [any(e["kind"] == "perturbation" for e in r[5]) for r in alone] == [True, False] * 3
+    assert alone[0][6][:3] == [0, 100, 200] and alone[3][6][0] == 400
+    for slots in (1, 2, 3, 6):
+        assert rollouts(setup, slots, 0, 6) == alone, f"{slots} worlds"
+    assert rollouts(setup, 2, 0, 3) + rollouts(setup, 1, 3, 3) == alone  # two shards
+
+
+# --- Newton: a sharded, interrupted and resumed run equals the reference -------------------
+
+
+@pytest.mark.slow
+def test_a_sharded_refilled_interrupted_and_resumed_run_equals_the_unsharded_one(tmp_path_factory, monkeypatch, capsys):
+    """Shards of 2 rollouts on 1 world at a time (refilled), stopped after three shards and
+    resumed: every rollout's outcome, replans and events, and the merged statistics
+    (rates, Wilson intervals, causes, world-steps), equal those of all 4 worlds at once."""
+    import batchlfd.stats as stats
+
+    reference = reference_result(tmp_path_factory)
+    out = tmp_path_factory.mktemp("sharded") / "r.json"
+    real = stats.run_goal
+    calls = []
+
+    def stop_after_three(*args, **kwargs):
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        calls.append(kwargs["rollouts"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(stats, "run_goal", stop_after_three)
+    argv = [*REFERENCE, "--batch", "1", "--shard-rollouts", "2", "--out", str(out)]
+    assert main(argv) == 130
+    shards = sorted(p.name for p in out.with_suffix(".shards").glob("*.shard.json"))
+    assert shards == ["goal1.error-handling.0000000-0000002.shard.json",
+                      "goal1.open-loop.0000000-0000002.shard.json",
+                      "goal1.open-loop.0000002-0000004.shard.json"]  # fmt: skip
+    assert json.loads(out.read_text())["interrupted"] is True if out.exists() else True
+    monkeypatch.setattr(stats, "run_goal", real)
+    capsys.readouterr()
+    assert main([*REFERENCE, "--batch", "1", "--out", str(out), "--resume"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    result = json.loads(out.read_text())
+    assert result["batch"] == 1 and result["shards"]["rollouts_per_shard"] == 2
+    assert comparable(result) == comparable(reference)
+    assert printed["goals"]["goal1"]["error-handling"]["world_steps"] == \
+        reference["goals"]["goal1"]["error-handling"]["world_steps"]  # fmt: skip
+
+
+def test_planners_sharing_a_cache_plan_a_state_once(setup):
+    """What the Ray actors do through their shared plan-cache actor: a state one planner
+    has planned is a cache hit for another, not a planner call."""
+    from batchlfd.pipeline import robot_init_state
+    from batchlfd.ray_stats import SharedPlanCache
+
+    scenario, schemas, _, _ = setup
+    shared = SharedPlanCache()
+    one, two = (Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=1) for _ in range(2))
+    one.cache.shared = two.cache.shared = shared
+    init, goal = robot_init_state(scenario), scenario_goal(scenario, "goal3")
+    first = one.plan_many([init, init], goal)
+    again = two.plan_many([init], goal)
+    assert (one.calls, two.calls, two.cache.hits) == (1, 0, 1)
+    assert again[0].plan == first[0].plan and again[0].cached
+    assert shared.stats() == {"entries": 1, "asked": 2, "found": 1}
