@@ -32,9 +32,9 @@ err_console = Console(stderr=True, highlight=False)
 
 
 def cmd_synth(args) -> int:
-    from batchlfd.recording import save_demonstration
+    from batchlfd.demo.recording import save_demonstration
+    from batchlfd.demo.synth import synthesise
     from batchlfd.scenario import load_scenario
-    from batchlfd.synth import synthesise
 
     out = _out_file(args.output, "-o")
     if args.rate > MAX_RATE_HZ:
@@ -137,14 +137,14 @@ def recognition_report(a) -> dict:
 
 
 def cmd_learn(args) -> int:
-    from batchlfd.domain import write_domain
+    from batchlfd.learn.domain import write_domain
     from batchlfd.pipeline import learn_from_files
 
     _out_dir(args.output, "-o")
     learned, analyses = learn_from_files(args.demos, mode=args.mode, device=_device(args.device))
     domain_path, actions_path = write_domain(learned.schemas, args.output)
     if args.format == "json":
-        from batchlfd.domain import schema_to_json
+        from batchlfd.learn.domain import schema_to_json
 
         print(
             json.dumps(
@@ -175,11 +175,11 @@ def cmd_plan(args) -> int:
 
     from unified_planning.io import PDDLWriter
 
-    from batchlfd.domain import read_domain
     from batchlfd.files import atomic_write_text
+    from batchlfd.learn.domain import read_domain
     from batchlfd.pipeline import robot_init_state
-    from batchlfd.planning import EXIT_CODES, PlanOutcome, solve
-    from batchlfd.problem import build_problem, problem_name, scenario_goal
+    from batchlfd.plan.problem import build_problem, problem_name, scenario_goal
+    from batchlfd.plan.solve import EXIT_CODES, PlanOutcome, solve
     from batchlfd.scenario import load_scenario
 
     start = time.perf_counter()
@@ -255,10 +255,10 @@ def print_plan(outcome, title: str) -> None:
 def cmd_pipeline(args) -> int:
     from importlib import resources
 
-    from batchlfd.domain import build_domain, write_domain
+    from batchlfd.learn.domain import build_domain, write_domain
     from batchlfd.pipeline import learn_from_files, robot_init_state
-    from batchlfd.planning import Planner
-    from batchlfd.problem import scenario_goal
+    from batchlfd.plan.planner import Planner
+    from batchlfd.plan.problem import scenario_goal
     from batchlfd.scenario import load_scenario
 
     out = _out_dir(args.output, "-o")
@@ -290,7 +290,7 @@ def _schemas(args, scenario):
     """Schemas from --domain (PDDL or actions.json) or learned from the shipped demos."""
     from importlib import resources
 
-    from batchlfd.domain import build_domain, load_actions, read_domain, schemas_from_domain
+    from batchlfd.learn.domain import build_domain, load_actions, read_domain, schemas_from_domain
     from batchlfd.pipeline import learn_from_files
 
     if args.domain:
@@ -311,7 +311,7 @@ def _schemas(args, scenario):
 
 
 def _perturbations(text: str, scenario):
-    from batchlfd.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.sim.perturbations import PerturbationSpec
 
     preset = scenario.perturbation_presets.get(text)
     spec_text = preset if preset is not None else text
@@ -350,10 +350,10 @@ def _goals(text: str, scenario) -> list[str]:
 
 
 def cmd_run(args) -> int:
-    from batchlfd.planning import Planner
+    from batchlfd.execute.stats import run_goal
+    from batchlfd.plan.planner import Planner
     from batchlfd.report import event_line
     from batchlfd.scenario import load_scenario
-    from batchlfd.stats import run_goal
 
     scenario = load_scenario(args.scenario)
     goal = _goals(args.goal, scenario)[0]
@@ -416,7 +416,7 @@ def _check_batch_size(worlds: int, slots: int, device: str, goals: int) -> None:
 
 
 def _sim_config(dt_ms: float):
-    from batchlfd.sim.worlds import SimConfig, SimError
+    from batchlfd.execute.sim.worlds import SimConfig, SimError
 
     try:
         return SimConfig.with_step(dt_ms / 1e3)
@@ -450,9 +450,9 @@ def _shard_size(args, actors: int | None) -> tuple[int, bool]:
 def cmd_stats(args) -> int:
     from contextlib import ExitStack
 
-    from batchlfd import shards as sh
+    from batchlfd.execute import shards as sh
     from batchlfd.interrupts import sigterm_interrupts
-    from batchlfd.planning import Planner
+    from batchlfd.plan.planner import Planner
     from batchlfd.scenario import load_scenario
 
     for flag, value in (("--worlds", args.worlds), ("--batch", args.batch),
@@ -476,7 +476,7 @@ def cmd_stats(args) -> int:
         if args.ray is None:
             kind, actors = ("cuda" if device.startswith("cuda") else "cpu"), None
         else:
-            from batchlfd import ray_stats
+            from batchlfd.execute import ray_stats
 
             cluster = stack.enter_context(ray_stats.Cluster(args.ray or None))
             kind, actors = ray_stats.actor_plan(cluster, args.device, args.ray_actors)
@@ -558,8 +558,8 @@ def _stats_here(args, scenario, goals, spec, device, config, schemas, planner, p
     from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from batchlfd import stats
-    from batchlfd.shards import ShardResult, worker_name
+    from batchlfd.execute import stats
+    from batchlfd.execute.shards import ShardResult, worker_name
 
     todo = [s for s in plan if s not in results.done]
     if todo:
@@ -585,7 +585,7 @@ def _stats_here(args, scenario, goals, spec, device, config, schemas, planner, p
     with progress:
         for shard in todo:
             if sim is None:
-                from batchlfd.sim.worlds import ArmWorlds
+                from batchlfd.execute.sim.worlds import ArmWorlds
 
                 sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
             started = time.time()
@@ -603,8 +603,8 @@ def _stats_on_ray(args, scenario, spec, device, config, schemas, plan, slots, ac
                   results, finished, out_console) -> dict:  # fmt: skip
     """Every shard not yet done on `actors` Ray actors, with their progress; returns the
     shared plan cache's counts."""
-    from batchlfd import ray_stats
-    from batchlfd.planning import default_workers
+    from batchlfd.execute import ray_stats
+    from batchlfd.plan.planner import default_workers
 
     todo = [s for s in plan if s not in results.done]
     if not todo:
@@ -623,7 +623,7 @@ def _stats_on_ray(args, scenario, spec, device, config, schemas, plan, slots, ac
 def _report_stats(args, scenario, device, slots, per_goal, unfinished=(), results_path=None) -> None:
     """The statistics of the goals in `per_goal`: a table and chart, or JSON; `unfinished`
     names the goals an interrupt left out."""
-    from batchlfd.stats import print_stats
+    from batchlfd.execute.stats import print_stats
 
     if args.format == "json":
         print(json.dumps(results_json(args, scenario, device, per_goal, False, unfinished, slots)))
@@ -677,7 +677,7 @@ def write_results(args, scenario, device, per_goal, unfinished=(), path=None, sl
 
 
 def cmd_tui(args) -> int:
-    from batchlfd.results import load_results
+    from batchlfd.execute.results import load_results
     from batchlfd.tui.app import make_app
     from batchlfd.tui.session import demo_paths
 
@@ -697,7 +697,7 @@ def cmd_tui(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from batchlfd import bench_predicates
+    from batchlfd.bench import predicates as bench_predicates
 
     if args.what == "planner" and args.chart:
         _out_file(args.chart, "--chart")
@@ -718,7 +718,7 @@ def cmd_bench(args) -> int:
             bench_predicates.print_table(rows, machine)
         return 0
     if args.what == "rollouts":
-        from batchlfd.bench_rollouts import Rows, run_rollout_bench, step_sweep
+        from batchlfd.bench.rollouts import Rows, run_rollout_bench, step_sweep
         from batchlfd.interrupts import sigterm_interrupts
 
         _sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
@@ -742,7 +742,7 @@ def cmd_bench(args) -> int:
             return 130
         result = {"machine": machine, "rows": rows}
     elif args.what == "planner":
-        from batchlfd import bench_planner
+        from batchlfd.bench import planner as bench_planner
 
         planners = tuple(args.planners)
         result = {
@@ -754,12 +754,12 @@ def cmd_bench(args) -> int:
         if args.chart:
             bench_planner.chart(result["fig7"], args.chart)
     elif args.what == "recognition":
-        from batchlfd.bench_recognition import run_recognition_bench
+        from batchlfd.bench.recognition import run_recognition_bench
 
         result = {"machine": machine, **run_recognition_bench(
             args.jitter_mm, args.rates_hz, args.demos, device=device)}  # fmt: skip
     else:
-        from batchlfd.bench_learn import run_learn_bench
+        from batchlfd.bench.learn import run_learn_bench
 
         result = {"machine": machine, "rows": run_learn_bench(args.minutes, device=device)}
     _print_bench(result, args, console)
@@ -770,7 +770,7 @@ def _print_bench(result: dict, args, console) -> None:
     if args.format == "json":
         print(json.dumps(result))
     else:
-        from batchlfd.bench_tables import print_result
+        from batchlfd.bench.tables import print_result
 
         print_result(result, console)
 
@@ -783,8 +783,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from batchlfd.learning import MODES
-    from batchlfd.planning import DEFAULT_PLANNER, PLANNERS
+    from batchlfd.learn.learning import MODES
+    from batchlfd.plan.solve import DEFAULT_PLANNER, PLANNERS
 
     p = _Parser(prog="batchlfd", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -970,11 +970,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--demos", type=_positive_int, default=100,
                    help="recognition: demonstrations per cell")  # fmt: skip
     s.add_argument("--format", choices=("human", "json"), default="human")
-    from batchlfd.bench_rollouts import with_ray
+    from batchlfd.bench.rollouts import with_ray
 
-    s.set_defaults(func=with_ray(cmd_bench))  # bench rollouts --ray: batchlfd.bench_rollouts
-    from batchlfd.charts import add_chart_parser
+    s.set_defaults(func=with_ray(cmd_bench))  # bench rollouts --ray: batchlfd.bench.rollouts
     from batchlfd.cli_ingest import add_parsers as add_ingest_parsers
+    from batchlfd.execute.charts import add_chart_parser
 
     add_chart_parser(sub)
     add_ingest_parsers(sub)
@@ -995,7 +995,7 @@ def goal_arguments(s: argparse.ArgumentParser, several: bool = False) -> None:
 def scenario_with_goal(args, scenario):
     """The scenario, with the --goal-from scene added as goal ``scene`` (args.goal set)."""
     if args.goal_from:
-        from batchlfd.goal_scene import goal_from_file, with_goal
+        from batchlfd.plan.goal_scene import goal_from_file, with_goal
 
         args.goal = "scene"
         return with_goal(scenario, args.goal, goal_from_file(args.goal_from, args.goal_at, scenario))

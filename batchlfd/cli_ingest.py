@@ -24,8 +24,8 @@ def _gap_periods(text: str) -> float:
 
 
 def _address(text: str) -> tuple[str, int]:
+    from batchlfd.demo.listen import parse_address
     from batchlfd.errors import BatchLfdError
-    from batchlfd.listen import parse_address
 
     try:
         return parse_address(text)
@@ -34,9 +34,9 @@ def _address(text: str) -> tuple[str, int]:
 
 
 def cmd_import(args) -> int:
-    from batchlfd.bag_import import import_bag
-    from batchlfd.bag_map import load_map
-    from batchlfd.recording import save_demonstration
+    from batchlfd.demo.bag_import import import_bag
+    from batchlfd.demo.bag_map import load_map
+    from batchlfd.demo.recording import save_demonstration
 
     bag_map = load_map(args.map) if args.map else None
     result = import_bag(args.bag, bag_map, rate_hz=args.rate, max_gap_periods=args.max_gap_periods)
@@ -56,9 +56,9 @@ def cmd_import(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from batchlfd.bag_export import export_bag
-    from batchlfd.bag_map import load_map
-    from batchlfd.recording import load_demonstration
+    from batchlfd.demo.bag_export import export_bag
+    from batchlfd.demo.bag_map import load_map
+    from batchlfd.demo.recording import load_demonstration
 
     demo = load_demonstration(args.demo)
     bag_map = load_map(args.map) if args.map else None
@@ -68,7 +68,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_record(args) -> int:
-    from batchlfd.listen import Listener
+    from batchlfd.demo.listen import Listener
 
     host, port = args.listen
     listener = Listener(host, port, args.output, recognise_every_s=args.recognise_every,
@@ -93,7 +93,7 @@ def cmd_record(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add ``import``, ``export`` and ``record`` to an argparse subparsers object."""
-    from batchlfd.bag_map import STORAGES
+    from batchlfd.demo.bag_map import STORAGES
 
     s = sub.add_parser("import", help="read a ROS 2 bag (MCAP or sqlite3) as a recording")
     s.add_argument("bag", help="bag directory (metadata.yaml beside .mcap/.db3) or an .mcap file")

@@ -31,7 +31,7 @@ class Thresholds:
             A0509: 0.9 m).
         min_reach_m: closer to the base than this the arm cannot reach either.
 
-    Recognition of a tracked demonstration (see :mod:`batchlfd.filtering`):
+    Recognition of a tracked demonstration (see :mod:`batchlfd.demo.filtering`):
         tracked_contact_tol_m: ``contact_tol_m`` for Algorithm 1 on a tracked recording.
             A filtered cube at rest is within about 2 mm of its true pose, a short rest
             within 3 mm, so a stacked pair can look 4-5 mm interpenetrating: 8 mm keeps it

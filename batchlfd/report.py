@@ -17,7 +17,7 @@ def literal_words(lit: tuple[str, tuple[str, ...], bool]) -> str:
 
 
 def event_line(ev: dict) -> str:
-    """One line of a world's event log (see :class:`batchlfd.execution.WorldLog`)."""
+    """One line of a world's event log (see :class:`batchlfd.execute.execution.WorldLog`)."""
     kind = ev["kind"]
     if kind == "plan":
         plan = " ".join(ev["plan"]) or "-"

@@ -12,9 +12,9 @@ import sys
 
 import numpy as np
 
-from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
-from batchlfd.sim.worlds import ArmWorlds, SimConfig
-from batchlfd.stats import run_goal
+from batchlfd.bench.rollouts import _learned, env_overrides, preset_spec
+from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+from batchlfd.execute.stats import run_goal
 
 RATED_DEG_S = np.array([180.0, 180.0, 180.0, 360.0, 360.0, 360.0])
 RATED_TCP_M_S = 1.0

@@ -10,11 +10,11 @@ import time
 from importlib import resources
 from pathlib import Path
 
-from batchlfd.bench_predicates import machine_description
-from batchlfd.domain import build_domain
+from batchlfd.bench.predicates import machine_description
+from batchlfd.learn.domain import build_domain
 from batchlfd.pipeline import learn_from_files, robot_init_state
-from batchlfd.planning import Planner, default_workers
-from batchlfd.problem import scenario_goal
+from batchlfd.plan.planner import Planner, default_workers
+from batchlfd.plan.problem import scenario_goal
 from batchlfd.scenario import load_scenario
 
 pause_s = float(sys.argv[1]) if len(sys.argv) > 1 else 4.0

@@ -82,10 +82,10 @@ wp.launch_tiled = launch_tiled
 
 import numpy as np  # noqa: E402
 
-from batchlfd.bench_rollouts import SolverLoad, _goal_still_holds, _learned, _warm_up  # noqa: E402
-from batchlfd.sim.perturbations import PerturbationSpec  # noqa: E402
-from batchlfd.sim.worlds import ArmWorlds, SimConfig  # noqa: E402
-from batchlfd.stats import run_goal, start_poses  # noqa: E402
+from batchlfd.bench.rollouts import SolverLoad, _goal_still_holds, _learned, _warm_up  # noqa: E402
+from batchlfd.execute.sim.perturbations import PerturbationSpec  # noqa: E402
+from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig  # noqa: E402
+from batchlfd.execute.stats import run_goal, start_poses  # noqa: E402
 
 out_path = sys.argv[1] if len(sys.argv) > 1 else "cuda_cache.tar.xz"
 t0 = time.perf_counter()

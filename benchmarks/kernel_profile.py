@@ -16,9 +16,9 @@ from collections import defaultdict
 
 import warp as wp
 
-from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
-from batchlfd.sim.worlds import ArmWorlds, SimConfig
-from batchlfd.stats import run_goal
+from batchlfd.bench.rollouts import _learned, env_overrides, preset_spec
+from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+from batchlfd.execute.stats import run_goal
 
 args = sys.argv[1:] + [None] * 5
 worlds = int(args[0])

@@ -20,12 +20,12 @@ from collections import Counter
 
 import numpy as np
 
-from batchlfd.bench_rollouts import _learned, env_overrides, preset_spec
-from batchlfd.execution import Observer
+from batchlfd.bench.rollouts import _learned, env_overrides, preset_spec
+from batchlfd.execute.execution import Observer
+from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+from batchlfd.execute.stats import run_goal
 from batchlfd.kernels.evaluator import PredicateEvaluator
-from batchlfd.problem import scenario_goal
-from batchlfd.sim.worlds import ArmWorlds, SimConfig
-from batchlfd.stats import run_goal
+from batchlfd.plan.problem import scenario_goal
 
 args = sys.argv[1:] + [None] * 8
 worlds, seed, jitter, solver = int(args[0]), int(args[1]), float(args[2]), args[3]

@@ -13,11 +13,11 @@ import time
 
 import numpy as np
 
-from batchlfd.bench_predicates import machine_description
-from batchlfd.bench_rollouts import _learned
-from batchlfd.planning import Planner
-from batchlfd.problem import scenario_goal
-from batchlfd.soundness import atoms_of, random_state
+from batchlfd.bench.predicates import machine_description
+from batchlfd.bench.rollouts import _learned
+from batchlfd.learn.soundness import atoms_of, random_state
+from batchlfd.plan.planner import Planner
+from batchlfd.plan.problem import scenario_goal
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 48
 workers = int(sys.argv[2]) if len(sys.argv) > 2 else None

@@ -1,7 +1,7 @@
 """Kernels between the batched Newton state and the controller: joint targets out of the IK
 solution, and what the monitor observes (TCP, gripper, held cube, finiteness, cube poses).
 
-Layouts as in `batchlfd.sim.worlds.ArmWorlds`: world w's bodies start at
+Layouts as in `batchlfd.execute.sim.worlds.ArmWorlds`: world w's bodies start at
 `w * bodies_per_world`, its joint coordinates at `w * coords_per_world`.
 """
 

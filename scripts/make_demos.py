@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from batchlfd.recording import save_demonstration
+from batchlfd.demo.recording import save_demonstration
 from batchlfd.scenario import load_scenario
-from batchlfd.synth import synthesise
+from batchlfd.demo.synth import synthesise
 
 DEMOS = (("goal1", 1), ("goal2", 2), ("goal3", 3))
 RATE_HZ = 90.0

@@ -14,9 +14,11 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from batchlfd.bag_export import export_bag
-from batchlfd.bag_import import import_bag
-from batchlfd.bag_map import (
+from batchlfd.cli_ingest import add_parsers
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.bag_export import export_bag
+from batchlfd.demo.bag_import import import_bag
+from batchlfd.demo.bag_map import (
     DEFAULT_MAP,
     DEFAULT_MAP_TOML,
     BagError,
@@ -25,9 +27,8 @@ from batchlfd.bag_map import (
     load_map,
     parse_map_text,
 )
-from batchlfd.cli_ingest import add_parsers
-from batchlfd.pipeline import analyse, learn_from_analyses
-from batchlfd.recording import Demonstration, load_demonstration
+from batchlfd.demo.recording import Demonstration, load_demonstration
+from batchlfd.pipeline import learn_from_analyses
 
 DEMOS = Path(str(resources.files("batchlfd.scenarios").joinpath("demos")))
 TS = get_typestore(Stores.ROS2_HUMBLE)

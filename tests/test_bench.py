@@ -5,16 +5,16 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from batchlfd.bench_learn import long_recording
-from batchlfd.bench_planner import cache_effect, learned_schemas, padded
-from batchlfd.bench_predicates import (
+from batchlfd.bench.learn import long_recording
+from batchlfd.bench.planner import cache_effect, learned_schemas, padded
+from batchlfd.bench.predicates import (
     ALL_WARP_VARIANTS,
     config_bytes,
     random_configs,
     run_predicate_bench,
 )
+from batchlfd.demo.analysis import analyse
 from batchlfd.kernels.evaluator import evaluate
-from batchlfd.pipeline import analyse
 
 
 def test_predicate_bench_rows_and_bytes():
@@ -36,10 +36,10 @@ def test_packed_and_byte_layouts_and_both_kernels_agree():
 
 
 def test_padding_adds_only_redundant_actions():
-    from batchlfd.domain import build_domain
+    from batchlfd.learn.domain import build_domain
     from batchlfd.pipeline import robot_init_state
-    from batchlfd.planning import solve
-    from batchlfd.problem import scenario_goal
+    from batchlfd.plan.problem import scenario_goal
+    from batchlfd.plan.solve import solve
     from batchlfd.scenario import load_scenario
 
     base = learned_schemas()
@@ -75,7 +75,7 @@ def test_long_recordings_learn_the_same_four_actions():
 def test_predicate_table_fits_80_columns_with_notes_as_footnotes():
     from rich.console import Console
 
-    from batchlfd.bench_predicates import print_table
+    from batchlfd.bench.predicates import print_table
 
     note = "2 launches, AABB scratch not counted; 24 regs, local 0 B + 48 regs, local 0 B"
     rows = [
@@ -101,7 +101,7 @@ def test_predicate_table_fits_80_columns_with_notes_as_footnotes():
 def test_bench_sections_are_tables_that_fit_80_columns():
     from rich.console import Console
 
-    from batchlfd.bench_tables import cell_text, print_result
+    from batchlfd.bench.tables import cell_text, print_result
 
     sweep_row = {"part": "steps", "worlds": 16384, "graph": True, "dt_ms": 4.0,
                  "overrides": {"noslip_iterations": 0}, "build_s": 6.85, "frames": 20,
@@ -155,7 +155,7 @@ class _FakeSim:
 
 
 def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
-    from batchlfd.bench_rollouts import SolverLoad
+    from batchlfd.bench.rollouts import SolverLoad
 
     sim = _FakeSim([([3, 5], [50, 70], 40), ([4, 10], [60, 100], 80), ([9, 9], [1, 1], 2)])
     with SolverLoad(sim) as load:
@@ -177,7 +177,7 @@ def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
 
 
 def test_solver_load_is_empty_without_mujoco_warp_data():
-    from batchlfd.bench_rollouts import SolverLoad
+    from batchlfd.bench.rollouts import SolverLoad
 
     sim = _FakeSim([], with_data=False)
     with SolverLoad(sim) as load:
@@ -186,7 +186,7 @@ def test_solver_load_is_empty_without_mujoco_warp_data():
 
 
 def test_rows_keep_finished_rows_and_only_the_latest_progress_row(capsys):
-    from batchlfd.bench_rollouts import Rows, _emit
+    from batchlfd.bench.rollouts import Rows, _emit
 
     rows = Rows()
     _emit({"part": "progress", "done": 1}, rows)

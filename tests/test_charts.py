@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from batchlfd.charts import add_chart_parser, fig6_rows, run_details
 from batchlfd.errors import UsageError
-from batchlfd.stats import wilson_interval
+from batchlfd.execute.charts import add_chart_parser, fig6_rows, run_details
+from batchlfd.execute.stats import wilson_interval
 
 
 def results(tmp_path):
@@ -69,7 +69,7 @@ def test_chart_refuses_without_matplotlib_before_any_work(tmp_path, monkeypatch)
 
 def test_chart_of_a_bad_results_file_is_one_line(tmp_path):
     pytest.importorskip("matplotlib")
-    from batchlfd.results import ResultsError
+    from batchlfd.execute.results import ResultsError
 
     bad = tmp_path / "bad.json"
     bad.write_text('{"goals": {"goal1": {"open-loop": {"success_rate": 2}}}}')

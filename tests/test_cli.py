@@ -46,7 +46,7 @@ def test_plan_json_and_problem_file(domain_dir, capsys):
 
 
 def test_plan_unsolvable_exit_code(tmp_path, capsys):
-    from batchlfd.domain import load_actions, write_domain
+    from batchlfd.learn.domain import load_actions, write_domain
 
     learned = tmp_path / "full"
     assert main(["learn", *DEMOS, "-o", str(learned), "--format", "json"]) == 0
@@ -126,7 +126,7 @@ def test_learn_skips_a_recording_with_nothing_recognised_and_reports_each(tmp_pa
 def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
     """Ctrl-C (or timeout's SIGTERM) during `bench rollouts`: the finished rows and the
     latest progress row are still printed, and the exit code is 130."""
-    import batchlfd.bench_rollouts as br
+    import batchlfd.bench.rollouts as br
 
     def cut_short(device, worlds, rows=None, **kw):
         br._emit({"part": "rollouts", "mode": "open-loop", "successes": 4}, rows)
@@ -150,8 +150,8 @@ def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
 def test_interrupted_stats_reports_the_goals_that_finished(tmp_path, capsys, monkeypatch):
     """Ctrl-C (or timeout's SIGTERM) during `stats`: the goals already finished are printed
     and kept in --out, marked interrupted, the goal under way is named, and the exit is 130."""
-    import batchlfd.sim.worlds as worlds
-    import batchlfd.stats as stats
+    import batchlfd.execute.sim.worlds as worlds
+    import batchlfd.execute.stats as stats
 
     def one_goal_then_interrupt(scenario, goal, *args, **kwargs):
         if goal != "goal1":

@@ -7,15 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from batchlfd.domain import build_domain
-from batchlfd.execution import BatchExecutor
+from batchlfd.execute.execution import BatchExecutor
+from batchlfd.execute.sim.worlds import Observation
 from batchlfd.kernels.evaluator import PredicateEvaluator
 from batchlfd.kernels.skills import SkillKind, SkillStatus
+from batchlfd.learn.domain import build_domain
 from batchlfd.pipeline import learn_from_files
-from batchlfd.planning import Planner
-from batchlfd.problem import scenario_goal
+from batchlfd.plan.planner import Planner
+from batchlfd.plan.problem import scenario_goal
 from batchlfd.scenario import load_scenario
-from batchlfd.sim.worlds import Observation
 from batchlfd.symbols import dead_end_situations
 
 DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
@@ -348,8 +348,8 @@ def test_the_verdict_is_the_true_state_when_the_world_stops(setup):
 def test_newton_world_reaches_goal2_in_both_modes():
     """One Newton world (MuJoCo C on CPU), no perturbations: the plan executes on the arm and
     both the open-loop and the error-handling run reach goal2."""
-    from batchlfd.sim.perturbations import PerturbationSpec
-    from batchlfd.stats import run_goal
+    from batchlfd.execute.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.stats import run_goal
 
     scenario = load_scenario("thesis")
     schemas = learn_from_files(DEMOS)[0].schemas
@@ -424,7 +424,7 @@ class FaultArrays:
 
 
 def test_a_rollouts_perturbations_do_not_depend_on_the_world_running_it():
-    from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+    from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
 
     spec = PerturbationSpec(placement_error=(0.5, 0.02), grasp_failure=(0.5, 0.0))
     kinds = np.array([SkillKind.STACK, SkillKind.PICK] * 16, np.int32)
@@ -442,7 +442,7 @@ def test_a_rollouts_perturbations_do_not_depend_on_the_world_running_it():
 
 
 def test_only_the_worlds_whose_observation_is_used_draw_new_noise():
-    from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+    from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
 
     p = Perturber(FaultArrays(2), PerturbationSpec(observation_noise=(1.0, 0.01)), seed=1)
     obs = Observation(np.zeros((2, 4, 3)), np.tile([0, 0, 0, 1.0], (2, 4, 1)), np.zeros((2, 3)),
@@ -458,7 +458,7 @@ def test_progress_rows_carry_the_time_split_and_outcomes_so_far(setup, capsys):
     """A bench run cut short keeps where the time went and how the stopped rollouts ended."""
     import json
 
-    from batchlfd.bench_rollouts import _progress_reporter
+    from batchlfd.bench.rollouts import _progress_reporter
 
     scenario, schemas, planner, evaluator = setup
     worlds = TimedWorlds(scenario, [100, 300])

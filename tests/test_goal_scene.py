@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from batchlfd.goal_scene import GoalSceneError, goal_from_recording
-from batchlfd.pipeline import analyse
-from batchlfd.problem import arrangement_state, goal_of, scenario_goal
-from batchlfd.recording import Demonstration, load_demonstration
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.recording import Demonstration, load_demonstration
+from batchlfd.plan.goal_scene import GoalSceneError, goal_from_recording
+from batchlfd.plan.problem import arrangement_state, goal_of, scenario_goal
 from batchlfd.scenario import load_scenario
 from batchlfd.scene import TABLE
 
@@ -95,8 +95,8 @@ def test_the_recording_must_have_the_scenarios_cubes(thesis, goal1):
 
 
 def test_a_goal_from_a_bag_plans_like_the_scenarios(tmp_path, thesis):
-    from batchlfd.bag_export import export_bag
-    from batchlfd.goal_scene import goal_from_file, with_goal
+    from batchlfd.demo.bag_export import export_bag
+    from batchlfd.plan.goal_scene import goal_from_file, with_goal
 
     bag = export_bag(load_demonstration(DEMOS / "thesis-goal3.jsonl"), tmp_path / "g3")
     arrangement = goal_from_file(bag, scenario=thesis)

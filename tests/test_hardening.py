@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from batchlfd import stats as stats_module
 from batchlfd.cli import main
+from batchlfd.execute import stats as stats_module
 
 DEMOS = Path(str(resources.files("batchlfd.scenarios").joinpath("demos")))
 THESIS = Path(str(resources.files("batchlfd.scenarios").joinpath("thesis.toml"))).read_text()
@@ -33,20 +33,18 @@ class WouldRun(BaseException):
 @pytest.fixture(autouse=True)
 def no_batches(monkeypatch):
     """Accepted arguments stop where the simulation would be built or run."""
-    import batchlfd.sim.worlds as worlds
+    import batchlfd.execute.sim.worlds as worlds
 
     def refuse(*args, **kwargs):
         raise WouldRun
 
     monkeypatch.setattr(stats_module, "run_goal", refuse)
     monkeypatch.setattr(worlds, "ArmWorlds", refuse)
-    from batchlfd import (
-        bench_learn,
-        bench_planner,
-        bench_predicates,
-        bench_recognition,
-        bench_rollouts,
-    )
+    from batchlfd.bench import learn as bench_learn
+    from batchlfd.bench import planner as bench_planner
+    from batchlfd.bench import predicates as bench_predicates
+    from batchlfd.bench import recognition as bench_recognition
+    from batchlfd.bench import rollouts as bench_rollouts
 
     for module, name in ((bench_predicates, "run_predicate_bench"), (bench_rollouts, "run_rollout_bench"),
                          (bench_rollouts, "step_sweep"), (bench_planner, "fig7"),
@@ -368,10 +366,10 @@ def test_the_written_problem_and_domain_load_in_fast_downward(tmp_path, capsys, 
 
 
 def test_planner_workers_import_nothing_from_the_working_directory(tmp_path, monkeypatch, learned):
-    from batchlfd.domain import build_domain, load_actions
+    from batchlfd.learn.domain import build_domain, load_actions
     from batchlfd.pipeline import robot_init_state
-    from batchlfd.planning import Planner
-    from batchlfd.problem import scenario_goal
+    from batchlfd.plan.planner import Planner
+    from batchlfd.plan.problem import scenario_goal
     from batchlfd.scenario import load_scenario
 
     marker = tmp_path / "imported"
@@ -417,7 +415,7 @@ def test_results_files_are_checked_before_the_ui_starts(tmp_path, capsys):
             path.write_text(json.dumps(data))
         code, err = run(capsys, ["tui", "--results", str(path)])
         assert code == 1 and name in err and len(err.strip().splitlines()) == 1, (name, err)
-    from batchlfd.results import load_results
+    from batchlfd.execute.results import load_results
 
     path = tmp_path / "good.json"
     path.write_text(json.dumps(good))
@@ -425,8 +423,8 @@ def test_results_files_are_checked_before_the_ui_starts(tmp_path, capsys):
 
 
 def test_recordings_read_as_their_format_says(tmp_path, short_demo):
+    from batchlfd.demo.recording import load_demonstration
     from batchlfd.errors import RecordingError
-    from batchlfd.recording import load_demonstration
 
     text = short_demo.read_text()
     header, *frames = text.splitlines()
@@ -470,8 +468,8 @@ def test_recordings_read_as_their_format_says(tmp_path, short_demo):
 
 def test_a_header_with_200000_cubes_is_checked_in_linear_time(tmp_path):
     """(A quadratic name check took hours here; linear, it is part of the suite's seconds.)"""
+    from batchlfd.demo.recording import load_demonstration
     from batchlfd.errors import RecordingError
-    from batchlfd.recording import load_demonstration
 
     cubes = [{"name": f"c{i}", "edge_m": 0.05} for i in range(200_000)]
     header = {"format": "batchlfd-demo", "version": 1, "units": {"length": "m", "time": "s"},

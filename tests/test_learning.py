@@ -6,11 +6,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from batchlfd.learning import learn
-from batchlfd.pipeline import analyse, learn_from_analyses
-from batchlfd.recognition import Skill, recognise
-from batchlfd.recording import load_demonstration
-from batchlfd.soundness import check_bisimulation
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.recognition import Skill, recognise
+from batchlfd.demo.recording import load_demonstration
+from batchlfd.learn.learning import learn
+from batchlfd.learn.soundness import check_bisimulation
+from batchlfd.pipeline import learn_from_analyses
 
 DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
 
@@ -92,7 +93,7 @@ def test_repeated_demonstrations_merge_with_support(analyses):
 def test_one_odd_episode_joins_its_action_with_a_warning_naming_it(analyses):
     from dataclasses import replace
 
-    from batchlfd.learning import lift, merge
+    from batchlfd.learn.learning import lift, merge
 
     ground = learn([(a.demo, a.tables, a.recognition.episodes) for a in analyses]).ground
     schemas = [lift(g) for g in ground]
@@ -119,7 +120,7 @@ def test_one_odd_episode_joins_its_action_with_a_warning_naming_it(analyses):
 def test_a_variant_seen_often_gives_a_separate_action_and_a_warning(analyses):
     from dataclasses import replace
 
-    from batchlfd.learning import VARIANT_MIN, lift, merge
+    from batchlfd.learn.learning import VARIANT_MIN, lift, merge
 
     ground = learn([(a.demo, a.tables, a.recognition.episodes) for a in analyses]).ground
     schemas = [lift(g) for g in ground]

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import pytest
 
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.lines import LineChecker, demonstration_of, header_of, read_header
+from batchlfd.demo.listen import Listener, parse_address
+from batchlfd.demo.recording import load_demonstration
 from batchlfd.errors import RecordingError
-from batchlfd.listen import Listener, parse_address
-from batchlfd.pipeline import analyse, learn_from_analyses
-from batchlfd.recording import load_demonstration
-from batchlfd.recording_lines import LineChecker, demonstration_of, header_of, read_header
+from batchlfd.pipeline import learn_from_analyses
 
 DEMO = Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))) / "thesis-goal1.jsonl"
 LINES = DEMO.read_text().splitlines()
@@ -207,7 +208,7 @@ def test_lines_make_the_recording_the_file_loader_makes():
 
 
 def test_the_header_export_writes_is_the_one_save_writes(tmp_path):
-    from batchlfd.recording import save_demonstration
+    from batchlfd.demo.recording import save_demonstration
 
     demo = load_demonstration(DEMO)
     save_demonstration(demo, tmp_path / "s.jsonl")

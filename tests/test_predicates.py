@@ -339,7 +339,7 @@ def test_variant_kernel_equals_reference_on_stacked_clutter(device, variant, n, 
 def test_variant_kernel_equals_per_config_kernel_on_realistic_scenes(device, variant, n):
     """The bench's configurations (not on the grids; 5 and 13 cubes leave lanes of a block
     idle, 300 configurations a partly filled last block): same tables as the default kernel."""
-    from batchlfd.bench_predicates import random_configs
+    from batchlfd.bench.predicates import random_configs
 
     cfg = random_configs(300, n, seed=n)
     expected = evaluate(**cfg, device=device, threads="config")
@@ -351,7 +351,7 @@ def test_variant_kernel_equals_per_config_kernel_on_realistic_scenes(device, var
 
 def test_kernel_resources(device):
     """Registers and local bytes on CUDA (from the driver), None on the CPU."""
-    from batchlfd.bench_predicates import kernel_resources, kernel_resources_or_reason
+    from batchlfd.bench.predicates import kernel_resources, kernel_resources_or_reason
     from batchlfd.kernels.predicates_config import per_config_kernel
 
     kernel = per_config_kernel(16)
@@ -365,7 +365,7 @@ def test_kernel_resources(device):
 
 
 def test_bench_times_the_variant_kernels():
-    from batchlfd.bench_predicates import NEW_WARP_VARIANTS, config_bytes, run_predicate_bench
+    from batchlfd.bench.predicates import NEW_WARP_VARIANTS, config_bytes, run_predicate_bench
 
     rows = run_predicate_bench("cpu", [100], [8], 1, False, variants=NEW_WARP_VARIANTS)
     assert [r["method"] for r in rows] == ["warp-packed-tile", "warp-packed-rows", "numpy"]

@@ -12,8 +12,8 @@ ray = pytest.importorskip("ray")
 
 from test_shards import REFERENCE, comparable, reference_result  # noqa: E402
 
-from batchlfd import ray_stats  # noqa: E402
 from batchlfd.cli import main  # noqa: E402
+from batchlfd.execute import ray_stats  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_ray_finishes_a_single_process_run_through_a_killed_actor_with_its_resul
     run is resumed on 2 CPU actors, one of which is killed in the middle of a shard (Ray
     restarts it and runs the shard again). Every rollout's outcome, replans and events and
     the merged statistics equal the reference run's (4 worlds in one process)."""
-    import batchlfd.stats as stats
+    import batchlfd.execute.stats as stats
 
     reference = reference_result(tmp_path_factory)
     out = tmp_path_factory.mktemp("ray") / "run"

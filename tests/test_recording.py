@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from batchlfd.demo.recording import Demonstration, load_demonstration, save_demonstration
 from batchlfd.errors import RecordingError
-from batchlfd.recording import Demonstration, load_demonstration, save_demonstration
 from batchlfd.reference import HELD_NONE
 from batchlfd.scene import SideFrame
 

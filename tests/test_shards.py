@@ -11,18 +11,18 @@ import numpy as np
 import pytest
 
 from batchlfd.cli import main
-from batchlfd.domain import build_domain
 from batchlfd.errors import UsageError
-from batchlfd.execution import BatchExecutor, WorldLog
+from batchlfd.execute.execution import BatchExecutor, WorldLog
+from batchlfd.execute.shards import Shard, ShardResult, ShardStore, merge, plan_shards, shard_ranges
+from batchlfd.execute.sim.worlds import Observation
+from batchlfd.execute.stats import ModeResult, start_poses, summarise
 from batchlfd.kernels.evaluator import PredicateEvaluator
 from batchlfd.kernels.skills import SkillKind, SkillStatus
+from batchlfd.learn.domain import build_domain
 from batchlfd.pipeline import learn_from_files
-from batchlfd.planning import Planner
-from batchlfd.problem import scenario_goal
+from batchlfd.plan.planner import Planner
+from batchlfd.plan.problem import scenario_goal
 from batchlfd.scenario import load_scenario
-from batchlfd.shards import Shard, ShardResult, ShardStore, merge, plan_shards, shard_ranges
-from batchlfd.sim.worlds import Observation
-from batchlfd.stats import ModeResult, start_poses, summarise
 
 DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
 CARRY = np.array([0.17, 0.0, 0.2])
@@ -307,7 +307,7 @@ def test_a_sharded_refilled_interrupted_and_resumed_run_equals_the_unsharded_one
     """Shards of 2 rollouts on 1 world at a time (refilled), stopped after three shards and
     resumed: every rollout's outcome, replans and events, and the merged statistics
     (rates, Wilson intervals, causes, world-steps), equal those of all 4 worlds at once."""
-    import batchlfd.stats as stats
+    import batchlfd.execute.stats as stats
 
     reference = reference_result(tmp_path_factory)
     out = tmp_path_factory.mktemp("sharded") / "r.json"
@@ -342,8 +342,8 @@ def test_a_sharded_refilled_interrupted_and_resumed_run_equals_the_unsharded_one
 def test_planners_sharing_a_cache_plan_a_state_once(setup):
     """What the Ray actors do through their shared plan-cache actor: a state one planner
     has planned is a cache hit for another, not a planner call."""
+    from batchlfd.execute.ray_stats import SharedPlanCache
     from batchlfd.pipeline import robot_init_state
-    from batchlfd.ray_stats import SharedPlanCache
 
     scenario, schemas, _, _ = setup
     shared = SharedPlanCache()

@@ -7,9 +7,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from batchlfd.sim import ArmWorlds, SimError, SkillKind, SkillStatus
-from batchlfd.sim.arm import TCP_FROM_WRIST_M, home_joint_q
-from batchlfd.sim.perturbations import PerturbationSpec, Perturber
+from batchlfd.execute.sim import ArmWorlds, SimError, SkillKind, SkillStatus
+from batchlfd.execute.sim.arm import TCP_FROM_WRIST_M, home_joint_q
+from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
 
 EDGE_M = 0.05
 RED, BLUE, GREEN, YELLOW = range(4)
@@ -77,7 +77,7 @@ def test_reset_and_observe_give_the_requested_scene(worlds: ArmWorlds):
     ],
 )
 def test_sim_config_rejects_settings_that_would_stall_a_phase(change: dict, message: str):
-    from batchlfd.sim.worlds import SimConfig
+    from batchlfd.execute.sim.worlds import SimConfig
 
     with pytest.raises(SimError, match=message):
         SimConfig(**change)
@@ -170,7 +170,7 @@ def test_reset_worlds_on_mujoco_warp():
     assert int(worlds.solver.mjw_model.opt.cone) == int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
     check_reset_worlds(worlds, target=1)
     # The bench's solver load reads mujoco-warp's own counters of this model.
-    from batchlfd.bench_rollouts import SolverLoad
+    from batchlfd.bench.rollouts import SolverLoad
 
     with SolverLoad(worlds) as load:
         worlds.run(worlds.config.substeps, until="steps")
@@ -198,7 +198,7 @@ def aligned_tower_lowest_top_z_m(worlds: ArmWorlds, frames: int) -> float:
 def test_a_square_tower_stands_on_mujoco_warp():
     """mujoco-warp's convex (CCD) box-box collider let the top cube of a square tower sink
     into the one below (38 mm seen) and swap places with it; the analytic collider holds it."""
-    from batchlfd.sim.worlds import SimConfig
+    from batchlfd.execute.sim.worlds import SimConfig
 
     worlds = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
                        config=SimConfig.with_step(0.004))  # fmt: skip
@@ -208,7 +208,7 @@ def test_a_square_tower_stands_on_mujoco_warp():
 
 
 def test_friction_cones_can_be_chosen_on_either_solver_path():
-    from batchlfd.sim.worlds import SimConfig
+    from batchlfd.execute.sim.worlds import SimConfig
 
     pyramidal = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", config=SimConfig(elliptic_cones=0))
     assert pyramidal.elliptic_cones is False
@@ -429,7 +429,7 @@ def test_a_grasp_below_the_centre_does_not_slow_descend(worlds: ArmWorlds):
     Stretching it by the drop (90 mm against 80) would add 0.075 s, 37 steps of 2 ms (the
     code before: 30 more steps); a phase ends once its time is up and the hand is within the
     position tolerance, so one more control frame (10 steps) is allowed for the deeper reach."""
-    from batchlfd.sim.worlds import SimConfig
+    from batchlfd.execute.sim.worlds import SimConfig
 
     deeper = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", config=SimConfig(grasp_depth_m=-0.01))
     steps = []
@@ -487,7 +487,7 @@ def test_a_tower_at_rest_does_not_creep(worlds: ArmWorlds):
 
 @pytest.mark.slow
 def test_a_tower_at_rest_does_not_creep_with_a_4_ms_step():
-    from batchlfd.sim.worlds import SimConfig
+    from batchlfd.execute.sim.worlds import SimConfig
 
     worlds = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", config=SimConfig.with_step(0.004))
     assert worlds.config.substeps == 5 and worlds.config.frame_dt_s == pytest.approx(0.02)
@@ -509,8 +509,8 @@ def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
     world's, fingers commanded closed and stopped at 50 mm by 50 mm cubes."""
     import warp as wp
 
+    from batchlfd.execute.sim.arm import PAD_HALF_WIDTH_M
     from batchlfd.kernels import arm_state
-    from batchlfd.sim.arm import PAD_HALF_WIDTH_M
 
     n = len(cube_xy)
     poses = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]] + [[x, y, 0.0, 0.0, 0.0, 0.0, 1.0] for x, y in cube_xy]

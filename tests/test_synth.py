@@ -1,7 +1,7 @@
 """The synthetic demonstrator: shipped demos, goal reached, clean skills, determinism.
 
 Predicates are those of the Warp kernel on the CPU (compiled once, cached). The motion checks
-run on in-memory demonstrations from :func:`batchlfd.synth.synthesise_steps`, which also
+run on in-memory demonstrations from :func:`batchlfd.demo.synth.synthesise_steps`, which also
 reports the frame ranges of every move (transit, hold, transport, put).
 """
 
@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from batchlfd.demo.recording import Demonstration, load_demonstration
+from batchlfd.demo.synth import SynthResult, synthesise, synthesise_steps
 from batchlfd.errors import ScenarioError
 from batchlfd.kernels.evaluator import evaluate
-from batchlfd.recording import Demonstration, load_demonstration
 from batchlfd.reference import HELD_NONE
 from batchlfd.scenario import load_scenario
 from batchlfd.symbols import state_of
-from batchlfd.synth import SynthResult, synthesise, synthesise_steps
 
 SHIPPED = {"goal1": 1, "goal2": 2, "goal3": 3}  # goal -> seed of scenarios/demos/thesis-*.jsonl
 RELATIONS = ("above", "in_touch", "on_table", "interactable")

@@ -1,6 +1,6 @@
 """Recognition and learning on tracked demonstrations from the second demonstrator.
 
-:mod:`batchlfd.demonstrator` is not :mod:`batchlfd.synth`: random plans over 3-10 cubes, a
+:mod:`batchlfd.demo.demonstrator` is not :mod:`batchlfd.demo.synth`: random plans over 3-10 cubes, a
 person's habits and a tracker's noise, each switchable and seeded. Every test here runs over
 many small demonstrations (property tests over seeds), never over the shipped recordings.
 """
@@ -12,11 +12,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from batchlfd.demonstrator import Habits, TrackerNoise, random_demonstration
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.demonstrator import Habits, TrackerNoise, random_demonstration
+from batchlfd.demo.filtering import debounce, filter_demonstration, reject_outliers
 from batchlfd.errors import RecognitionError
-from batchlfd.filtering import debounce, filter_demonstration, reject_outliers
-from batchlfd.pipeline import analyse, learn_from_analyses
-from batchlfd.soundness import check_bisimulation
+from batchlfd.learn.soundness import check_bisimulation
+from batchlfd.pipeline import learn_from_analyses
 
 RATES = (30, 60, 90, 120)
 EVERYTHING = {"orientation_deg": 3.0, "outlier_rate": 0.005, "drop_rate_hz": 0.3}

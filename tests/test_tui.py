@@ -9,7 +9,7 @@ import json
 import pytest
 from textual.widgets import OptionList, Static
 
-from batchlfd.recognition import Phase
+from batchlfd.demo.recognition import Phase
 from batchlfd.tui.app import BatchlfdApp, make_app
 from batchlfd.tui.session import load_session
 
@@ -259,7 +259,7 @@ def test_snapshot_record_small_terminal(snap_compare, session):
 async def test_unsolvable_goal_shows_reason(session):
     import dataclasses
 
-    from batchlfd.domain import build_domain
+    from batchlfd.learn.domain import build_domain
 
     schemas = tuple(s for s in session.schemas if s.name != "unstack")
     crippled = dataclasses.replace(
@@ -278,7 +278,7 @@ async def test_unsolvable_goal_shows_reason(session):
 
 @sync
 async def test_domain_file_option(session, tmp_path):
-    from batchlfd.domain import write_domain
+    from batchlfd.learn.domain import write_domain
 
     domain_path, _ = write_domain(session.schemas, tmp_path)
     app = make_app(domain=domain_path, demos=[session.analyses[0].demo.path])
@@ -303,7 +303,7 @@ def test_planning_thread_stops_pyperplan_at_its_timeout(session):
     import numpy as np
 
     from batchlfd.errors import PlanningError
-    from batchlfd.soundness import atoms_of, random_state
+    from batchlfd.learn.soundness import atoms_of, random_state
 
     cubes = [f"c{i}" for i in range(30)]
     rng = np.random.default_rng(3)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from batchlfd.recording import Demonstration
+from batchlfd.demo.recording import Demonstration
 from batchlfd.reference import HELD_NONE
 from batchlfd.scene import Scenario
 

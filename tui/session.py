@@ -17,13 +17,14 @@ from pathlib import Path
 from unified_planning.io import PDDLWriter
 from unified_planning.shortcuts import Problem
 
-from batchlfd.domain import build_domain, domain_text, load_actions, read_domain
-from batchlfd.learning import ActionSchema, LearnedDomain
-from batchlfd.pipeline import DemoAnalysis, analyse, learn_from_analyses, robot_init_state
-from batchlfd.plan_workers import PlanWorkers
-from batchlfd.planning import NO_TIMEOUT_ENGINES, PlanOutcome, deadline_reaches_here, solve
-from batchlfd.problem import build_problem, scenario_goal
-from batchlfd.recording import load_demonstration
+from batchlfd.demo.analysis import DemoAnalysis, analyse
+from batchlfd.demo.recording import load_demonstration
+from batchlfd.learn.domain import build_domain, domain_text, load_actions, read_domain
+from batchlfd.learn.learning import ActionSchema, LearnedDomain
+from batchlfd.pipeline import learn_from_analyses, robot_init_state
+from batchlfd.plan.problem import build_problem, scenario_goal
+from batchlfd.plan.solve import NO_TIMEOUT_ENGINES, PlanOutcome, deadline_reaches_here, solve
+from batchlfd.plan.workers import PlanWorkers
 from batchlfd.scenario import load_scenario
 from batchlfd.scene import Scenario
 from batchlfd.symbols import Atom, State

@@ -12,7 +12,7 @@ from textual.containers import Horizontal, VerticalScroll
 from textual.widgets import OptionList, Static
 from textual.widgets.option_list import Option
 
-from batchlfd.learning import ActionSchema
+from batchlfd.learn.learning import ActionSchema
 from batchlfd.report import literal_words
 from batchlfd.tui.messages import JumpToFrames
 from batchlfd.tui.session import Session, action_pddl

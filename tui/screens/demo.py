@@ -16,7 +16,7 @@ from textual.reactive import reactive
 from textual.widgets import OptionList, Static
 from textual.widgets.option_list import Option
 
-from batchlfd.recognition import Phase
+from batchlfd.demo.recognition import Phase
 from batchlfd.symbols import format_state, state_of
 from batchlfd.tui.playback import Playback, parse_position
 from batchlfd.tui.screens.goto import GoToScreen

@@ -1,5 +1,5 @@
 """Plan: choose a goal, plan it in a worker thread, step through the plan with the symbolic
-state before and after each action (the learned schemas applied with batchlfd.symbolic)."""
+state before and after each action (the learned schemas applied with batchlfd.learn.symbolic)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from textual.widgets.option_list import Option
 from textual.worker import get_current_worker
 
 from batchlfd.errors import BatchLfdError
-from batchlfd.planning import PlanOutcome
-from batchlfd.symbolic import apply, failed, preconditions
+from batchlfd.learn.symbolic import apply, failed, preconditions
+from batchlfd.plan.solve import PlanOutcome
 from batchlfd.symbols import State, atom_text
 from batchlfd.tui.session import Session
 

@@ -15,9 +15,10 @@ from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import Static
 from textual.worker import get_current_worker
 
+from batchlfd.demo.analysis import analyse
+from batchlfd.demo.recording import load_demonstration, save_demonstration
 from batchlfd.errors import BatchLfdError
-from batchlfd.pipeline import analyse, nothing_recognised
-from batchlfd.recording import load_demonstration, save_demonstration
+from batchlfd.pipeline import nothing_recognised
 from batchlfd.tui.messages import Relearned
 from batchlfd.tui.recorder import PAUSE_FRAMES, STEP_M, Recorder, next_recording_path
 from batchlfd.tui.screens.actions import schema_words

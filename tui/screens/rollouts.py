@@ -17,9 +17,9 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import DataTable, Input, Static
 
-from batchlfd.charts import fig6_rows, run_details
+from batchlfd.execute.charts import fig6_rows, run_details
+from batchlfd.execute.results import ResultsError, load_results
 from batchlfd.report import event_line
-from batchlfd.results import ResultsError, load_results
 from batchlfd.tui.widgets.interval_chart import IntervalChart
 from batchlfd.tui.worlds import (
     COLUMNS,

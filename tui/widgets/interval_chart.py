@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from rich.text import Text
 from textual.widget import Widget
 
-from batchlfd.charts import RateRow
+from batchlfd.execute.charts import RateRow
 from batchlfd.tui.worlds import MODE_SHORT
 
 # (bar background, whisker and marker colour) per mode.

@@ -10,7 +10,7 @@ from textual.message import Message
 from textual.reactive import reactive
 from textual.widget import Widget
 
-from batchlfd.recognition import Episode
+from batchlfd.demo.recognition import Episode
 
 SKILL_STYLES = {"pick": "#1f77b4", "release": "#2ca02c", "stack": "#d62728", "unstack": "#ff7f0e"}
 

@@ -1,0 +1,1 @@
+"""How fast, on what? The benchmarks behind ``batchlfd bench``."""

@@ -1,0 +1,1 @@
+"""What did the human do? Recordings in and out, the filter, skill recognition."""

@@ -1,0 +1,1 @@
+"""Did it work? Simulated execution with error handling, and batch statistics."""

@@ -1,0 +1,403 @@
+"""Statistics across GPUs and hosts on Ray: rollout actors, a shared plan cache, progress.
+
+`run_on_ray` hands the shards of a run (`batchlfd.execute.shards`) to a pool of `RolloutWorker`
+actors (Ray's `ActorPool`: each shard goes to the next free actor). An actor holds its
+simulated worlds (`ArmWorlds`, with their compiled kernels), its planner and its evaluator
+across shards: one per GPU (``num_gpus=1``), or CPU actors where there is no GPU. A shard's
+results depend on its rollouts alone (see `batchlfd.execute.shards`), so it does not matter which
+actor runs it. Actors plan through one `SharedPlanCache` actor: a state planned by one actor
+is a cache hit for the others. An actor that dies is restarted and its shard run again
+(`max_restarts`, `max_task_retries`); the driver writes each shard's file as it comes back,
+so a run stopped altogether loses only the shards under way (``--resume``).
+
+Ray is an optional extra (``pip install 'batchlfd[ray]'``); nothing here imports it at
+module level.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from batchlfd.errors import BatchLfdError, UsageError
+from batchlfd.execute.shards import Shard, ShardResult, worker_name
+
+# How often an actor reports its shard's progress (s), and restarts of a dead actor (each
+# retrying the shard it had).
+REPORT_S = 1.0
+RESTARTS = 3
+
+
+def import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise UsageError("--ray needs Ray: pip install 'batchlfd[ray]'") from None
+    return ray
+
+
+def ray_messages_to_stderr():
+    """A `with` block in which Ray's messages to the driver go to stderr: Ray prints them
+    (e.g. "Task ... failed. There are 3 retries remaining") to `sys.stdout` from a thread of
+    its own, and stdout carries only the command's output."""
+    import contextlib
+    import sys
+
+    return contextlib.redirect_stdout(sys.stderr)
+
+
+class Cluster:
+    """A connection to a Ray cluster for a `with` block: the one this process already has,
+    the cluster at `address`, or a local Ray instance started here (and shut down at the end),
+    with Ray's own logging kept quiet."""
+
+    def __init__(self, address: str | None = None) -> None:
+        self.address = address or None
+        self.started = False
+
+    def __enter__(self) -> Cluster:
+        ray = import_ray()
+        self.ray = ray
+        if not ray.is_initialized():
+            quiet = {"logging_level": logging.ERROR, "log_to_driver": False}
+            try:
+                if self.address:
+                    ray.init(address=self.address, **quiet)
+                else:
+                    ray.init(include_dashboard=False, **quiet)
+            except (ConnectionError, ValueError, RuntimeError) as exc:
+                where = self.address or "a local instance"
+                first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                raise UsageError(f"--ray: cannot start or join {where} ({first})") from None
+            self.started = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+    def resources(self) -> tuple[int, int]:
+        """(GPUs, CPUs) of the whole cluster."""
+        res = self.ray.cluster_resources()
+        return int(res.get("GPU", 0)), int(res.get("CPU", 0))
+
+
+def actor_plan(cluster: Cluster, device: str | None, actors: int | None) -> tuple[str, int]:
+    """(the actors' device, "cuda" or "cpu"; how many actors): one per GPU by default, or
+    2 CPU actors on a cluster without GPUs or with ``--device cpu``. Refuses more actors
+    than the cluster can place (Ray would wait for them for ever)."""
+    gpus, cpus = cluster.resources()
+    if device is None:
+        kind = "cuda" if gpus else "cpu"
+    elif device == "cpu":
+        kind = "cpu"
+    elif device.startswith("cuda"):
+        kind = "cuda"
+        if not gpus:
+            raise UsageError(f"--device {device}: the Ray cluster has no GPU")
+    else:
+        raise UsageError(f"--device: expected cpu or cuda[:N], got {device!r}")
+    have = gpus if kind == "cuda" else cpus
+    count = actors if actors is not None else (gpus if kind == "cuda" else min(2, max(1, cpus)))
+    if count < 1:
+        raise UsageError(f"--ray-actors must be at least 1, got {count}")
+    if count > have:
+        what = "GPUs" if kind == "cuda" else "CPUs"
+        raise UsageError(f"--ray-actors {count}: the Ray cluster has {have} {what}")
+    return kind, count
+
+
+class SharedPlanCache:
+    """The plan cache of all actors (a Ray actor): (domain digest, state, goal, planner) ->
+    outcome. The first outcome for a key is kept."""
+
+    def __init__(self) -> None:
+        self.entries: dict = {}
+        self.asked = 0
+        self.found = 0
+
+    def get_many(self, keys: Sequence) -> dict:
+        self.asked += len(keys)
+        out = {k: self.entries[k] for k in keys if k in self.entries}
+        self.found += len(out)
+        return out
+
+    def put_many(self, items: dict) -> None:
+        for k, v in items.items():
+            self.entries.setdefault(k, v)
+
+    def stats(self) -> dict:
+        return {"entries": len(self.entries), "asked": self.asked, "found": self.found}
+
+
+class SharedCacheClient:
+    """`PlanCache.shared` for an actor: look-ups wait for the answer, publishing does not."""
+
+    def __init__(self, actor) -> None:
+        self.actor = actor
+
+    def get_many(self, keys: Sequence) -> dict:
+        import ray
+
+        return ray.get(self.actor.get_many.remote(list(keys)))
+
+    def put_many(self, items: dict) -> None:
+        self.actor.put_many.remote(items)
+
+
+class ProgressBoard:
+    """What every actor last said about its shard (a Ray actor the driver reads)."""
+
+    def __init__(self) -> None:
+        self.shards: dict[str, tuple[int, int, int]] = {}  # shard -> (actor, done, total)
+        self.actors: dict[int, dict] = {}  # actor -> {"name", "since"}
+
+    def report(self, actor: int, name: str, shard: str, done: int, total: int) -> None:
+        self.actors.setdefault(actor, {"name": name, "since": time.time()})["name"] = name
+        self.shards[shard] = (actor, done, total)
+
+    def snapshot(self) -> dict:
+        return {"shards": dict(self.shards), "actors": {k: dict(v) for k, v in self.actors.items()},
+                "now": time.time()}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class WorkerSetup:
+    """What every rollout actor needs to run any shard of the run."""
+
+    scenario: object
+    schemas: tuple
+    planner: str
+    planner_timeout_s: float
+    planner_workers: int
+    spec: object
+    seed: int
+    max_replans: int
+    jitter_m: float
+    config: object  # SimConfig
+    slots: int  # worlds each actor simulates at once
+    device: str  # the actor's Warp device
+    worlds: int  # rollouts per goal and mode in the whole run
+
+
+class RolloutWorker:
+    """Runs shards (a Ray actor): its worlds, planner and evaluator are built once."""
+
+    def __init__(self, setup: WorkerSetup, index: int, cache: str = "", board: str = "") -> None:
+        import ray
+        import warp as wp
+
+        wp.config.quiet = True
+        from batchlfd.execute.sim.worlds import ArmWorlds
+        from batchlfd.learn.domain import build_domain
+        from batchlfd.plan.planner import Planner
+
+        self.setup = setup
+        self.index = index
+        # The helpers by name: a restarted actor finds them again (a handle passed as an
+        # argument would keep the creation task's arguments in the object store).
+        self.board = ray.get_actor(board) if board else None
+        cache = ray.get_actor(cache) if cache else None
+        self.planner = Planner(build_domain(list(setup.schemas)), setup.scenario.cube_names,
+                               setup.planner, setup.planner_timeout_s, workers=setup.planner_workers)  # fmt: skip
+        if cache is not None:
+            self.planner.cache.shared = SharedCacheClient(cache)
+        self.planner.start_workers(setup.slots)
+        self.sim = ArmWorlds(setup.scenario.edges_m, setup.slots, device=setup.device, config=setup.config)
+        self.name = worker_name(self.sim.device)
+
+    def where(self) -> str:
+        return self.name
+
+    def pid(self) -> int:
+        import os
+
+        return os.getpid()
+
+    def warm_up(self) -> float:
+        """Compile the kernels (and capture the graph) before anything is timed; seconds."""
+        from batchlfd.execute.stats import warm_up
+
+        t0 = time.perf_counter()
+        warm_up(self.sim, self.setup.scenario, monitor=True)
+        return time.perf_counter() - t0
+
+    def run_shard(self, shard: Shard) -> ShardResult:
+        from batchlfd.execute import stats
+
+        s = self.setup
+        last = [0.0]
+
+        def progress(goal, mode, done, total, executor=None) -> None:
+            now = time.monotonic()
+            if self.board is not None and (done >= total or now - last[0] >= REPORT_S):
+                last[0] = now
+                self.board.report.remote(self.index, self.name, shard.name, done, total)
+
+        progress(shard.goal, shard.mode, 0, shard.rollouts)
+        started = time.time()
+        res = stats.run_goal(
+            s.scenario, shard.goal, list(s.schemas), s.worlds, s.spec, s.seed, self.sim.device,
+            s.max_replans, self.planner, sim_worlds=self.sim, progress=progress, jitter_m=s.jitter_m,
+            modes=(shard.mode,), batch=s.slots, rollouts=(shard.start, shard.stop),
+        )  # fmt: skip
+        return ShardResult(shard, res[shard.mode], started, time.time(), self.name)
+
+
+def start_actors(setup: WorkerSetup, count: int, kind: str, helpers: tuple[str, str] = ("", "")) -> list:
+    """`count` RolloutWorker actors: one GPU each (kind "cuda") or one CPU each, restarted
+    (and their shard retried) up to RESTARTS times if they die; `helpers` names the shared
+    plan cache and progress board actors (`start_helpers`)."""
+    ray = import_ray()
+    res = {"num_gpus": 1, "num_cpus": 1} if kind == "cuda" else {"num_cpus": 1}
+    worker = ray.remote(RolloutWorker).options(**res, max_restarts=RESTARTS, max_task_retries=RESTARTS)
+    return [worker.remote(setup, i, *helpers) for i in range(count)]
+
+
+def start_helpers() -> tuple[tuple[str, str], list]:
+    """The shared plan cache and the progress board: two named Ray actors that take no CPU.
+    Returns (their names, their handles)."""
+    import uuid
+
+    ray = import_ray()
+    run = uuid.uuid4().hex[:12]
+    names = (f"batchlfd-plan-cache-{run}", f"batchlfd-progress-{run}")
+    handles = [ray.remote(cls).options(num_cpus=0, name=name).remote()
+               for cls, name in zip((SharedPlanCache, ProgressBoard), names, strict=True)]  # fmt: skip
+    return names, handles
+
+
+def shard_error(exc) -> BatchLfdError:
+    """A one-line error for a shard that failed on an actor (after its retries)."""
+    cause = getattr(exc, "cause", None)
+    if isinstance(cause, BatchLfdError):
+        return cause
+    text = str(cause if cause is not None else exc).strip().splitlines()
+    return BatchLfdError(f"a shard failed on Ray ({type(cause or exc).__name__}: {text[-1] if text else ''})")
+
+
+def run_on_ray(
+    setup: WorkerSetup,
+    shards: Sequence[Shard],
+    actors: int,
+    kind: str,
+    on_done: Callable[[ShardResult], None],
+    progress: ClusterProgress | None = None,
+    poll_s: float = 0.5,
+) -> dict:
+    """Run `shards` on `actors` rollout actors; `on_done` gets each finished shard as it comes
+    back (in any order). Returns the shared plan cache's counts."""
+    ray = import_ray()
+    from ray.exceptions import RayError
+    from ray.util.actor_pool import ActorPool
+
+    names, (cache, board) = start_helpers()
+    workers = start_actors(setup, actors, kind, names)
+    try:
+        with ray_messages_to_stderr():
+            pool = ActorPool(workers)
+            for shard in shards:
+                pool.submit(lambda actor, s: actor.run_shard.remote(s), shard)
+            while pool.has_next():
+                try:
+                    done = pool.get_next_unordered(timeout=poll_s)
+                except TimeoutError:
+                    if progress is not None:
+                        progress.update(ray.get(board.snapshot.remote()))
+                    continue
+                except RayError as exc:
+                    raise shard_error(exc) from None
+                on_done(done)
+                if progress is not None:
+                    progress.finished(done)
+            return ray.get(cache.stats.remote())
+    finally:
+        for w in [*workers, cache, board]:
+            ray.kill(w)
+
+
+class ClusterProgress:
+    """Rich progress of a run on Ray: one bar per goal and mode, and a line per actor and
+    for the whole cluster with its rollouts per minute."""
+
+    def __init__(self, console, shards: Sequence[Shard], worlds: int, resumed: Sequence[Shard] = ()) -> None:
+        from rich.markup import escape
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        self.progress = Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), console=console,
+        )  # fmt: skip
+        self.t0 = time.time()
+        self.done_before: dict[tuple[str, str], int] = {}  # resumed and finished shards
+        self.finished_now = 0  # rollouts of shards finished in this run
+        self.live: dict[str, tuple[int, int, int]] = {}  # shard -> (actor, done, total)
+        self.finished_names: set[str] = set()
+        self.by_actor_done: dict[int, int] = {}
+        self.actors: dict[int, dict] = {}
+        self.tasks = {}
+        for key in dict.fromkeys((s.goal, s.mode) for s in shards):
+            self.done_before[key] = 0
+            self.tasks[key] = self.progress.add_task(escape(f"{key[0]} {key[1]}"), total=worlds, rate="")
+        for s in resumed:
+            self.done_before[(s.goal, s.mode)] += s.rollouts
+        self.shards = {s.name: s for s in shards}
+        self.total = self.progress.add_task("all actors", total=None, rate="")
+        self.actor_tasks: dict[int, int] = {}
+        self._render()
+
+    def __enter__(self) -> ClusterProgress:
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.progress.__exit__(*exc)
+
+    def finished(self, done: ShardResult) -> None:
+        key = (done.shard.goal, done.shard.mode)
+        self.done_before[key] += done.shard.rollouts
+        self.finished_now += done.shard.rollouts
+        self.finished_names.add(done.shard.name)
+        actor = self.live.pop(done.shard.name, (None, 0, 0))[0]
+        if actor is not None:
+            self.by_actor_done[actor] = self.by_actor_done.get(actor, 0) + done.shard.rollouts
+        self._render()
+
+    def update(self, snapshot: dict) -> None:
+        self.actors = snapshot["actors"]
+        for name, (actor, done, total) in snapshot["shards"].items():
+            if name in self.shards and name not in self.finished_names:
+                self.live[name] = (actor, done, total)
+        self._render()
+
+    def _render(self) -> None:
+        from rich.markup import escape
+
+        now = time.time()
+        in_flight: dict[tuple[str, str], int] = {}
+        per_actor: dict[int, int] = dict(self.by_actor_done)
+        for name, (actor, done, _total) in self.live.items():
+            s = self.shards[name]
+            in_flight[(s.goal, s.mode)] = in_flight.get((s.goal, s.mode), 0) + done
+            per_actor[actor] = per_actor.get(actor, 0) + done
+        for key, task in self.tasks.items():
+            self.progress.update(task, completed=self.done_before[key] + in_flight.get(key, 0))
+        for actor, info in sorted(self.actors.items()):
+            if actor not in self.actor_tasks:
+                self.actor_tasks[actor] = self.progress.add_task(
+                    escape(f"actor {actor} {info['name']}"), total=None, rate=""
+                )
+            minutes = max(now - info["since"], 1e-9) / 60.0
+            n = per_actor.get(actor, 0)
+            self.progress.update(self.actor_tasks[actor], completed=n, rate=f"{n / minutes:,.1f}/min")
+        total = sum(per_actor.values())
+        minutes = max(now - self.t0, 1e-9) / 60.0
+        self.progress.update(self.total, completed=total, rate=f"{total / minutes:,.1f}/min")

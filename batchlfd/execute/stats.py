@@ -1,0 +1,310 @@
+"""How often do plans succeed? Batch statistics with and without error handling.
+
+For each goal, the same N worlds (same seed, same perturbations) run twice: the first plan
+open-loop, then with the Fig. 3 error handling. Success rates come with 95% Wilson score
+intervals.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from batchlfd.learn.learning import ActionSchema
+from batchlfd.scene import Scenario
+
+# Simulated seconds an action may run before it is judged (4,000 steps of 2 ms).
+ACTION_BUDGET_S = 8.0
+# Simulated seconds a dead end (no plan from the observed state) must persist before a world
+# stops "unsolvable": a cube slid off a tower by a displacement is in the air for a moment
+# and a knocked tower settles (H100: 4 in 10 of the unsolvable stops of 16,384 worlds saw a
+# cube resting on nothing; in a 2,048-world run each such cube printed was on the table later).
+SETTLE_S = 0.5
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class ModeResult:
+    mode: str  # "open-loop" or "error-handling"
+    worlds: int  # rollouts
+    successes: int
+    mean_replans: float
+    planner_calls: int
+    cache_hits: int
+    failures: dict
+    wall_s: float
+    world_steps: int  # physics steps summed over the rollouts, each from its start to its stop
+    logs: list
+    timing: dict = field(default_factory=dict)  # wall seconds by part (BatchExecutor.timing)
+    slots: int = 0  # worlds simulated at once (0: one per rollout)
+    slot_rollout: list = field(default_factory=list)  # the log each world ran last
+    batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.worlds if self.worlds else 0.0
+
+    def to_json(self, with_worlds: bool = True) -> dict:
+        lo, hi = wilson_interval(self.successes, self.worlds)
+        out = {
+            "mode": self.mode,
+            "worlds": self.worlds,
+            "successes": self.successes,
+            "success_rate": self.rate,
+            "wilson95": [lo, hi],
+            "mean_replans": self.mean_replans,
+            "planner_calls": self.planner_calls,
+            "cache_hits": self.cache_hits,
+            "failures": self.failures,
+            "wall_s": self.wall_s,
+            "slots": self.slots or self.worlds,
+            "world_steps": self.world_steps,
+            "world_steps_per_s": self.world_steps / self.wall_s if self.wall_s > 0 else 0.0,
+            "rollouts_per_min": 60.0 * self.worlds / self.wall_s if self.wall_s > 0 else 0.0,
+            "timing_s": self.timing,
+        }
+        if with_worlds:
+            out["per_world"] = [log.to_json() for log in self.logs]
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict, rollout_steps: Sequence[int] | None = None) -> ModeResult:
+        """The result `to_json()` wrote (with its per-world logs); `rollout_steps` gives each
+        log's world-steps, which the per-world JSON does not carry."""
+        from batchlfd.execute.execution import WorldLog
+
+        steps = list(rollout_steps) if rollout_steps is not None else [0] * len(data["per_world"])
+        logs = [
+            WorldLog(w["world"], list(w["events"]), w["outcome"], w["replans"], w["actions"], n)
+            for w, n in zip(data["per_world"], steps, strict=True)
+        ]
+        return cls(
+            mode=data["mode"], worlds=data["worlds"], successes=data["successes"],
+            mean_replans=data["mean_replans"], planner_calls=data["planner_calls"],
+            cache_hits=data["cache_hits"], failures=dict(data["failures"]), wall_s=data["wall_s"],
+            world_steps=data["world_steps"], logs=logs, timing=dict(data["timing_s"]),
+            slots=data["slots"],
+        )  # fmt: skip
+
+
+def summarise(logs: Sequence) -> dict:
+    """What a mode's statistics are made of, from its rollouts' logs in rollout order: the
+    same logs give the same numbers however they were split into shards."""
+    return {
+        "worlds": len(logs),
+        "successes": sum(log.success for log in logs),
+        "mean_replans": float(np.mean([log.replans for log in logs])) if logs else 0.0,
+        "failures": dict(Counter(log.outcome for log in logs if not log.success)),
+        "world_steps": sum(int(log.steps) for log in logs),
+    }
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's output function on uint64 arrays (wrapping arithmetic)."""
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def rollout_uniform(seed: int, rollouts: np.ndarray, count: int) -> np.ndarray:
+    """(len(rollouts), count) numbers uniform in [0, 1) that depend on (seed, rollout, k)
+    only: a counter-based hash, so a shard draws its own rollouts' numbers, equal to those
+    the whole run draws for them."""
+    key = _splitmix64(np.array([int(seed) & 0xFFFFFFFFFFFFFFFF], np.uint64))
+    r = _splitmix64(key ^ np.asarray(rollouts, np.uint64).reshape(-1, 1))
+    bits = _splitmix64(r + np.arange(count, dtype=np.uint64)[None, :])
+    return (bits >> np.uint64(11)).astype(np.float64) * 2.0**-53
+
+
+def start_poses(
+    scenario: Scenario, worlds: int, jitter_m: float, seed: int, first_rollout: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-side start poses of rollouts `first_rollout` .. `first_rollout + worlds - 1`,
+    optionally with an xy jitter of each tower drawn per rollout from (seed, rollout) alone
+    (`rollout_uniform`), so a rollout starts alike in any shard and any batch."""
+    names = scenario.cube_names
+    pos = np.repeat(scenario.robot_start.positions(names)[None], worlds, axis=0)
+    quat = np.repeat(scenario.robot_start.quats(names)[None], worlds, axis=0)
+    if jitter_m > 0:
+        towers = scenario.robot_start.stacks()
+        rollouts = np.arange(first_rollout, first_rollout + worlds)
+        u = rollout_uniform(seed, rollouts, 2 * len(towers)).reshape(worlds, len(towers), 2)
+        for t, tower in enumerate(towers):
+            idx = [names.index(c) for c in tower]
+            pos[:, idx, :2] += ((2.0 * u[:, t] - 1.0) * jitter_m)[:, None, :]
+    return pos, quat
+
+
+def run_goal(
+    scenario: Scenario,
+    goal: str,
+    schemas: Sequence[ActionSchema],
+    worlds: int,
+    spec,
+    seed: int,
+    device: str,
+    max_replans: int,
+    planner,
+    sim_worlds=None,
+    progress: Callable | None = None,
+    jitter_m: float = 0.0,
+    modes: Sequence[str] = ("open-loop", "error-handling"),
+    on_event: Callable[[str, int, dict], None] | None = None,
+    batch: int | None = None,
+    rollouts: tuple[int, int] | None = None,
+) -> dict:
+    """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
+    "error-handling": ModeResult}. `on_event(mode, rollout, event)` sees each event as it
+    happens. With `rollouts=(first, stop)`, only those rollouts of the run's `worlds` run (a
+    shard: their start poses and perturbations are theirs in the whole run). With `batch`
+    below the shard's rollouts, only `batch` worlds are simulated at once and each one that
+    stops takes the next rollout (`sim_worlds`, if given, has that many worlds).
+    `progress(goal, mode, done, total, executor)` is called as rollouts stop; the
+    BatchExecutor carries the live `timing` and `outcomes`."""
+    from batchlfd.execute.execution import BatchExecutor
+    from batchlfd.execute.sim.perturbations import Perturber
+    from batchlfd.execute.sim.worlds import ArmWorlds
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.plan.problem import scenario_goal
+
+    first, stop = (0, worlds) if rollouts is None else (int(rollouts[0]), int(rollouts[1]))
+    if not 0 <= first < stop <= worlds:
+        raise ValueError(f"rollouts {first}..{stop - 1} are not within the run's {worlds}")
+    count = stop - first
+    goal_atoms = scenario_goal(scenario, goal)
+    slots = min(batch or count, count)
+    sim = sim_worlds or ArmWorlds(scenario.edges_m, slots, device=device)
+    if sim.world_count != slots:
+        raise ValueError(f"the simulation has {sim.world_count} worlds, expected {slots}")
+    evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
+    pos, quat = start_poses(scenario, count, jitter_m, seed, first)
+    results = {}
+    for mode in modes:
+        eh = {"open-loop": False, "error-handling": True}[mode]
+        sim.reset(pos[:slots], quat[:slots])
+        perturber = Perturber(sim, spec, seed=seed)
+        hits0, calls0 = planner.cache.hits, planner.calls
+        steps0 = sim.step_count
+        t0 = time.perf_counter()
+        ex = BatchExecutor(
+            sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
+            steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),
+            settle_steps=round(SETTLE_S / sim.config.dt_s),
+            on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
+        )  # fmt: skip
+        logs = ex.run(
+            goal_atoms,
+            progress=(lambda done, total, m=mode, ex=ex: progress(goal, m, done, total, ex))
+            if progress
+            else None,
+            starts=(pos, quat) if slots < count else None,
+            first_rollout=first,
+        )
+        wall = time.perf_counter() - t0
+        results[mode] = ModeResult(
+            mode=mode,
+            **summarise(logs),
+            planner_calls=planner.calls - calls0,
+            cache_hits=planner.cache.hits - hits0,
+            wall_s=wall,
+            logs=logs,
+            timing={k: round(v, 3) for k, v in ex.timing.items()},
+            slots=slots,
+            slot_rollout=[int(r) for r in ex.slot_rollout],
+            batch_steps=sim.step_count - steps0,
+        )
+    return results
+
+
+def bar(rate: float, width: int = 30) -> str:
+    full = round(rate * width)
+    return "█" * full + "·" * (width - full)
+
+
+def print_stats(console, per_goal: dict, header: str) -> None:
+    """The statistics table; names from files and arguments are printed as they are."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    t = Table(title=escape(header), title_justify="left", padding=(0, 1))
+    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s"):
+        t.add_column(col, no_wrap=True)
+    failures = []
+    for goal, modes in per_goal.items():
+        for m in modes.values():
+            lo, hi = wilson_interval(m.successes, m.worlds)
+            mode = "handled" if m.mode == "error-handling" else "open"
+            if m.failures:
+                failures.append(
+                    f"  {escape(goal)} {mode}: "
+                    + ", ".join(f"{escape(k)} {v}" for k, v in sorted(m.failures.items()))
+                )
+            t.add_row(
+                escape(goal),
+                mode,
+                f"{m.successes}/{m.worlds}",
+                f"{lo:.0%}-{hi:.0%}",
+                f"{m.mean_replans:.2f}",
+                str(m.planner_calls),
+                str(m.cache_hits),
+                f"{m.wall_s:.0f}",
+                f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-",
+            )
+    console.print(t)
+    console.print("failures by cause:" if failures else "failures by cause: none")
+    for line in failures:
+        console.print(line)
+    console.print(
+        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; s = wall seconds; "
+        "plans = planner calls, hits = plan-cache hits"
+    )
+    console.print("success rate by goal (Fig. 6 style):")
+    for goal, modes in per_goal.items():
+        for m in modes.values():
+            console.print(f"  {escape(goal):<8} {m.mode:<15} {bar(m.rate)} {m.rate:6.1%}")
+
+
+def warm_up(sim, scenario, monitor: bool = False) -> None:
+    """Two frames of a PICK in every world: the step kernels are compiled and the graph
+    captured. With `monitor`, also one launch of every perturbation kernel and of the
+    predicate kernel (what the executor launches besides the step)."""
+    import numpy as np
+
+    from batchlfd.kernels.skills import SkillKind
+
+    w = sim.world_count
+    pos, quat = start_poses(scenario, w, 0.0, 0)
+    sim.reset(pos, quat)
+    kind = np.full(w, SkillKind.PICK)
+    green = scenario.cube_names.index("green")
+    if monitor:
+        from batchlfd.execute.execution import Observer
+        from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
+        from batchlfd.kernels.evaluator import PredicateEvaluator
+
+        every = dict.fromkeys(PerturbationSpec.names(), 0.5)
+        perturber = Perturber(sim, PerturbationSpec.from_mapping(every))
+        perturber.before_action(kind)
+        evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=sim.device)
+        Observer(evaluator, scenario.cube_names).states(perturber.noisy(sim.observe()), [0])
+        perturber.between_actions()
+        sim.reset(pos, quat)
+    sim.command(kind, np.full(w, green), np.full(w, -1), np.zeros((w, 2)))
+    sim.run(2 * sim.config.substeps, until="steps")
+    sim.observe()

@@ -1,0 +1,1 @@
+"""What does an action need and change? Algorithm 1, the PDDL domain, soundness."""

@@ -1,0 +1,1 @@
+"""What plan? Planning problems, goals from scenes, planners and their workers."""

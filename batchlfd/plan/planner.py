@@ -1,0 +1,162 @@
+"""A learned domain bound to a planner: the plan cache and planning a round of worlds in
+parallel worker processes (:class:`Planner`)."""
+
+from __future__ import annotations
+
+import os
+import weakref
+from collections.abc import Iterable, Sequence
+from dataclasses import replace
+
+from unified_planning.shortcuts import (
+    Problem,
+)
+
+from batchlfd.errors import PlanningError
+from batchlfd.learn.domain import domain_digest, domain_text
+from batchlfd.plan.solve import (
+    DEFAULT_PLANNER,
+    PLANNERS,
+    PlanCache,
+    PlanOutcome,
+    ensure_java,
+    solve,
+)
+from batchlfd.symbols import Atom, State
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the OS has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def default_workers() -> int:
+    """Planner worker processes for :meth:`Planner.plan_many`: the CPUs this process may
+    use, at most 16."""
+    return min(16, usable_cpus())
+
+
+class Planner:
+    """A learned domain bound to a planner, with its digest computed once and a plan cache:
+    a repeated (init, goal) costs a dictionary look-up.
+
+    :meth:`plan_many` spreads a round's planner calls over `workers` processes (default
+    :func:`default_workers`; 1 plans in this process)."""
+
+    def __init__(
+        self,
+        domain: Problem,
+        cube_names: Sequence[str],
+        planner: str = DEFAULT_PLANNER,
+        timeout_s: float = 60.0,
+        cache: PlanCache | None = None,
+        workers: int | None = None,
+    ) -> None:
+        if planner not in PLANNERS:
+            raise PlanningError(f"unknown planner {planner!r} (choose from {', '.join(PLANNERS)})")
+        self.domain = domain
+        self.cube_names = tuple(cube_names)
+        self.planner = planner
+        self.timeout_s = timeout_s
+        self.cache = cache if cache is not None else PlanCache()
+        self.digest = domain_digest(domain)
+        self.workers = default_workers() if workers is None else max(1, workers)
+        self.calls = 0
+        self._pool = None  # PlanWorkers, started by the first round that needs two calls
+
+    def plan(self, init: State, goal: Iterable[Atom]) -> PlanOutcome:
+        misses = self.cache.misses
+        out = solve(
+            self.domain,
+            self.cube_names,
+            init,
+            goal,
+            self.planner,
+            self.timeout_s,
+            self.cache,
+            self.digest,
+        )
+        self.calls += self.cache.misses - misses
+        return out
+
+    def plan_many(self, inits: Sequence[State], goal: Iterable[Atom]) -> list[PlanOutcome]:
+        """One outcome per initial state, as `plan` on each in turn gives (the first
+        occurrence of a new state is a planner call, its repeats are cache hits), with the
+        calls for the distinct new states made at once in the worker processes. Two
+        differences: the repeats of a state whose call timed out share that timeout instead
+        of calling again, and the timeout is wall-clock, so calls that share the CPUs can time
+        out where calls one after another would not."""
+        goal = frozenset(goal)
+        inits = [frozenset(i) for i in inits]
+        new: dict[State, list[int]] = {}  # a state without a cached plan -> where it occurs
+        for i, init in enumerate(inits):
+            if not goal <= init and (self.digest, init, goal, self.planner) not in self.cache.entries:
+                new.setdefault(init, []).append(i)
+        shared = self.cache.shared
+        if shared is not None and new:
+            # States another process has planned: cache hits here, not planner calls.
+            found = shared.get_many([(self.digest, init, goal, self.planner) for init in new])
+            self.cache.entries.update(found)
+            new = {i: w for i, w in new.items() if (self.digest, i, goal, self.planner) not in found}
+        if self.workers < 2 or len(new) < 2:
+            outs = [self.plan(init, goal) for init in inits]
+            self._publish(new, goal)
+            return outs
+        try:
+            solved = self._workers_pool().solve(list(new), goal)
+        except PlanningError:
+            self.close()  # the pool has ended its children; a later round starts new ones
+            raise
+        outs: dict[int, PlanOutcome] = {}
+        for (init, where), out in zip(new.items(), solved, strict=True):
+            self.calls += 1
+            self.cache.misses += 1
+            if out.status != "timeout":
+                self.cache.entries[(self.digest, init, goal, self.planner)] = out
+            outs[where[0]] = out
+            for i in where[1:]:  # repeats: cache hits, or the same timeout (never cached)
+                if out.status != "timeout":
+                    self.cache.hits += 1
+                outs[i] = replace(out, cached=True) if out.status != "timeout" else out
+        self._publish(new, goal)
+        return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
+
+    def _publish(self, inits, goal: frozenset[Atom]) -> None:
+        """Give the shared cache (if any) the outcomes planned here for `inits`."""
+        if self.cache.shared is None:
+            return
+        keys = [(self.digest, init, goal, self.planner) for init in inits]
+        items = {k: self.cache.entries[k] for k in keys if k in self.cache.entries}
+        if items:
+            self.cache.shared.put_many(items)
+
+    def _workers_pool(self):
+        if self._pool is None:
+            if self.planner == "enhsp":
+                ensure_java()  # the children inherit PATH
+            from batchlfd.plan.workers import PlanWorkers
+
+            self._pool = PlanWorkers(
+                self.workers, domain_text(self.domain), self.cube_names, self.planner, self.timeout_s
+            )
+            weakref.finalize(self, self._pool.close)
+        return self._pool
+
+    # Batches smaller than this rarely plan two new states in one round (`make run`'s 2 worlds
+    # a goal never did), so their workers stay lazy.
+    PRESTART_WORLDS = 64
+
+    def start_workers(self, worlds: int) -> None:
+        """For a batch of `worlds` (at least PRESTART_WORLDS), start all the worker processes
+        now, without waiting: they import the planner and read the domain while the caller
+        builds its simulation. Otherwise the first rounds start them as they need more, and
+        each such round waits for its new children (run 12's first rounds on the H100 host:
+        5.4-5.5 s of plan for 4-8 calls)."""
+        if self.workers >= 2 and worlds >= self.PRESTART_WORLDS:
+            self._workers_pool().start(self.workers)
+
+    def close(self) -> None:
+        """Stop the worker processes (a later round starts new ones)."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None

@@ -1,0 +1,213 @@
+"""Planner calls in parallel: worker processes that each hold the domain and plan on request.
+
+A batch of worlds needs one planner call per distinct observed state, and pyperplan plans in
+Python, so the calls of one round run one after another in the caller's process (an H200 run
+of 16,384 worlds spent 18% of its wall time there, session 16). :class:`PlanWorkers` starts
+`python -m batchlfd.plan.workers` children as a round needs them (up to its count), sends each
+the domain's PDDL text once, and then hands out (init, goal) requests one at a time to
+whichever child is free.
+
+Children are plain subprocesses, not `multiprocessing` ones: a forked child would inherit the
+caller's CUDA context and threads, and a spawned one re-imports the caller's main script,
+which breaks every script without a ``__main__`` guard. Requests and answers are pickles over
+a pipe of each child's own (its stdout goes to stderr, so what a planner prints cannot mix
+with answers). Each child leads a process group of its own, so Ctrl-C at the terminal reaches
+the caller only, which ends its children by closing their pipes. A child still planning at
+close gets SIGTERM and ends its planner's processes (ENHSP's Java, Fast Downward: unified-planning
+starts each in a session of its own) before it exits; that needs /proc (Linux), elsewhere the
+planner process runs on to its own end.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from multiprocessing.connection import Connection, wait
+from pathlib import Path
+from typing import NoReturn
+
+from batchlfd.errors import PlanningError
+
+
+def child_path() -> list[str]:
+    """The caller's import path for its children, less the working directory (and the
+    empty entry that stands for it): children import only what the caller installed."""
+    cwd = os.path.realpath(os.getcwd())
+    return [p for p in sys.path if p and os.path.isabs(p) and os.path.realpath(p) != cwd]
+
+
+class PlanWorkers:
+    """Up to `count` worker processes planning with one domain (its PDDL text) and planner."""
+
+    def __init__(self, count: int, domain_pddl: str, cube_names: Sequence[str], planner: str,
+                 timeout_s: float) -> None:  # fmt: skip
+        self.count = count
+        self.planner = planner
+        self._setup = (domain_pddl, tuple(cube_names), planner, timeout_s)
+        self._children: list[tuple[subprocess.Popen, Connection, Connection]] = []
+
+    def __len__(self) -> int:
+        return len(self._children)
+
+    def start(self, n: int) -> None:
+        """Start children until there are `n` (at most `count`) without waiting for them: each
+        imports its planner and reads the domain while the caller goes on."""
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(child_path()))
+        while len(self._children) < min(n, self.count):
+            fds = []
+            try:
+                req_r, req_w = os.pipe()
+                fds += [req_r, req_w]
+                ans_r, ans_w = os.pipe()
+                fds += [ans_r, ans_w]
+                child = subprocess.Popen(
+                    # -P: the working directory is not put first on the child's sys.path, so a
+                    # module of the same name there (unified_planning/, ...) is never imported.
+                    [sys.executable, "-P", "-m", "batchlfd.plan.workers", str(req_r), str(ans_w)],
+                    pass_fds=(req_r, ans_w),
+                    stdin=subprocess.DEVNULL,
+                    env=env,
+                    process_group=0,
+                )
+            except OSError as exc:
+                for fd in fds:
+                    os.close(fd)
+                self.close()
+                raise PlanningError(f"cannot start a {self.planner} worker process ({exc})") from None
+            os.close(req_r)
+            os.close(ans_w)
+            send, recv = Connection(req_w, readable=False), Connection(ans_r, writable=False)
+            self._children.append((child, send, recv))
+            self._send(send, self._setup)
+
+    def _send(self, send: Connection, message) -> None:
+        try:
+            send.send(message)
+        except OSError:  # the child has gone
+            self._died(next(c for c, s, _ in self._children if s is send))
+
+    def _died(self, child: subprocess.Popen) -> NoReturn:
+        """End the pool and raise: `child` has gone."""
+        try:
+            code = child.wait(timeout=1)
+        except subprocess.TimeoutExpired:
+            code = None
+        self.close()
+        raise PlanningError(f"a {self.planner} worker process died (exit code {code})")
+
+    def solve(self, inits: Sequence, goal: frozenset) -> list:
+        """The outcome of each initial state, in order; the children plan in parallel."""
+        self.start(len(inits))
+        outs: list = [None] * len(inits)
+        todo = list(range(len(inits)))[::-1]
+        working: dict[Connection, int] = {}
+        senders = {recv: send for _, send, recv in self._children}
+        for recv, send in senders.items():
+            if todo:
+                i = todo.pop()
+                self._send(send, (inits[i], goal))
+                working[recv] = i
+        while working:
+            for recv in wait(list(working)):
+                i = working.pop(recv)
+                try:
+                    ok, out = recv.recv()
+                except (EOFError, OSError):
+                    self._died(next(c for c, _, r in self._children if r is recv))
+                if not ok:
+                    self.close()
+                    raise PlanningError(out)
+                outs[i] = out
+                if todo:
+                    j = todo.pop()
+                    self._send(senders[recv], (inits[j], goal))
+                    working[recv] = j
+        return outs
+
+    def terminate(self) -> None:
+        """SIGTERM every child: each ends its planner processes, then itself. Safe while
+        another thread waits in :meth:`solve` (the pipes stay open; that thread sees the child
+        gone and raises); :meth:`close` is still due."""
+        for child, _, _ in self._children:
+            if child.poll() is None:
+                child.terminate()
+
+    def close(self, wait_s: float = 5.0) -> None:
+        """End the children: each exits when its request pipe closes; those still planning after
+        `wait_s` (all together) get SIGTERM, and are killed if still there 1 s later."""
+        for _, send, recv in self._children:
+            send.close()
+            recv.close()
+        deadline = time.monotonic() + wait_s
+        busy = []
+        for child, _, _ in self._children:
+            try:
+                child.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                child.terminate()  # it ends its planner process, then itself
+                busy.append(child)
+        deadline = time.monotonic() + 1.0
+        for child in busy:
+            try:
+                child.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+        self._children = []
+
+
+def _end_planners(signum, frame) -> None:
+    """SIGTERM in a child: kill the planner processes it started (each leads a session of its
+    own; found through /proc), then the child's own process group, itself included, which
+    also takes a planner caught between its fork and its new session."""
+    me = str(os.getpid())
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = stat.read_text().rsplit(")", 1)[1].split()[1]
+            if ppid == me:
+                os.killpg(int(stat.parent.name), signal.SIGKILL)
+        except (OSError, IndexError):  # gone meanwhile, or not ours to kill
+            pass
+    os.killpg(0, signal.SIGKILL)
+
+
+def _serve(req_fd: int, ans_fd: int) -> None:
+    os.dup2(2, 1)  # what a planner prints goes to stderr, not into the answers
+    signal.signal(signal.SIGTERM, _end_planners)
+    recv, send = Connection(req_fd, writable=False), Connection(ans_fd, readable=False)
+    try:
+        domain_pddl, cube_names, planner, timeout_s = recv.recv()
+    except (EOFError, OSError):
+        return
+    try:
+        from unified_planning.io import PDDLReader
+
+        from batchlfd.plan.solve import solve
+
+        domain, broken = PDDLReader().parse_problem_string(domain_pddl), ""
+    except Exception as exc:  # answered to every request: the caller raises it as one line
+        domain, broken = None, f"a {planner} worker process cannot read the domain ({exc})"
+    while True:
+        try:
+            init, goal = recv.recv()
+        except (EOFError, OSError):  # the caller closed the pipe, or has gone
+            return
+        if broken:
+            answer = (False, broken.splitlines()[0])
+        else:
+            try:
+                answer = (True, solve(domain, cube_names, init, goal, planner, timeout_s))
+            except Exception as exc:  # PlanningError and what else a planner raises, as one line
+                answer = (False, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+        try:
+            send.send(answer)
+        except OSError:  # the caller has gone (interrupted): nothing to answer
+            return
+
+
+if __name__ == "__main__":
+    _serve(int(sys.argv[1]), int(sys.argv[2]))
