@@ -355,7 +355,7 @@ def cmd_run(args) -> int:
     from batchlfd.report import event_line
     from batchlfd.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goal = _goals(args.goal, scenario)[0]
     spec = _perturbations(args.perturb, scenario)
     device = _device(args.device)
@@ -465,7 +465,9 @@ def cmd_stats(args) -> int:
         raise UsageError("--resume needs --out: the run's directory, or the FILE.json beside its FILE.shards/")
     results_path, shard_dir = _stats_outputs(args.out) if args.out else (None, None)
     config = _sim_config(args.dt_ms)
-    scenario = load_scenario(args.scenario)
+    if args.goal_from and args.resume:
+        raise UsageError("--resume takes a scenario goal (--goal), not --goal-from")
+    scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goals = _goals(args.goal, scenario)
     spec = _perturbations(args.perturb, scenario)
     if args.ray is None:
@@ -835,11 +837,7 @@ def build_parser() -> argparse.ArgumentParser:
     ):
         s = sub.add_parser(name, help=helptext)
         s.add_argument("--scenario", default="thesis")
-        s.add_argument(
-            "--goal",
-            required=True,
-            help="goal name" + ("s, comma-separated" if name == "stats" else ""),
-        )
+        goal_arguments(s, several=name == "stats")
         s.add_argument(
             "--domain", help="domain.pddl or actions.json (default: learn from the shipped demos)"
         )

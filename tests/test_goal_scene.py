@@ -106,3 +106,30 @@ def test_a_goal_from_a_bag_plans_like_the_scenarios(tmp_path, thesis):
     assert scenario_goal(extended, "scene") == scenario_goal(thesis, "goal3")
     with pytest.raises(GoalSceneError, match=r"goals\.goal1: the scenario already has a goal of that name$"):
         with_goal(thesis, "goal1", arrangement)
+
+
+def test_run_and_stats_take_the_goal_from_a_recording(monkeypatch, capsys):
+    """`--goal-from` reaches the batch as the goal "scene", the human's arrangement."""
+    import batchlfd.execute.stats as stats
+    from batchlfd.cli import main
+
+    seen = []
+
+    class Stop(BaseException):
+        pass
+
+    def run_goal(scenario, goal, *args, **kwargs):
+        seen.append((goal, scenario.goals[goal]))
+        raise Stop
+
+    monkeypatch.setattr(stats, "run_goal", run_goal)
+    recording = str(DEMOS / "thesis-goal2.jsonl")
+    for command in (["run"], ["stats", "--worlds", "1"]):
+        with pytest.raises(Stop):
+            main([*command, "--goal-from", recording, "--planner", "pyperplan"])
+    scenario = load_scenario("thesis")
+    assert [g for g, _ in seen] == ["scene", "scene"]
+    for _, arrangement in seen:
+        assert {p.cube: p.on for p in arrangement.placements} == {
+            p.cube: p.on for p in scenario.goals["goal2"].placements
+        }
