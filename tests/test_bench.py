@@ -228,8 +228,8 @@ def test_sigterm_interrupts_inside_the_block_only():
 
 def test_a_second_sigterm_does_not_cut_the_report_short():
     """`kill` of a process group reaches `timeout` too, which passes SIGTERM on: the second
-    one comes while the first one's report is being written (three GPU runs of session 19
-    ended so with no JSON written; their progress rows on stderr remained)."""
+    one comes while the first one's report is being written (three GPU runs once ended so with
+    no JSON written; their progress rows on stderr remained)."""
     import subprocess
     import sys
 

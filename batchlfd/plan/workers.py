@@ -2,7 +2,7 @@
 
 A batch of worlds needs one planner call per distinct observed state, and pyperplan plans in
 Python, so the calls of one round run one after another in the caller's process (an H200 run
-of 16,384 worlds spent 18% of its wall time there, session 16). :class:`PlanWorkers` starts
+of 16,384 worlds spent 18% of its wall time there). :class:`PlanWorkers` starts
 `python -m batchlfd.plan.workers` children as a round needs them (up to its count), sends each
 the domain's PDDL text once, and then hands out (init, goal) requests one at a time to
 whichever child is free.

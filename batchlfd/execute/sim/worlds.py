@@ -25,7 +25,7 @@ batch including phase kernel and IK:
     mujoco_warp   17.1   22.4    29.8   (~60-540 world-steps/s)
 so "auto" on CPU is mujoco_cpu; past ~16 worlds the two converge and the GPU is the
 place for large batches. With the phase durations of that time one skill took ~1400-1450
-physics steps (2.8-2.9 s simulated); since session 16 a Pick takes about 3.1 s, a Stack 2.1 s.
+physics steps (2.8-2.9 s simulated); with today's phases a Pick takes about 3.1 s, a Stack 2.1 s.
 
 Grasping is by friction only (condim 4 on pads and cubes, pad friction 1.5, ~20 N grip
 from the finger position drives); there is no weld or attachment assist. Friction cones
@@ -89,7 +89,7 @@ class SimConfig:
     timeout_s: float = 2.0
     # Phase durations: a goal3 rollout's peak TCP speed 0.90 m/s and joint speeds at most 62%
     # of the A0509's rated ones (its rated TCP speed is 1 m/s; benchmarks/arm_speeds.py, CPU).
-    # Before session 16 they were 1.0, 0.6, 0.4, 0.6, 1.2, 0.6, 0.3, 0.5 s (0.65 m/s peak).
+    # (Shorter than the first ones, 1.0, 0.6, 0.4, 0.6, 1.2, 0.6, 0.3, 0.5 s: 0.65 m/s peak.)
     approach_s: float = 0.7
     descend_s: float = 0.35
     close_s: float = 0.25
