@@ -708,3 +708,18 @@ def test_snapshot_rollouts(snap_compare, session, tmp_path, monkeypatch, size):
     rich_results_file(tmp_path)
     app = BatchlfdApp(session, results="results.json")
     assert snap_compare(app, terminal_size=size, press=["5", "w", "down", "down", "down", "down"])
+
+
+@sync
+async def test_the_record_screens_arrangement_becomes_the_goal(session):
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("6", "u")  # the human side as it starts: blue on red
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        assert "scene" in app.session.goals
+        assert app.query_one("#tabs").active == "tab-plan"
+        assert app.pane("plan").outcome.status in ("solved", "already-satisfied")
+        await pilot.press("6", *["down"] * 6, "g", "u")  # a cube in the hand is no goal
+        await pilot.pause()
+        assert any("in the hand" in n.message for n in app._notifications)

@@ -17,7 +17,7 @@ from textual.binding import Binding, BindingType
 from textual.widgets import Footer, TabbedContent, TabPane
 
 from batchlfd.tui.commands import BatchlfdCommands
-from batchlfd.tui.messages import JumpToFrames, Relearned
+from batchlfd.tui.messages import JumpToFrames, Relearned, SceneGoal
 from batchlfd.tui.screens.actions import ActionsPane
 from batchlfd.tui.screens.demo import DemoPane
 from batchlfd.tui.screens.domain import DomainPane
@@ -158,6 +158,16 @@ class BatchlfdApp(App):
             self.set_sub_title()
             old.close()  # its planner worker; the new session starts its own
         self.pane("record").show_learned(message)
+
+    def on_scene_goal(self, message: SceneGoal) -> None:
+        """A scene became a goal: every screen takes the session with it; the Plan screen
+        plans it."""
+        old, self.session = self.session, self.session.with_goal(message.name, message.arrangement)
+        for tab in ("actions", "domain", "plan", "record"):
+            self.pane(tab).set_session(self.session)
+        old.close()  # its planner worker; the new session starts its own
+        self.notify(f"the arrangement is goal {message.name!r}", title="goal")
+        self.action_plan_goal(message.name)
 
     def on_jump_to_frames(self, message: JumpToFrames) -> None:
         if self.pane("demo").show_frames(message.demo, message.frame):

@@ -30,3 +30,11 @@ class Relearned(Message):
     ) -> None:  # fmt: skip
         super().__init__()
         self.session, self.paths, self.taught, self.error = session, paths, taught, error
+
+
+class SceneGoal(Message):
+    """The Record screen's arrangement is to be the goal: ``arrangement`` as goal ``name``."""
+
+    def __init__(self, name: str, arrangement) -> None:
+        super().__init__()
+        self.name, self.arrangement = name, arrangement

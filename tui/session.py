@@ -151,6 +151,14 @@ class Session:
             goal_atoms=dict(self.goal_atoms),
         )  # fmt: skip
 
+    def with_goal(self, name: str, arrangement) -> Session:
+        """A new session whose scenario has goal ``name`` (an arrangement read from a scene,
+        :func:`batchlfd.plan.goal_scene.goal_from_recording`); the domain stays."""
+        from batchlfd.plan.goal_scene import with_goal
+
+        atoms = {g: a for g, a in self.goal_atoms.items() if g != name}
+        return replace(self, scenario=with_goal(self.scenario, name, arrangement), goal_atoms=atoms)
+
     def demo_index(self, name: str) -> int | None:
         for i, a in enumerate(self.analyses):
             if a.demo.name == name:

@@ -41,8 +41,18 @@ class DomainPane(Vertical, can_focus=True):
         self.query_one("#domain-text", PddlView).show(self.session.domain_text())
         self.show_goal(self.session.goals[0])
 
+    def refresh_goals(self, session: Session) -> None:
+        """The goal list of a session whose scenario gained a goal (a scene used as the goal)."""
+        select = self.query_one("#domain-goal", Select)
+        current = select.value
+        select.set_options([(Text(g), g) for g in session.goals])
+        if current in session.goals:
+            select.value = current
+
     def set_session(self, session: Session) -> None:
         """The domain of a new session (learned again), and its problem for the goal shown."""
+        if session.goals != self.session.goals:
+            self.refresh_goals(session)
         self.session = session
         self.query_one("#domain-text", PddlView).show(session.domain_text())
         self.show_goal(str(self.query_one("#domain-goal", Select).value))

@@ -81,10 +81,20 @@ class PlanPane(Vertical, can_focus=True):
         )
         self.plan_worker(goal)
 
+    def refresh_goals(self, session: Session) -> None:
+        """The goal list of a session whose scenario gained a goal (a scene used as the goal)."""
+        select = self.query_one("#plan-goal", Select)
+        current = select.value
+        select.set_options([(Text(g), g) for g in session.goals])
+        if current in session.goals:
+            select.value = current
+
     def set_session(self, session: Session) -> None:
         """A new session. Where its domain was learned again, the plan shown is stale: the
         selected goal is planned again with the new domain."""
         relearned = session.domain is not self.session.domain
+        if session.goals != self.session.goals:
+            self.refresh_goals(session)
         self.session = session
         if not relearned:
             return

@@ -19,7 +19,7 @@ from batchlfd.demo.analysis import analyse
 from batchlfd.demo.recording import load_demonstration, save_demonstration
 from batchlfd.errors import BatchLfdError
 from batchlfd.pipeline import nothing_recognised
-from batchlfd.tui.messages import Relearned
+from batchlfd.tui.messages import Relearned, SceneGoal
 from batchlfd.tui.recorder import PAUSE_FRAMES, STEP_M, Recorder, next_recording_path
 from batchlfd.tui.screens.actions import schema_words
 from batchlfd.tui.session import Session
@@ -36,6 +36,7 @@ class RecordPane(Vertical, can_focus=True):
         Binding("left,a", "move(0, -1)", "Hand left (-y)", show=False),
         Binding("right,d", "move(0, 1)", "Hand right (+y)", show=False),
         Binding("g", "grab", "Grab/release"),
+        Binding("u", "use_as_goal", "Use this arrangement as the goal", show=False),
         Binding("s", "save", "Save & learn"),
         Binding("c", "clear", "Clear", show=False),
     ]
@@ -91,6 +92,19 @@ class RecordPane(Vertical, can_focus=True):
         if note.startswith("no cube"):
             self.notify(note, severity="warning", title="record")
         self.redraw(note)
+
+    def action_use_as_goal(self) -> None:
+        """The arrangement on the table now becomes goal "scene", planned at once (the
+        thesis's way of giving a goal: the person arranges their own cubes)."""
+        from batchlfd.plan.goal_scene import goal_from_recording
+
+        demo = self.recorder.demonstration("record screen")
+        try:
+            arrangement = goal_from_recording(demo, None, self.session.scenario)
+        except BatchLfdError as exc:
+            self.notify(str(exc), severity="error", title="goal")
+            return
+        self.post_message(SceneGoal("scene", arrangement))
 
     def action_clear(self) -> None:
         self.recorder.reset()
