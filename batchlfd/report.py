@@ -35,7 +35,8 @@ def event_line(ev: dict) -> str:
         return f"!!    {ev['cube']} {ev['what']}"
     if kind == "stop":
         seen = f" (seen: {'; '.join(ev['seen'])})" if ev.get("seen") else ""
-        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip() + seen
+        unmet = f"; goal not met: {', '.join(ev['goal_unmet'])}" if ev.get("goal_unmet") else ""
+        return f"stop  {ev['outcome']} {ev.get('reason', '')}".rstrip() + seen + unmet
     return str(ev)
 
 

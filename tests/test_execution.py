@@ -15,6 +15,7 @@ from batchlfd.learn.domain import build_domain
 from batchlfd.pipeline import learn_from_files
 from batchlfd.plan.planner import Planner
 from batchlfd.plan.problem import scenario_goal
+from batchlfd.report import event_line
 from batchlfd.scenario import load_scenario
 from batchlfd.symbols import dead_end_situations
 
@@ -242,8 +243,22 @@ def test_a_world_waiting_on_a_dead_end_looks_again_while_others_act(setup):
 def test_open_loop_does_not_recover(setup):
     scenario, schemas, planner, evaluator = setup
     worlds = KinematicWorlds(scenario, 1, faults={(0, 2): knock_top_cube_off})
-    logs = BatchExecutor(worlds, planner, schemas, evaluator, error_handling=False).run(scenario_goal(scenario, "goal3"))
+    goal = scenario_goal(scenario, "goal3")
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, error_handling=False).run(goal)
     assert logs[0].outcome == "goal-not-reached" and logs[0].actions == 6
+    # The stop says what was left undone: the true final state against the goal.
+    stop = logs[0].events[-1]
+    assert stop["kind"] == "stop" and stop["goal_unmet"]
+    assert stop["goal_met"] + len(stop["goal_unmet"]) == len(goal)
+    assert "goal not met: " in event_line(stop)
+
+
+def test_a_successful_stop_meets_every_goal_atom(setup):
+    scenario, schemas, planner, evaluator = setup
+    goal = scenario_goal(scenario, "goal3")
+    logs = BatchExecutor(KinematicWorlds(scenario, 1), planner, schemas, evaluator).run(goal)
+    stop = logs[0].events[-1]
+    assert logs[0].outcome == "success" and stop["goal_unmet"] == [] and stop["goal_met"] == len(goal)
 
 
 def test_replan_budget_is_enforced(setup):

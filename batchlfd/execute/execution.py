@@ -418,6 +418,7 @@ class BatchExecutor:
         planned_s = self.timing["plan"]
         kind, cube_a, cube_b, place = commands
         which = np.asarray(which)
+        was_active = active[which].copy()
         for w in which[active[which] & ~view.true.finite[which]]:
             finish(int(w), "physics", reason="simulation state is not finite")
         idle = which[active[which] & ~busy[which]]
@@ -500,8 +501,25 @@ class BatchExecutor:
                 place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
             busy[w] = True
             started[w] = self.worlds.step_count
+        self._explain_stops(which[was_active & ~active[which]], view, goal, log)
         # (planning time has its own entry)
         self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
+
+    def _explain_stops(self, stopped, view: View, goal, log) -> None:
+        """The stop event of each world that stopped here gets the true final state against
+        the goal: ``goal_met`` (how many goal atoms hold) and ``goal_unmet`` (those that do
+        not, as text), so a failed world's log says what was left undone."""
+        stopped = [int(w) for w in stopped if view.true.finite[w]]
+        if not stopped:
+            return
+        true = self._true_states(view, stopped)
+        for w in stopped:
+            event = log(w).events[-1]
+            if event.get("kind") != "stop":
+                continue
+            unmet = sorted(goal - true[w])
+            event["goal_met"] = len(goal) - len(unmet)
+            event["goal_unmet"] = [f"{p}({', '.join(a)})" for p, a in unmet]
 
 
 def merge_views(view: View, new: View, rows: np.ndarray) -> View:
