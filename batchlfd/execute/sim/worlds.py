@@ -50,6 +50,7 @@ H100: 85.1% open-loop; 17 of 24 on mujoco-warp's CPU device, 88 of 88 after).
 """
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco_warp as mjw
@@ -573,12 +574,19 @@ class ArmWorlds:
             device=d,
         )  # fmt: skip
 
-    def run(self, max_steps: int, until: str = "all") -> np.ndarray:
+    def run(
+        self,
+        max_steps: int,
+        until: str = "all",
+        on_frame: Callable[[], None] | None = None,
+        frame_every: int = 1,
+    ) -> np.ndarray:
         """Step physics for at most `max_steps` physics steps (whole frames), until no world
         is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
         has stopped (`until="any"`, for executors that start each world's next skill as
         soon as its last one ends), or for all of them (`until="steps"`); returns (W,)
-        int32 SkillStatus values."""
+        int32 SkillStatus values. `on_frame` is called after each control frame whose
+        number (step_count / substeps) is a multiple of `frame_every` (pose recording)."""
         if max_steps < 1:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
         if until not in ("all", "any", "steps"):
@@ -592,6 +600,8 @@ class ArmWorlds:
         for f in range(frames):
             self._frame()
             self.step_count += self.config.substeps
+            if on_frame is not None and (self.step_count // self.config.substeps) % frame_every == 0:
+                on_frame()
             if until != "steps" and ((f + 1) % check == 0 or f == frames - 1):
                 still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
                 if not still.any() or (until == "any" and not still.all()):
