@@ -97,6 +97,16 @@ def home_joint_q(tcp_pos_m: tuple[float, float, float] = (0.35, 0.0, 0.30)) -> n
     return np.array([yaw, q2, q3, 0.0, q5, 0.0], dtype=np.float32)
 
 
+# Heights of the joint frames in the zero pose (arm pointing up) [m], and the palm in the
+# link-6 frame [m].
+_ELBOW_Z_M = SHOULDER_HEIGHT_M + UPPER_ARM_M
+_WRIST_Z_M = _ELBOW_Z_M + FOREARM_M
+_JOINT4_Z_M = _ELBOW_Z_M + 0.5 * FOREARM_M
+_JOINT6_Z_M = _WRIST_Z_M + JOINT6_FROM_WRIST_M
+_FLANGE_IN_LINK6_M = WRIST_TO_FLANGE_M - JOINT6_FROM_WRIST_M
+_PALM_BOTTOM_IN_LINK6_M = _FLANGE_IN_LINK6_M + PALM_THICKNESS_M
+
+
 def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: float) -> ArmLayout:
     """Add the arm (fixed at the world origin) and its gripper to `builder`.
 
@@ -104,12 +114,44 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
     fingers at `finger_open_m` [m]. Must be called on a builder on which
     `SolverMuJoCo.register_custom_attributes` has been called (for gravity compensation).
     """
-    link_cfg = newton.ModelBuilder.ShapeConfig(density=1000.0, mu=1.0)
-    pad_cfg = newton.ModelBuilder.ShapeConfig(density=1000.0, mu=1.5, mu_torsional=0.01)
     body_start = builder.body_count
     shape_start = builder.shape_count
     coord_start = builder.joint_coord_count
     dof_start = builder.joint_dof_count
+
+    links = _add_links(builder)
+    hand = links[5]
+    joints = _add_arm_joints(builder, links)
+    fingers, finger_joints = _add_fingers(builder, hand, finger_open_m)
+    builder.add_articulation(joints + finger_joints, label="a0509")
+
+    shape_end = builder.shape_count
+    # Links of one arm never touch each other in the workspace; filtering them keeps the
+    # closed gripper and the wrist from generating spurious contacts.
+    for a in range(shape_start, shape_end):
+        for b in range(a + 1, shape_end):
+            builder.add_shape_collision_filter_pair(a, b)
+
+    q0 = [*map(float, home_q), finger_open_m, finger_open_m]
+    builder.joint_q[coord_start : coord_start + 8] = q0
+    builder.joint_target_q[coord_start : coord_start + 8] = q0
+    _compensate_gravity(builder, dof_start, body_start)
+
+    return ArmLayout(
+        body_start=body_start,
+        body_count=builder.body_count - body_start,
+        hand_body=hand,
+        finger_bodies=(fingers[0], fingers[1]),
+        tcp_offset_m=(0.0, 0.0, _PALM_BOTTOM_IN_LINK6_M + TCP_BELOW_PALM_M),
+        coord_count=8,
+        shape_start=shape_start,
+        shape_count=shape_end - shape_start,
+    )
+
+
+def _add_links(builder: newton.ModelBuilder) -> list[int]:
+    """The six links with their capsules and the palm box on link 6; returns their bodies."""
+    link_cfg = newton.ModelBuilder.ShapeConfig(density=1000.0, mu=1.0)
     ident = wp.quat_identity()
 
     def link(z_world: float, label: str) -> int:
@@ -124,38 +166,36 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             cfg=link_cfg,
         )
 
-    z_sh = SHOULDER_HEIGHT_M
-    z_el = z_sh + UPPER_ARM_M
-    z_wr = z_el + FOREARM_M
-    z_j4 = z_el + 0.5 * FOREARM_M
-    z_j6 = z_wr + JOINT6_FROM_WRIST_M
-    flange = WRIST_TO_FLANGE_M - JOINT6_FROM_WRIST_M  # flange in link-6 frame
-
     links = [
         link(0.0, "a0509/link1"),
-        link(z_sh, "a0509/link2"),
-        link(z_el, "a0509/link3"),
-        link(z_j4, "a0509/link4"),
-        link(z_wr, "a0509/link5"),
-        link(z_j6, "a0509/link6"),
+        link(SHOULDER_HEIGHT_M, "a0509/link2"),
+        link(_ELBOW_Z_M, "a0509/link3"),
+        link(_JOINT4_Z_M, "a0509/link4"),
+        link(_WRIST_Z_M, "a0509/link5"),
+        link(_JOINT6_Z_M, "a0509/link6"),
     ]
-    capsule(links[0], 0.06, z_sh - 0.02, 0.06)
+    capsule(links[0], 0.06, SHOULDER_HEIGHT_M - 0.02, 0.06)
     capsule(links[1], 0.0, UPPER_ARM_M - 0.04, 0.05)
-    capsule(links[2], 0.0, z_j4 - z_el - 0.01, 0.045)
-    capsule(links[3], 0.0, z_wr - z_j4 - 0.05, 0.04)
+    capsule(links[2], 0.0, _JOINT4_Z_M - _ELBOW_Z_M - 0.01, 0.045)
+    capsule(links[3], 0.0, _WRIST_Z_M - _JOINT4_Z_M - 0.05, 0.04)
     capsule(links[4], 0.0, JOINT6_FROM_WRIST_M - 0.03, 0.035)
-    capsule(links[5], 0.0, flange - 0.035, 0.035)
-    hand = links[5]
+    capsule(links[5], 0.0, _FLANGE_IN_LINK6_M - 0.035, 0.035)
     builder.add_shape_box(
-        hand,
-        xform=wp.transform(wp.vec3(0.0, 0.0, flange + 0.5 * PALM_THICKNESS_M), ident),
+        links[5],
+        xform=wp.transform(wp.vec3(0.0, 0.0, _FLANGE_IN_LINK6_M + 0.5 * PALM_THICKNESS_M), ident),
         hx=0.06,
         hy=0.025,
         hz=0.5 * PALM_THICKNESS_M,
         cfg=link_cfg,
     )
+    return links
 
-    parent_z = [0.0, z_sh, UPPER_ARM_M, z_j4 - z_el, z_wr - z_j4, JOINT6_FROM_WRIST_M]
+
+def _add_arm_joints(builder: newton.ModelBuilder, links: list[int]) -> list[int]:
+    """The six revolute joints, base to link 1 to ... link 6; returns them."""
+    ident = wp.quat_identity()
+    parent_z = [0.0, SHOULDER_HEIGHT_M, UPPER_ARM_M, _JOINT4_Z_M - _ELBOW_Z_M,
+                _WRIST_Z_M - _JOINT4_Z_M, JOINT6_FROM_WRIST_M]  # fmt: skip
     axes = [
         newton.Axis.Z,
         newton.Axis.Y,
@@ -185,12 +225,22 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             )
         )
         parent = child
+    return joints
 
-    palm_bottom = flange + PALM_THICKNESS_M
-    fingers = []
+
+def _add_fingers(
+    builder: newton.ModelBuilder, hand: int, finger_open_m: float
+) -> tuple[list[int], list[int]]:
+    """The two finger pads on prismatic joints below the palm, left then right; returns
+    their bodies and their joints."""
+    pad_cfg = newton.ModelBuilder.ShapeConfig(density=1000.0, mu=1.5, mu_torsional=0.01)
+    ident = wp.quat_identity()
+    fingers, joints = [], []
     for side in (1.0, -1.0):
         finger = builder.add_link(
-            xform=wp.transform(wp.vec3(side * finger_open_m, 0.0, z_j6 + palm_bottom), ident),
+            xform=wp.transform(
+                wp.vec3(side * finger_open_m, 0.0, _JOINT6_Z_M + _PALM_BOTTOM_IN_LINK6_M), ident
+            ),
             label="a0509/finger_l" if side > 0 else "a0509/finger_r",
         )
         pad = builder.add_shape_box(
@@ -207,7 +257,7 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             builder.add_joint_prismatic(
                 hand,
                 finger,
-                parent_xform=wp.transform(wp.vec3(0.0, 0.0, palm_bottom), ident),
+                parent_xform=wp.transform(wp.vec3(0.0, 0.0, _PALM_BOTTOM_IN_LINK6_M), ident),
                 child_xform=wp.transform_identity(),
                 axis=wp.vec3(side, 0.0, 0.0),
                 limit_lower=0.0,
@@ -220,19 +270,12 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
             )
         )
         fingers.append(finger)
-    builder.add_articulation(joints, label="a0509")
+    return fingers, joints
 
-    shape_end = builder.shape_count
-    # Links of one arm never touch each other in the workspace; filtering them keeps the
-    # closed gripper and the wrist from generating spurious contacts.
-    for a in range(shape_start, shape_end):
-        for b in range(a + 1, shape_end):
-            builder.add_shape_collision_filter_pair(a, b)
 
-    q0 = [*map(float, home_q), finger_open_m, finger_open_m]
-    builder.joint_q[coord_start : coord_start + 8] = q0
-    builder.joint_target_q[coord_start : coord_start + 8] = q0
-
+def _compensate_gravity(builder: newton.ModelBuilder, dof_start: int, body_start: int) -> None:
+    """MuJoCo gravity compensation on the arm's 8 dofs and on its bodies (those from
+    `body_start` on)."""
     gravcomp_dof = builder.custom_attributes["mujoco:jnt_actgravcomp"]
     if gravcomp_dof.values is None:
         gravcomp_dof.values = {}
@@ -243,14 +286,3 @@ def add_arm(builder: newton.ModelBuilder, home_q: np.ndarray, finger_open_m: flo
         gravcomp_body.values = {}
     for b in range(body_start, builder.body_count):
         gravcomp_body.values[b] = 1.0
-
-    return ArmLayout(
-        body_start=body_start,
-        body_count=builder.body_count - body_start,
-        hand_body=hand,
-        finger_bodies=(fingers[0], fingers[1]),
-        tcp_offset_m=(0.0, 0.0, palm_bottom + TCP_BELOW_PALM_M),
-        coord_count=8,
-        shape_start=shape_start,
-        shape_count=shape_end - shape_start,
-    )
