@@ -131,7 +131,6 @@ def evaluate_python_loop(
     pair) at a time, as the thesis's world model queried its objects: the benchmark's
     baseline. Same definitions as the kernel (float64 here, so only use it off boundaries).
     """
-    t = thresholds
     batch, n = len(cube_pos_m), len(edges_m)
     out = {
         "interactable": np.zeros((batch, n), bool),
@@ -142,84 +141,77 @@ def evaluate_python_loop(
         "in_touch": np.zeros((batch, n, n), bool),
         "gripper_empty": np.zeros(batch, bool),
     }
-    tol, omin = t.contact_tol_m, t.overlap_min_m
     for b in range(batch):
         pos = [tuple(float(v) for v in cube_pos_m[b][i]) for i in range(n)]
-        h = []
-        for i in range(n):
-            x, y, z, w = (float(v) for v in cube_quat_xyzw[b][i])
-            e = edges_m[i] / 2
-            h.append(
-                (
-                    (
-                        abs(1 - 2 * (y * y + z * z))
-                        + abs(2 * (x * y - z * w))
-                        + abs(2 * (x * z + y * w))
-                    )
-                    * e,
-                    (
-                        abs(2 * (x * y + z * w))
-                        + abs(1 - 2 * (x * x + z * z))
-                        + abs(2 * (y * z - x * w))
-                    )
-                    * e,
-                    (
-                        abs(2 * (x * z - y * w))
-                        + abs(2 * (y * z + x * w))
-                        + abs(1 - 2 * (x * x + y * y))
-                    )
-                    * e,
-                )
-            )
-
-        def overlap(i, j, h=h, pos=pos):
-            return all(h[i][k] + h[j][k] - abs(pos[i][k] - pos[j][k]) >= omin for k in range(2))
-
-        grasp = -1
-        if hand_closed is not None and hand_closed[b]:
-            hb = -1 if held is None else int(held[b])
-            if hb >= 0:
-                grasp = hb
-            elif hb == HELD_UNKNOWN:
-                best = float("inf")
-                for i in range(n):
-                    dsq = sum((pos[i][k] - float(hand_pos_m[b][k])) ** 2 for k in range(3))
-                    if dsq <= t.grasp_radius_m**2 and dsq < best:
-                        best, grasp = dsq, i
+        h = [_half_extent_py(cube_quat_xyzw[b][i], edges_m[i] / 2) for i in range(n)]
+        grasp = _grasp_py(b, hand_pos_m, hand_closed, held, pos, thresholds)
         out["gripper_empty"][b] = grasp < 0
         for i in range(n):
             out["grasped"][b, i] = grasp == i
             rsq = sum((pos[i][k] - robot_base_m[k]) ** 2 for k in range(3))
-            out["reachable"][b, i] = t.min_reach_m**2 <= rsq <= t.reach_m**2
-            out["on_table"][b, i] = abs(pos[i][2] - h[i][2]) <= tol
-            free = True
-            for j in range(n):
-                if i == j:
-                    continue
-                touch = all(
-                    abs(pos[i][k] - pos[j][k]) - (h[i][k] + h[j][k]) <= tol for k in range(3)
-                )
-                out["in_touch"][b, i, j] = touch
-                ov = overlap(i, j)
-                if (
-                    touch
-                    and ov
-                    and pos[j][2] - h[j][2] >= pos[i][2] + h[i][2] - tol
-                    and pos[j][2] > pos[i][2]
-                ):
-                    free = False
-                if (
-                    ov
-                    and pos[i][2] - h[i][2] >= pos[j][2] + h[j][2] - tol
-                    and pos[i][2] > pos[j][2]
-                ):
-                    out["above"][b, i, j] = not any(
-                        k not in (i, j)
-                        and overlap(i, k)
-                        and overlap(k, j)
-                        and pos[i][2] - h[i][2] >= pos[k][2] + h[k][2] - tol
-                        and pos[k][2] - h[k][2] >= pos[j][2] + h[j][2] - tol
-                        for k in range(n)
-                    )
-            out["interactable"][b, i] = free
+            out["reachable"][b, i] = thresholds.min_reach_m**2 <= rsq <= thresholds.reach_m**2
+            out["on_table"][b, i] = abs(pos[i][2] - h[i][2]) <= thresholds.contact_tol_m
+            _pair_predicates_py(out, b, i, pos, h, thresholds)
     return PredicateTables(**out)
+
+
+def _half_extent_py(quat_xyzw, half_edge) -> tuple:
+    """One cube's AABB half extents (x, y, z), as :func:`aabb_half_extent`."""
+    x, y, z, w = (float(v) for v in quat_xyzw)
+    e = half_edge
+    return (
+        (abs(1 - 2 * (y * y + z * z)) + abs(2 * (x * y - z * w)) + abs(2 * (x * z + y * w))) * e,
+        (abs(2 * (x * y + z * w)) + abs(1 - 2 * (x * x + z * z)) + abs(2 * (y * z - x * w))) * e,
+        (abs(2 * (x * z - y * w)) + abs(2 * (y * z + x * w)) + abs(1 - 2 * (x * x + y * y))) * e,
+    )
+
+
+def _grasp_py(b: int, hand_pos_m, hand_closed, held, pos: list, t: Thresholds) -> int:
+    """The cube grasped in configuration `b`, or -1: the known held cube while the hand is
+    closed, or for HELD_UNKNOWN the nearest cube within the grasp radius."""
+    grasp = -1
+    if hand_closed is not None and hand_closed[b]:
+        hb = -1 if held is None else int(held[b])
+        if hb >= 0:
+            grasp = hb
+        elif hb == HELD_UNKNOWN:
+            best = float("inf")
+            for i in range(len(pos)):
+                dsq = sum((pos[i][k] - float(hand_pos_m[b][k])) ** 2 for k in range(3))
+                if dsq <= t.grasp_radius_m**2 and dsq < best:
+                    best, grasp = dsq, i
+    return grasp
+
+
+def _pair_predicates_py(out: dict, b: int, i: int, pos: list, h: list, t: Thresholds) -> None:
+    """in_touch[b, i, :], above[b, i, :] and interactable[b, i] of cube i in configuration b,
+    against every other cube j one pair at a time."""
+    tol, omin, n = t.contact_tol_m, t.overlap_min_m, len(pos)
+
+    def overlap(i, j):
+        return all(h[i][k] + h[j][k] - abs(pos[i][k] - pos[j][k]) >= omin for k in range(2))
+
+    free = True
+    for j in range(n):
+        if i == j:
+            continue
+        touch = all(abs(pos[i][k] - pos[j][k]) - (h[i][k] + h[j][k]) <= tol for k in range(3))
+        out["in_touch"][b, i, j] = touch
+        ov = overlap(i, j)
+        if (
+            touch
+            and ov
+            and pos[j][2] - h[j][2] >= pos[i][2] + h[i][2] - tol
+            and pos[j][2] > pos[i][2]
+        ):
+            free = False
+        if ov and pos[i][2] - h[i][2] >= pos[j][2] + h[j][2] - tol and pos[i][2] > pos[j][2]:
+            out["above"][b, i, j] = not any(
+                k not in (i, j)
+                and overlap(i, k)
+                and overlap(k, j)
+                and pos[i][2] - h[i][2] >= pos[k][2] + h[k][2] - tol
+                and pos[k][2] - h[k][2] >= pos[j][2] + h[j][2] - tol
+                for k in range(n)
+            )
+    out["interactable"][b, i] = free
