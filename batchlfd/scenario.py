@@ -141,12 +141,50 @@ TOP_KEYS = ("scenario", "table", "robot", "sides", "cubes", "robot_start", "huma
 
 
 def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str = "") -> Scenario:
+    """A scenario from its parsed TOML `data`; a ScenarioError names `label` and the key of
+    the first problem, checked in this order: scenario, table, robot, sides, cubes, starts,
+    goals, perturbations."""
     r = TomlReader(label)
     r.only(data, TOP_KEYS, "")
     meta = r.table(data, "scenario", "scenario", required=False)
     r.only(meta, ("name", "description"), "scenario")
     name = r.string(meta, "name", "scenario.name", default=Path(label).stem)
+    table = _parse_table(r, data)
+    robot = _parse_robot(r, data)
+    sides = _parse_sides(r, data, table)
+    cubes = _parse_cubes(r, data)
+    cube_edges = {c.name: c.edge_m for c in cubes}
 
+    def arrangement(tbl: dict, key: str, side: str) -> Arrangement:
+        return parse_arrangement(tbl, key, cube_edges, sides[side], r)
+
+    robot_start = arrangement(r.table(data, "robot_start", "robot_start"), "robot_start", "robot")
+    human_start = arrangement(r.table(data, "human_start", "human_start"), "human_start", "human")
+    goals_t = r.table(data, "goals", "goals")
+    if not goals_t:
+        raise r.fail("goals", "no goals defined")
+    goals = {
+        g: arrangement(r.table(goals_t, g, f"goals.{g}"), f"goals.{g}", "human") for g in goals_t
+    }
+    presets_t = r.table(data, "perturbations", "perturbations", required=False)
+    presets = {k: r.string(presets_t, k, f"perturbations.{k}") for k in presets_t}
+
+    return Scenario(
+        name=name,
+        cubes=cubes,
+        table=table,
+        robot=robot,
+        sides=sides,
+        robot_start=robot_start,
+        human_start=human_start,
+        goals=goals,
+        perturbation_presets=presets,
+        description=r.string(meta, "description", "scenario.description", default=""),
+        source=source,
+    )
+
+
+def _parse_table(r: TomlReader, data: dict) -> Table:
     tbl = r.table(data, "table", "table")
     r.only(tbl, ("size_m", "height_m"), "table")
     table = Table(
@@ -155,6 +193,10 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     )
     if not min(table.size_m) > 0:
         raise r.fail("table.size_m", f"must be positive, got {list(table.size_m)}")
+    return table
+
+
+def _parse_robot(r: TomlReader, data: dict) -> Robot:
     rob = r.table(data, "robot", "robot")
     r.only(rob, ("model", "base_m", "reach_m"), "robot")
     robot = Robot(
@@ -164,7 +206,11 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     )
     if robot.reach_m <= 0:
         raise r.fail("robot.reach_m", f"must be positive, got {robot.reach_m}")
+    return robot
 
+
+def _parse_sides(r: TomlReader, data: dict, table: Table) -> dict[str, SideFrame]:
+    """Both sides' frames, each area checked to lie on the table."""
     sides_t = r.table(data, "sides", "sides")
     sides = {}
     for side in SIDES:
@@ -191,7 +237,11 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
         if off is not None:
             raise r.fail(f"sides.{side}.area_m", f"corner {off} (world xy) lies off the table "
                          f"(size_m {list(table.size_m)}, centred between the sides' origins)")  # fmt: skip
+    return sides
 
+
+def _parse_cubes(r: TomlReader, data: dict) -> tuple[Cube, ...]:
+    """The [[cubes]] in file order, names unique ignoring case."""
     cubes_raw = data.get("cubes")
     if not isinstance(cubes_raw, list) or not cubes_raw:
         raise r.fail("cubes", "expected a non-empty array of [[cubes]] tables")
@@ -211,41 +261,34 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
         if not 0.005 <= edge <= 0.5:
             raise r.fail(f"{key}.edge_m", f"edge {edge} m is outside 0.005..0.5 m")
         cubes.append(Cube(cname, edge, r.string(c, "color", f"{key}.color", default="#888888")))
-    cube_edges = {c.name: c.edge_m for c in cubes}
-
-    def arrangement(tbl: dict, key: str, side: str) -> Arrangement:
-        return parse_arrangement(tbl, key, cube_edges, sides[side], r)
-
-    robot_start = arrangement(r.table(data, "robot_start", "robot_start"), "robot_start", "robot")
-    human_start = arrangement(r.table(data, "human_start", "human_start"), "human_start", "human")
-    goals_t = r.table(data, "goals", "goals")
-    if not goals_t:
-        raise r.fail("goals", "no goals defined")
-    goals = {
-        g: arrangement(r.table(goals_t, g, f"goals.{g}"), f"goals.{g}", "human") for g in goals_t
-    }
-    presets_t = r.table(data, "perturbations", "perturbations", required=False)
-    presets = {k: r.string(presets_t, k, f"perturbations.{k}") for k in presets_t}
-
-    return Scenario(
-        name=name,
-        cubes=tuple(cubes),
-        table=table,
-        robot=robot,
-        sides=sides,
-        robot_start=robot_start,
-        human_start=human_start,
-        goals=goals,
-        perturbation_presets=presets,
-        description=r.string(meta, "description", "scenario.description", default=""),
-        source=source,
-    )
+    return tuple(cubes)
 
 
 def parse_arrangement(
     data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: TomlReader
 ) -> Arrangement:
     """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"}}`` to poses."""
+    placements = _parse_placements(data, key, cube_edges, r)
+    # Two cubes on one cube, or a cycle of supports, is impossible.
+    holders: dict[str, str] = {}
+    for p in placements.values():
+        if p.on != TABLE:
+            if p.on in holders:
+                raise r.fail(
+                    f"{key}.{p.cube}.on",
+                    f"{p.on!r} already carries {holders[p.on]!r}: two cubes in one place",
+                )
+            holders[p.on] = p.cube
+    poses = _resolve_poses(placements, key, cube_edges, r)
+    _check_table_placements(placements, key, cube_edges, side, r)
+    ordered = tuple(placements[c] for c in cube_edges)
+    return Arrangement(placements=ordered, poses=poses)
+
+
+def _parse_placements(
+    data: dict, key: str, cube_edges: dict[str, float], r: TomlReader
+) -> dict[str, Placement]:
+    """Each cube's placement as written, every cube placed once."""
     known = ", ".join(cube_edges)
     placements: dict[str, Placement] = {}
     for cname, spec in data.items():
@@ -273,16 +316,14 @@ def parse_arrangement(
     missing = [c for c in cube_edges if c not in placements]
     if missing:
         raise r.fail(f"{key}.{missing[0]}", "missing: every cube must be placed")
-    # Two cubes on one cube, or a cycle of supports, is impossible.
-    holders: dict[str, str] = {}
-    for p in placements.values():
-        if p.on != TABLE:
-            if p.on in holders:
-                raise r.fail(
-                    f"{key}.{p.cube}.on",
-                    f"{p.on!r} already carries {holders[p.on]!r}: two cubes in one place",
-                )
-            holders[p.on] = p.cube
+    return placements
+
+
+def _resolve_poses(
+    placements: dict[str, Placement], key: str, cube_edges: dict[str, float], r: TomlReader
+) -> dict[str, Pose]:
+    """Each cube's pose: on the table at its xy, or centred on its support; a support cycle
+    is refused."""
     poses: dict[str, Pose] = {}
 
     def resolve(cname: str, chain: tuple[str, ...]) -> Pose:
@@ -305,7 +346,17 @@ def parse_arrangement(
 
     for cname in placements:
         resolve(cname, ())
-    # Cubes on the table must lie in the side's area and must not overlap.
+    return poses
+
+
+def _check_table_placements(
+    placements: dict[str, Placement],
+    key: str,
+    cube_edges: dict[str, float],
+    side: SideFrame,
+    r: TomlReader,
+) -> None:
+    """Cubes on the table must lie in the side's area and must not overlap."""
     on_table = [p for p in placements.values() if p.on == TABLE]
     xmin, xmax, ymin, ymax = side.area_m
     for p in on_table:
@@ -327,8 +378,6 @@ def parse_arrangement(
                     f"{b.cube!r} and {a.cube!r} are {math.hypot(dx, dy):.3f} m apart: "
                     f"two cubes in one place (need {reach:.3f} m)",
                 )
-    ordered = tuple(placements[c] for c in cube_edges)
-    return Arrangement(placements=ordered, poses=poses)
 
 
 def off_table(table: Table, sides: dict[str, SideFrame], frame: SideFrame) -> str | None:
@@ -344,5 +393,3 @@ def off_table(table: Table, sides: dict[str, SideFrame], frame: SideFrame) -> st
         if abs(wx - cx) > hx + 1e-9 or abs(wy - cy) > hy + 1e-9:
             return f"[{wx:.3f}, {wy:.3f}]"
     return None
-
-
