@@ -145,10 +145,16 @@ def explain_unsolvable(domain: Problem, init: State, goal: frozenset[Atom]) -> s
     for atom in sorted(init - goal):
         pred, args = atom
         if pred in ("is_above", "is_on_table") and args[0] in moved and pred not in deleters:
-            what = "lift a cube off another cube" if pred == "is_above" else "take a cube off the table"
+            what = (
+                "lift a cube off another cube"
+                if pred == "is_above"
+                else "take a cube off the table"
+            )
             hint = "unstack" if pred == "is_above" else "pick"
-            reasons.append(f"no demonstrated action can {what}, as '{plain_text(atom)}' must end "
-                           f"(demonstrate {hint})")
+            reasons.append(
+                f"no demonstrated action can {what}, as '{plain_text(atom)}' must end "
+                f"(demonstrate {hint})"
+            )
             break
     involved = sorted({a for atom in missing for a in atom[1] if a not in ("table", "gripper")})
     unreachable = out_of_reach(init, involved)
@@ -237,70 +243,87 @@ def solve(
         ensure_java()
     problem = build_problem(domain, cube_names, init, goal)
     t0 = time.perf_counter()
+    result = _run_engine(problem, planner, timeout_s)
+    elapsed = time.perf_counter() - t0
+    outcome = _outcome(result, problem, domain, init, goal, planner, timeout_s, elapsed)
+    if cache is not None and outcome.status != "timeout":
+        cache.entries[key] = outcome
+    return outcome
+
+
+def _run_engine(problem: Problem, planner: str, timeout_s: float):
+    """The engine's result for `problem`, its plan mapped back where negative conditions had
+    to be compiled away; None when a NO_TIMEOUT_ENGINES engine was stopped at `timeout_s`."""
     deadline = _deadline(timeout_s) if planner in NO_TIMEOUT_ENGINES else nullcontext()
     try:
         with deadline, warnings.catch_warnings(), OneshotPlanner(name=PLANNERS[planner]) as engine:
             # pyperplan ignores unified-planning's timeout (the deadline above stands in for it),
             # and UP warns when it cannot classify a problem for an engine; neither is a user's
             # concern at each call.
-            warnings.filterwarnings("ignore", message=".*(does not support timeout|cannot establish whether).*")
+            warnings.filterwarnings(
+                "ignore", message=".*(does not support timeout|cannot establish whether).*"
+            )
             if engine.supports(problem.kind):
-                result = engine.solve(problem, timeout=timeout_s)
-            else:
-                # e.g. pyperplan has no negative preconditions: compile them away and map back.
-                with Compiler(
-                    problem_kind=problem.kind,
-                    compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING,
-                ) as compiler:
-                    compiled = compiler.compile(
-                        problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING
-                    )
-                result = engine.solve(compiled.problem, timeout=timeout_s)
-                if result.plan is not None:
-                    result = replace(
-                        result,
-                        plan=result.plan.replace_action_instances(
-                            compiled.map_back_action_instance
-                        ),
-                    )
+                return engine.solve(problem, timeout=timeout_s)
+            # e.g. pyperplan has no negative preconditions: compile them away and map back.
+            with Compiler(
+                problem_kind=problem.kind,
+                compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING,
+            ) as compiler:
+                compiled = compiler.compile(problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
+            result = engine.solve(compiled.problem, timeout=timeout_s)
+            if result.plan is not None:
+                result = replace(
+                    result,
+                    plan=result.plan.replace_action_instances(compiled.map_back_action_instance),
+                )
+            return result
     except _Deadline:
-        result = None
+        return None
     except Exception as exc:  # engines raise assorted errors (missing binaries, bad kinds)
         raise PlanningError(
             f"{planner} failed to run: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
         ) from None
-    elapsed = time.perf_counter() - t0
+
+
+def _outcome(
+    result,
+    problem: Problem,
+    domain: Problem,
+    init: State,
+    goal: frozenset[Atom],
+    planner: str,
+    timeout_s: float,
+    elapsed: float,
+) -> PlanOutcome:
+    """The engine's `result` (None: stopped at its deadline) as a PlanOutcome; a plan only
+    as "solved" once the validator accepts it."""
     status = Status.TIMEOUT if result is None else result.status
     if status in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
         with PlanValidator(problem_kind=problem.kind, plan_kind=result.plan.kind) as validator:
             check = validator.validate(problem, result.plan)
         if check.status != ValidationResultStatus.VALID:
-            outcome = PlanOutcome(
+            return PlanOutcome(
                 "error",
                 _plan_steps(result.plan),
                 planner,
                 elapsed,
                 f"{planner} returned a plan the validator rejects: {check.reason}",
             )
-        else:
-            outcome = PlanOutcome("solved", _plan_steps(result.plan), planner, elapsed)
-    elif status in (Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETELY):
-        outcome = PlanOutcome(
+        return PlanOutcome("solved", _plan_steps(result.plan), planner, elapsed)
+    if status in (Status.UNSOLVABLE_PROVEN, Status.UNSOLVABLE_INCOMPLETELY):
+        return PlanOutcome(
             "unsolvable", (), planner, elapsed, explain_unsolvable(domain, init, goal)
         )
-    elif status == Status.TIMEOUT:
-        outcome = PlanOutcome(
+    if status == Status.TIMEOUT:
+        return PlanOutcome(
             "timeout", (), planner, elapsed, f"{planner} found no plan within {timeout_s:g} s"
         )
-    else:
-        logs = " ".join(
-            str(m.message).strip().splitlines()[0]
-            for m in result.log_messages
-            if str(m.message).strip()
-        )
-        outcome = PlanOutcome(
-            "error", (), planner, elapsed, f"{planner} ended with {status.name}: {logs[:200]}"
-        )
-    if cache is not None and outcome.status != "timeout":
-        cache.entries[key] = outcome
-    return outcome
+    logs = " ".join(
+        str(m.message).strip().splitlines()[0]
+        for m in result.log_messages
+        if str(m.message).strip()
+    )
+    return PlanOutcome(
+        "error", (), planner, elapsed, f"{planner} ended with {status.name}: {logs[:200]}"
+    )
