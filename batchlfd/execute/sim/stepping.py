@@ -1,0 +1,142 @@
+"""The control frame of `ArmWorlds` (batchlfd.execute.sim.worlds) and the loop over it.
+
+A frame is the phase machine kernel (`batchlfd.kernels.skills`), `ik_iterations` IK
+iterations to joint targets, and `substeps` physics steps (`batchlfd.execute.sim.solvers`);
+on CUDA it is captured once as a CUDA graph and replayed.
+"""
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import warp as wp
+
+from batchlfd.execute.sim.config import SimError
+from batchlfd.execute.sim.solvers import step_substeps
+from batchlfd.kernels import arm_state, skills
+from batchlfd.kernels.skills import SkillStatus
+
+
+class FrameStepping:
+    """Base class of `ArmWorlds` that runs its control frames, over the state, controller
+    arrays and solvers `ArmWorlds.__init__` sets up (not usable alone)."""
+
+    def run(
+        self,
+        max_steps: int,
+        until: str = "all",
+        on_frame: Callable[[], None] | None = None,
+        frame_every: int = 1,
+    ) -> np.ndarray:
+        """Step physics for at most `max_steps` physics steps (whole frames), until no world
+        is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
+        has stopped (`until="any"`, for executors that start each world's next skill as
+        soon as its last one ends), or for all of them (`until="steps"`); returns (W,)
+        int32 SkillStatus values. `on_frame` is called after each control frame whose
+        number (step_count / substeps) is a multiple of `frame_every` (pose recording)."""
+        if max_steps < 1:
+            raise SimError(f"max_steps must be >= 1, got {max_steps}")
+        if until not in ("all", "any", "steps"):
+            raise SimError(f"until must be 'all', 'any' or 'steps', got {until!r}")
+        self._push_to_solver()
+        frames = -(-max_steps // self.config.substeps)
+        check = self.config.status_check_frames
+        if self.is_cuda:
+            check = max(check, 10)
+        running = self.skill_status.numpy() == SkillStatus.RUNNING
+        for f in range(frames):
+            self._frame()
+            self.step_count += self.config.substeps
+            if (
+                on_frame is not None
+                and (self.step_count // self.config.substeps) % frame_every == 0
+            ):
+                on_frame()
+            if until != "steps" and ((f + 1) % check == 0 or f == frames - 1):
+                still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
+                if not still.any() or (until == "any" and not still.all()):
+                    break
+        return self.skill_status.numpy().copy()
+
+    def _frame(self) -> None:
+        if self.is_cuda and self.config.cuda_graph:
+            if self._graph is None:
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._control_and_physics()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            self._control_and_physics()
+
+    def profile_frame(self, frames: int = 10) -> dict[str, float]:
+        """Seconds per frame of each part of the step loop, timed one part at a time with a
+        device synchronisation around each (no CUDA graph): "skills" (phase machine),
+        "ik" (`ik_iterations` LM iterations + joint targets), "physics" (`substeps` solver
+        steps). The state advances as in `run`."""
+        self._push_to_solver()
+        parts = {"skills": self._control, "ik": self._ik, "physics": self._physics_all}
+        total = dict.fromkeys(parts, 0.0)
+        for _ in range(frames):
+            for name, part in parts.items():
+                wp.synchronize_device(self.device)
+                t0 = time.perf_counter()
+                part()
+                wp.synchronize_device(self.device)
+                total[name] += time.perf_counter() - t0
+            self.step_count += self.config.substeps
+        return {name: t / frames for name, t in total.items()}
+
+    def _control_and_physics(self) -> None:
+        self._control()
+        self._ik()
+        self._physics_all()
+
+    def _control(self) -> None:
+        d = self.device
+        wp.launch(
+            skills.skill_step_kernel,
+            dim=self.world_count,
+            inputs=[
+                self.params, self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
+                self.cube_body_start, self.cube_count, self.cube_edges, self.state_0.body_q,
+                self.skill_kind, self.cube_a, self.cube_b, self.place_xy, self.fault,
+                self.place_offset_m,
+            ],
+            outputs=[
+                self.skill_status, self.phase, self.phase_time, self.start_pos, self.start_rot,
+                self.grasp_offset, self.tcp_target, self.rot_target, self.finger_target,
+            ],
+            device=d,
+        )  # fmt: skip
+
+    def _ik(self) -> None:
+        d = self.device
+        self.ik_solver.step(self.ik_joint_q, self.ik_joint_q, iterations=self.config.ik_iterations)
+        wp.launch(
+            arm_state.write_joint_targets_kernel,
+            dim=(self.world_count, self.layout.coord_count),
+            inputs=[
+                self.coords_per_world,
+                self.layout.coord_count - 2,
+                self.ik_joint_q,
+                self.finger_target,
+            ],
+            outputs=[self.control.joint_target_q],
+            device=d,
+        )
+
+    def _physics_all(self) -> None:
+        c = self.config
+        if self.solver is not None:
+            step_substeps(self.solver, self.state_0, self.state_1, self.control, c.substeps, c.dt_s)
+        else:
+            self._world_solvers.step(self.state_0, self.control, c.substeps, c.dt_s)
+
+    def _push_to_solver(self) -> None:
+        if not self._dirty:
+            return
+        if self._world_solvers is not None:
+            # MuJoCo C silently resets a world whose state is not finite, which would hide the
+            # fault from `observe().finite`; such worlds are not stepped until `reset`.
+            self._world_solvers.push(self.state_0, frozen=~self.observe().finite)
+        self._dirty = False
