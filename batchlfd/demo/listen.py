@@ -14,8 +14,9 @@ Every ``recognise_every_s`` a background thread analyses what has arrived
 (:func:`batchlfd.pipeline.analyse`) and reports the episodes it has become sure of: a take
 (Pick, Unstack) once its put follows, a put once the recording has run
 ``Thresholds.rest_window_s`` past its end (a prefix's last episode may still grow). The
-recording ends when the client closes the connection (or it drops), or on Ctrl-C; the
-remaining episodes are then reported from the whole recording.
+recording ends when the client closes the connection (or it drops), on Ctrl-C, or when
+another thread calls :meth:`Listener.stop` (the TUI's Record screen records in a worker
+thread); the remaining episodes are then reported from the whole recording.
 """
 
 from __future__ import annotations
@@ -28,13 +29,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
-from batchlfd.demo.lines import FrameRow, LineChecker, demonstration_of
+from batchlfd.demo.lines import FrameRow, Header, LineChecker, demonstration_of
 from batchlfd.demo.recognition import Episode, Skill
 from batchlfd.demo.recording import Demonstration
 from batchlfd.errors import BatchLfdError, RecordingError
 
 # A line longer than this is no recording line (about 100 cubes' poses): it is dropped.
 MAX_LINE_BYTES = 1 << 20
+# Accepting and reading wake this often to see whether stop() was called.
+POLL_S = 0.1
 TAKES = (Skill.PICK, Skill.UNSTACK)
 
 
@@ -63,13 +66,19 @@ class ListenSummary:
     def interrupted(self) -> bool:
         return self.ended == "interrupted"
 
+    @property
+    def stopped(self) -> bool:
+        return self.ended == "stopped"
+
 
 class StreamRecording:
     """A recording that grows line by line, appended to ``out`` (open for writing) as it is
-    checked. ``label`` stands for the file in error messages."""
+    checked. ``label`` stands for the file in error messages; ``on_frame`` is called with
+    the header and each good frame, in the thread that feeds."""
 
-    def __init__(self, out, label: str) -> None:
-        self.out, self.label = out, label
+    def __init__(self, out, label: str,
+                 on_frame: Callable[[Header, FrameRow], None] | None = None) -> None:  # fmt: skip
+        self.out, self.label, self.on_frame = out, label, on_frame
         self.checker = LineChecker(label)
         self.frames: list[FrameRow] = []
         self.lock = threading.Lock()
@@ -79,6 +88,7 @@ class StreamRecording:
 
     def feed(self, lineno: int, text: str) -> None:
         """Check one line and append it; raises RecordingError (the line is not kept)."""
+        frame = None
         if self.checker.header_text is None:
             self.checker.header(lineno, text)
         else:
@@ -87,6 +97,8 @@ class StreamRecording:
                 self.frames.append(frame)
         self.out.write(text + "\n")
         self.out.flush()
+        if frame is not None and self.on_frame is not None and self.checker.parsed is not None:
+            self.on_frame(self.checker.parsed, frame)
 
     def demonstration(self, path: str) -> Demonstration | None:
         """The recording so far (None before the first frame)."""
@@ -139,7 +151,12 @@ def parse_address(text: str) -> tuple[str, int]:
 
 class Listener:
     """A TCP server for one streamed recording into ``out_path`` (which must not exist unless
-    ``overwrite``). Bound on construction, so :attr:`address` gives the port when 0 was asked."""
+    ``overwrite``). Bound on construction, so :attr:`address` gives the port when 0 was asked.
+
+    What it has to say goes to callbacks, called from the recording threads: ``out`` each
+    episode, ``err`` each problem (a bad line, a dropped partial line), ``info`` (default:
+    ``err``) the client that connected, and ``on_frame`` the header and each good frame (in
+    the side frame)."""
 
     def __init__(
         self,
@@ -152,6 +169,8 @@ class Listener:
         overwrite: bool = False,
         out: Callable[[str], None] = _stdout,
         err: Callable[[str], None] = _stderr,
+        info: Callable[[str], None] | None = None,
+        on_frame: Callable[[Header, FrameRow], None] | None = None,
     ) -> None:
         self.out_path = Path(out_path)
         if self.out_path.exists() and not overwrite:
@@ -159,7 +178,8 @@ class Listener:
         self.overwrite = overwrite
         self.recognise_every_s = recognise_every_s
         self.thresholds = thresholds
-        self.out, self.err = out, err
+        self.out, self.err, self.info, self.on_frame = out, err, info or err, on_frame
+        self._stop = threading.Event()
         try:
             infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
             family, _, _, _, addr = infos[0]
@@ -168,7 +188,9 @@ class Listener:
             self.sock.bind(addr)
             self.sock.listen(1)
         except OSError as exc:
-            raise BatchLfdError(f"--listen {host}:{port}: cannot listen ({exc.strerror or exc})") from None
+            raise BatchLfdError(
+                f"--listen {host}:{port}: cannot listen ({exc.strerror or exc})"
+            ) from None
 
     @property
     def address(self) -> tuple[str, int]:
@@ -178,8 +200,13 @@ class Listener:
     def close(self) -> None:
         self.sock.close()
 
+    def stop(self) -> None:
+        """End :meth:`record` from another thread, as Ctrl-C ends it: within :data:`POLL_S`,
+        keeping the lines already received (``ended`` is then ``"stopped"``)."""
+        self._stop.set()
+
     def record(self) -> ListenSummary:
-        """Accept one connection and record it until it ends (or Ctrl-C)."""
+        """Accept one connection and record it until it ends (or Ctrl-C, or :meth:`stop`)."""
         summary = ListenSummary(out=str(self.out_path))
         try:
             fh = open(self.out_path, "w" if self.overwrite else "x", encoding="utf-8")  # noqa: SIM115
@@ -187,18 +214,35 @@ class Listener:
             raise RecordingError(f"{self.out_path}: cannot write ({exc.strerror or exc})") from None
         with fh:
             try:
-                conn, peer = self.sock.accept()
+                accepted = self._accept()
             except KeyboardInterrupt:
                 summary.ended = "interrupted"
                 return summary
+            if accepted is None:
+                summary.ended = "stopped"
+                return summary
+            conn, peer = accepted
+            # Also bounds a reply: a client that reads none and lets its buffer fill stops
+            # getting them (see reply) rather than stalling the recording.
+            conn.settimeout(POLL_S)
             summary.peer = f"tcp://{peer[0]}:{peer[1]}"
-            self.err(f"recording {summary.peer} into {self.out_path}")
-            rec = StreamRecording(fh, summary.peer)
+            self.info(f"recording {summary.peer} into {self.out_path}")
+            rec = StreamRecording(fh, summary.peer, self.on_frame)
             try:
                 self._record(conn, rec, summary)
             finally:
                 rec.close()
         return summary
+
+    def _accept(self) -> tuple[socket.socket, tuple] | None:
+        """The client's connection, or None once stop() is called."""
+        self.sock.settimeout(POLL_S)
+        while not self._stop.is_set():
+            try:
+                return self.sock.accept()
+            except TimeoutError:
+                continue
+        return None
 
     def _record(self, conn: socket.socket, rec: StreamRecording, summary: ListenSummary) -> None:
         reporter = EpisodeReporter(self.out, self.thresholds)
@@ -221,8 +265,13 @@ class Listener:
         lines = _Lines(self, conn, rec, summary)
         try:
             while True:
+                if self._stop.is_set():
+                    summary.ended = "stopped"
+                    break
                 try:
                     data = conn.recv(1 << 16)
+                except TimeoutError:
+                    continue
                 except ConnectionError:
                     summary.ended = "connection dropped"
                     break
@@ -230,8 +279,9 @@ class Listener:
                     break
                 lines.take(data)
         except KeyboardInterrupt:
-            # Keep what had already arrived: the lines waiting in the socket's buffer.
             summary.ended = "interrupted"
+        if summary.interrupted or summary.stopped:
+            # Keep what had already arrived: the lines waiting in the socket's buffer.
             conn.setblocking(False)
             while True:
                 try:
@@ -252,7 +302,9 @@ class Listener:
             return False
         return True
 
-    def _watch(self, rec: StreamRecording, reporter: EpisodeReporter, stop: threading.Event) -> None:
+    def _watch(
+        self, rec: StreamRecording, reporter: EpisodeReporter, stop: threading.Event
+    ) -> None:
         seen = 0
         while not stop.wait(self.recognise_every_s):
             if len(rec.frames) == seen:
@@ -262,7 +314,9 @@ class Listener:
             if demo is not None:
                 self._recognise(reporter, demo)
 
-    def _recognise(self, reporter: EpisodeReporter, demo: Demonstration, final: bool = False) -> None:
+    def _recognise(
+        self, reporter: EpisodeReporter, demo: Demonstration, final: bool = False
+    ) -> None:
         try:
             reporter.update(demo, final)
         except BatchLfdError as exc:
