@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from batchlfd.symbols import plain_text
 
+NOISE = "observation_noise"
+
 
 def literal_text(lit: tuple[str, tuple[str, ...], bool]) -> str:
     pred, args, value = lit
@@ -32,7 +34,7 @@ def event_line(ev: dict) -> str:
         skill = f" (skill {status})" if status not in ("", "done") else ""
         return f"act   {ev['action']}{skill}{steps}"
     if kind == "perturbation":
-        return f"!!    {ev['cube']} {ev['what']}"
+        return f"!!    {perturbation_text(ev)}"
     if kind == "stop":
         seen = f" (seen: {'; '.join(ev['seen'])})" if ev.get("seen") else ""
         unmet = f"; goal not met: {', '.join(ev['goal_unmet'])}" if ev.get("goal_unmet") else ""
@@ -47,3 +49,24 @@ def literal_compact(lit: tuple[str, tuple[str, ...], bool]) -> str:
     shown = [a.lstrip("?") for a in args if a not in ("table", "gripper")]
     call = f"({','.join(shown)})" if shown else ""
     return f"{'' if value else '¬'}{name}{call}"
+
+
+def _where(p) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")" if isinstance(p, list) else "?"
+
+
+def perturbation_text(ev: dict) -> str:
+    """One perturbation event in words."""
+    kind = ev.get("perturbation", "?")
+    at = f" at {ev['t_s']:.1f} s" if isinstance(ev.get("t_s"), int | float) else ""
+    cube = ev.get("cube", "?")
+    if kind == NOISE:
+        wrong = ", ".join(ev.get("wrong", [])[:3])
+        return f"observation noise{at} ({ev.get('magnitude_m', 0) * 1e3:.0f} mm): saw {wrong}"
+    if kind in ("displace", "out_of_reach"):
+        what = "displaced" if kind == "displace" else "pushed out of reach"
+        return f"{cube} {what}{at}: {_where(ev.get('from'))} -> {_where(ev.get('to'))}"
+    during = f" during {ev['action']}" if ev.get("action") else ""
+    size = f" of {ev['magnitude_m'] * 1e3:.0f} mm" if kind == "placement_error" else ""
+    went = f": {cube} ended at {_where(ev['to'])}" if "to" in ev else ""
+    return f"{kind.replace('_', ' ')}{size}{during}{at}{went}"

@@ -226,6 +226,9 @@ class RolloutPerturber:
     blue hovering 8 mm above red (a dead end, waited out)."""
 
     def __init__(self, worlds, knocks=(), glitches=None):
+        from batchlfd.execute.sim.perturbations import PerturbationSpec
+
+        self.spec = PerturbationSpec()  # no controller faults: before_action draws nothing
         self.worlds, self.knocks, self.glitches = worlds, set(knocks), glitches or {}
         self.actions = np.zeros(worlds.world_count, int)
         self.looks = np.zeros(worlds.world_count, int)
@@ -291,8 +294,11 @@ def test_a_rollouts_events_and_steps_do_not_depend_on_the_worlds_beside_it(setup
     alone = [r for k in range(6) for r in rollouts(setup, 1, k, 1)]
     assert [r[1] for r in alone] == ["success"] * 6
     assert [r[2] for r in alone] == [1, 0, 1, 0, 1, 0]  # each knock: one replan
-    assert [r[5][0]["status"] for r in alone] == ["solved", "solved", "solved", "unsolvable", "solved", "unsolvable"]
-    assert [any(e["kind"] == "perturbation" for e in r[5]) for r in alone] == [True, False] * 3
+    first_plans = [next(e for e in r[5] if e["kind"] == "plan") for r in alone]
+    assert [e["status"] for e in first_plans] == ["solved", "solved", "solved", "unsolvable", "solved", "unsolvable"]
+    kinds = [{e["perturbation"] for e in r[5] if e["kind"] == "perturbation"} for r in alone]
+    # The knocks, and the glitches as observation noise the monitor saw wrong.
+    assert kinds == [{"displace"}, set(), {"displace"}, {"observation_noise"}, {"displace"}, {"observation_noise"}]
     assert alone[0][6][:3] == [0, 100, 200] and alone[3][6][0] == 400
     for slots in (1, 2, 3, 6):
         assert rollouts(setup, slots, 0, 6) == alone, f"{slots} worlds"

@@ -436,7 +436,7 @@ def rich_results_file(directory, name="results.json"):
                 "open-loop": mode("open-loop", 1, [0.06, 0.79], 12.5, [
                     world(0, "success", [plan, act, stop]),
                     world(1, "goal-not-reached", [plan, act, {"kind": "perturbation", "cube":
-                          "green", "what": "drop"}, {"kind": "stop", "outcome": "goal-not-reached"}]),
+                          "green", "perturbation": "drop"}, {"kind": "stop", "outcome": "goal-not-reached"}]),
                     world(2, "goal-not-reached", [plan, {"kind": "stop", "outcome": "goal-not-reached"}]),
                 ], {"goal-not-reached": 2}),
                 "error-handling": mode("error-handling", 2, [0.21, 0.94], 20.5, [
@@ -630,18 +630,21 @@ async def test_rollouts_filter_and_sort_worlds(session, tmp_path):
         rollouts = app.pane("rollouts")
         assert len(rollouts.worlds) == len(rollouts.shown) == 6
         names = list(rollouts.filters)
-        assert names == ["all", "failed", "cause goal-not-reached", "cause unsolvable",
-                         "failed checks", "replanned", "success"]  # fmt: skip
-        expected = {"failed": 3, "cause goal-not-reached": 2, "cause unsolvable": 1,
-                    "failed checks": 2, "replanned": 2, "success": 3}  # fmt: skip
+        assert names == ["all", "failed", "outcome goal-not-reached", "outcome unsolvable",
+                         "cause drop", "cause goal-not-reached", "cause unsolvable",
+                         "perturbation drop", "failed checks", "replanned", "success"]  # fmt: skip
+        expected = {"failed": 3, "outcome goal-not-reached": 2, "outcome unsolvable": 1,
+                    "cause drop": 1, "cause goal-not-reached": 1, "cause unsolvable": 1,
+                    "perturbation drop": 1, "failed checks": 2, "replanned": 2,
+                    "success": 3}  # fmt: skip
         for name in names[1:]:
             await pilot.press("f")
             assert rollouts.filter_name == name
             assert len(rollouts.shown) == expected[name], name
             assert f"{expected[name]} of 6 worlds" in static_text(app, "#world-filter")
-        await pilot.press("F", "F", "F")  # back to cause unsolvable
+        await pilot.press("F", "F", "F", "F", "F", "F", "F")  # back to outcome unsolvable
         assert [r.outcome for r in rollouts.shown] == ["unsolvable"]
-        await pilot.press("f", "f", "f", "f")  # round to all
+        await pilot.press(*"f" * 8)  # round to all
         assert rollouts.filter_name == "all"
         await pilot.press("s")
         assert rollouts.sort_name == "replans ↓"

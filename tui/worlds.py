@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
+from batchlfd.execute.explain import Cause, explain
 from batchlfd.report import event_line
 
 MODE_SHORT = {"open-loop": "OL", "error-handling": "EH"}
@@ -51,6 +53,23 @@ class WorldRow:
     @property
     def failed_checks(self) -> list[dict]:
         return [e for e in self.events if e.get("kind") == "check" and e.get("ok") is False]
+
+    @cached_property
+    def cause(self) -> Cause:
+        """Why it failed (the file's ``cause``, else read from its events)."""
+        c = self.raw.get("cause")
+        if isinstance(c, dict) and isinstance(c.get("kind"), str) and isinstance(c.get("text"), str):
+            return Cause(c["kind"], c["text"])
+        return explain(self.raw)
+
+    @cached_property
+    def perturbations(self) -> set[str]:
+        """The kinds of perturbation that fired (from its events, else its summary)."""
+        kinds = {str(e.get("perturbation")) for e in self.events if e.get("kind") == "perturbation"}
+        summary = self.raw.get("summary")
+        if isinstance(summary, dict) and isinstance(summary.get("perturbations"), dict):
+            kinds |= {str(k) for k in summary["perturbations"]}
+        return kinds
 
     @property
     def stop(self) -> dict | None:
@@ -99,18 +118,24 @@ SORTS: dict[str, Callable[[WorldRow], object]] = {
     "failed checks ↓": lambda r: -len(r.failed_checks),
     "outcome": lambda r: (not r.failed, r.outcome),
     "actions ↓": lambda r: -r.actions,
+    "cause": lambda r: (not r.failed, r.cause.kind),
 }
 
 
 def filters(rows: list[WorldRow]) -> dict[str, Callable[[WorldRow], bool]]:
-    """The filters that fit these rows: name -> keep the row. One per failure cause (the
-    outcomes other than success present), then checks and replans."""
+    """The filters that fit these rows: name -> keep the row. One per failed outcome
+    present, per failure cause (`batchlfd.execute.explain`), per perturbation kind that
+    fired, then checks and replans."""
     out: dict[str, Callable[[WorldRow], bool]] = {
         "all": lambda r: True,
         "failed": lambda r: r.failed,
     }
-    for cause in sorted({r.outcome for r in rows if r.failed}):
-        out[f"cause {cause}"] = lambda r, c=cause: r.outcome == c
+    for outcome in sorted({r.outcome for r in rows if r.failed}):
+        out[f"outcome {outcome}"] = lambda r, o=outcome: r.outcome == o
+    for cause in sorted({r.cause.kind for r in rows if r.failed}):
+        out[f"cause {cause}"] = lambda r, c=cause: r.failed and r.cause.kind == c
+    for kind in sorted(set().union(*(r.perturbations for r in rows))):
+        out[f"perturbation {kind}"] = lambda r, k=kind: k in r.perturbations
     out["failed checks"] = lambda r: bool(r.failed_checks)
     out["replanned"] = lambda r: r.replans > 0
     out["success"] = lambda r: not r.failed

@@ -7,9 +7,19 @@ the problem from the observed state and replan; stop when the goal holds, when n
 exists, or when the replan budget is spent. Without error handling the first plan runs
 open-loop and success is judged at its end.
 
+The loop of :meth:`BatchExecutor.run` reads like the figure: `_refill` (new rollouts into
+stopped worlds), `_observe`, `_check_effects` (the actions that just ended), `_decide`
+(`_check_goal`, `_replan`, `_check_preconditions_and_command`), `_execute` (simulate until
+some world's action ends).
+
 All worlds' predicates are evaluated in one kernel launch per check, and planning groups
 worlds by observed symbolic state: one planner call per distinct state (and the cache
 remembers states across rounds and runs).
+
+Every event a world's log gets is JSON-ready and carries ``t_s``, the rollout's simulated
+time; perturbations are logged when they fire (kind, action, cube, magnitude, where the cube
+went), replans with the observed state that caused them, and the stop with the true final
+state against the goal (README, "Statistics results").
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ from batchlfd.learn.learning import ActionSchema
 from batchlfd.learn.symbolic import GroundLiteral, effects, failed, preconditions
 from batchlfd.plan.planner import Planner
 from batchlfd.plan.solve import PlanStep
-from batchlfd.symbols import Atom, State, dead_end_situations, state_of
+from batchlfd.symbols import Atom, State, atom_text, dead_end_situations, state_of
 
 OUTCOMES = (
     "success",
@@ -40,7 +50,10 @@ OUTCOMES = (
 
 @dataclass
 class WorldLog:
-    """What happened in one world: events (dicts, JSON-ready) and the outcome."""
+    """What happened in one rollout: events (dicts, JSON-ready) and the outcome.
+
+    `clock`, set by the executor while the rollout runs, gives its simulated time (s); each
+    event gets it as ``t_s``."""
 
     world: int
     events: list[dict] = field(default_factory=list)
@@ -49,23 +62,47 @@ class WorldLog:
     actions: int = 0
     steps: int = 0  # physics steps from the rollout's start to its stop (its world-steps)
     listener: Callable[[int, dict], None] | None = field(default=None, repr=False, compare=False)
+    clock: Callable[[], float] | None = field(default=None, repr=False, compare=False)
+    replay: str | None = None  # its pose replay's path, relative to the results file
 
     @property
     def success(self) -> bool:
         return self.outcome == "success"
 
-    def add(self, kind: str, **data) -> None:
-        self.events.append({"kind": kind, **data})
+    def add(self, kind: str, **data) -> dict:
+        event = {"kind": kind, **data}
+        if self.clock is not None:
+            event["t_s"] = round(self.clock(), 3)
+        self.events.append(event)
         if self.listener is not None:
-            self.listener(self.world, self.events[-1])
+            self.listener(self.world, event)
+        return event
 
-    def to_json(self) -> dict:
-        return {
+    def to_json(self, events: bool = True) -> dict:
+        """Its entry in a results file: with its events, or (``events=False``) a summary
+        of them (counts of perturbations by kind, failed checks, plans)."""
+        out = {
             "world": self.world,
             "outcome": self.outcome,
             "replans": self.replans,
             "actions": self.actions,
-            "events": self.events,
+            "steps": self.steps,
+        }
+        if self.replay is not None:
+            out["replay"] = self.replay
+        if events:
+            out["events"] = self.events
+        else:
+            out["summary"] = self.summary()
+        return out
+
+    def summary(self) -> dict:
+        kinds = Counter(e.get("perturbation") for e in self.events if e["kind"] == "perturbation")
+        return {
+            "events": len(self.events),
+            "perturbations": dict(sorted(kinds.items())),
+            "failed_checks": sum(e["kind"] == "check" and not e["ok"] for e in self.events),
+            "plans": sum(e["kind"] == "plan" for e in self.events),
         }
 
 
@@ -78,6 +115,17 @@ def check_result(lits: list[GroundLiteral], state: State) -> tuple[bool, list[st
     """(every literal holds, the texts of those that do not) on an observed state."""
     bad = failed(lits, state)
     return not bad, [literal_failure(b) for b in bad]
+
+
+def state_difference(seen: State, true: State) -> list[str]:
+    """What an observation got wrong: ``+atom`` seen but not true, ``-atom`` true but not seen."""
+    return [f"+{atom_text(a)}" for a in sorted(seen - true)] + [
+        f"-{atom_text(a)}" for a in sorted(true - seen)
+    ]
+
+
+def _xyz(p) -> list[float]:
+    return [round(float(v), 3) for v in p]
 
 
 class Observer:
@@ -150,6 +198,47 @@ def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.
     return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
 
 
+class Slots:
+    """The executor's per-world state: (W,) arrays, one entry per world, a slot that runs
+    one rollout after another (`rollout`: the index of its log)."""
+
+    def __init__(self, w_count: int, step_count: int) -> None:
+        self.rollout = np.arange(w_count)
+        self.active = np.ones(w_count, bool)
+        self.busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
+        self.started = np.zeros(w_count, np.int64)  # step count at its command
+        self.born = np.full(w_count, step_count, np.int64)  # step count at its rollout's start
+        self.plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
+        self.step = np.zeros(w_count, int)
+        self.need_plan = np.ones(w_count, bool)
+        self.unsolvable_seen = np.zeros(w_count, int)
+        self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
+        self.look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
+        self.due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
+        self.ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
+        # The commands decided at this step, sent together before the next physics step.
+        self.kind = np.zeros(w_count, np.int32)
+        self.cube_a = np.zeros(w_count, np.int32)
+        self.cube_b = np.zeros(w_count, np.int32)
+        self.place = np.zeros((w_count, 2), np.float32)
+        # Each world's perturbation events of its current action, completed when it ends.
+        self.armed: list[list[dict]] = [[] for _ in range(w_count)]
+
+    def start(self, worlds: np.ndarray, ids: np.ndarray, step_count: int) -> None:
+        """Worlds `worlds` begin rollouts `ids` (log indices)."""
+        self.rollout[worlds] = ids
+        self.active[worlds], self.busy[worlds] = True, False
+        self.need_plan[worlds], self.due[worlds] = True, True
+        self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
+        self.look_at[worlds], self.born[worlds] = -1, step_count
+        for w in worlds:
+            self.plans[w] = None
+            self.armed[w] = []
+
+    def clear_commands(self) -> None:
+        self.kind[:], self.cube_a[:], self.cube_b[:], self.place[:] = 0, 0, 0, 0
+
+
 class BatchExecutor:
     """Runs one goal in every world of an :class:`batchlfd.execute.sim.worlds.ArmWorlds`."""
 
@@ -167,6 +256,7 @@ class BatchExecutor:
         unsolvable_confirmations: int = 2,
         settle_steps: int = 0,
         on_event: Callable[[int, dict], None] | None = None,
+        recorder=None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -188,6 +278,8 @@ class BatchExecutor:
         self.settle_steps = settle_steps
         self.look_steps = max(1, settle_steps // 10)  # a waiting world looks again this often
         self.on_event = on_event  # called with (world, event) as each event happens
+        # A `batchlfd.execute.replay.PoseRecorder`: poses of chosen rollouts, frame by frame.
+        self.recorder = recorder
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
         self.planner_calls = 0
@@ -204,42 +296,11 @@ class BatchExecutor:
         # The last run's unsolvable stops by what their observed state showed
         # (`dead_end_situations` kinds; "none of these" when it showed none).
         self.dead_ends: Counter = Counter()
+        self._goal: frozenset[Atom] = frozenset()
+        self._logs: list[WorldLog] = []
+        self._s: Slots | None = None
 
-    def _observe(self, which) -> View:
-        t0 = time.perf_counter()
-        obs_true = self.worlds.observe()
-        obs = self.perturber.noisy(obs_true, which) if self.perturber is not None else obs_true
-        view = View(obs_true, obs, self.observer.states(obs, which))
-        self.timing["observe"] += time.perf_counter() - t0
-        return view
-
-    def _restart(self, worlds: np.ndarray, rollouts: np.ndarray, starts, first: int = 0) -> None:
-        """Reset `worlds` to the start poses of `rollouts` (indices into `starts`), with the
-        streams of rollouts `first + rollouts`."""
-        self.worlds.reset_worlds(worlds, starts[0][rollouts], starts[1][rollouts])
-        if self.perturber is not None:
-            self.perturber.restart(worlds, first + rollouts)
-
-    def _check(self, log: WorldLog, which: str, step: PlanStep, state: State) -> bool:
-        """Check a step's pre- or postconditions on an observed state; log the result."""
-        key = (which, step, state)
-        result = self._checks.get(key)
-        if result is None:
-            schema = self.schemas[step.action]
-            lits = (preconditions if which == "pre" else effects)(schema, step.args)
-            result = self._checks[key] = check_result(lits, state)
-        ok, failures = result
-        if ok:
-            log.add("check", check=which, action=step.text(), ok=True)
-        else:
-            log.add("check", check=which, action=step.text(), ok=False, failed=list(failures))
-        return ok
-
-    def _true_states(self, view: View, which: list[int]) -> list[State | None]:
-        """The true (noise-free) states of the worlds in `which`, from the same observation."""
-        if view.seen is view.true:
-            return view.states
-        return self.observer.states(view.true, which)
+    # -- one run --------------------------------------------------------------------------
 
     def run(
         self,
@@ -264,262 +325,404 @@ class BatchExecutor:
         rollout needs a decision. Nothing a world sees or does depends on the other worlds,
         so a rollout's events are the same whichever world runs it and whoever runs beside
         it (with physics that keeps the worlds apart, as MuJoCo C's one solver per world)."""
-        from batchlfd.kernels.skills import SkillStatus
-
         w_count = self.worlds.world_count
         r_count = w_count if starts is None else len(starts[0])
         if r_count < w_count:
-            raise ValueError(f"{r_count} rollouts for {w_count} worlds: need at least one per world")
+            raise ValueError(
+                f"{r_count} rollouts for {w_count} worlds: need at least one per world"
+            )
         first = int(first_rollout)
-        logs = [WorldLog(first + r, listener=self.on_event) for r in range(r_count)]
-        slot = np.arange(w_count)  # the log (rollout - first_rollout) each world runs
-        self.slot_rollout = slot
+        self._goal = goal
+        self._logs = [WorldLog(first + r, listener=self.on_event) for r in range(r_count)]
+        s = self._s = Slots(w_count, self.worlds.step_count)
+        self.slot_rollout = s.rollout
+        for w in range(w_count):
+            self._begin(w)
         if first and self.perturber is not None:
             self.perturber.restart(np.arange(w_count), first + np.arange(w_count))
+        if self.recorder is not None:
+            self.recorder.start(
+                np.arange(w_count), first + np.arange(w_count), self.worlds.step_count
+            )
         begun = w_count  # rollouts started so far
-        active = np.ones(w_count, bool)
-        busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
-        started = np.zeros(w_count, np.int64)  # step count at its command
-        born = np.full(w_count, self.worlds.step_count, np.int64)  # step count at its rollout's start
-        plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
-        step = np.zeros(w_count, int)
-        need_plan = np.ones(w_count, bool)
-        unsolvable_seen = np.zeros(w_count, int)
-        unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
-        look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
-        # The commands decided at this step, sent together before the next physics step.
-        kind = np.zeros(w_count, np.int32)
-        cube_a = np.zeros(w_count, np.int32)
-        cube_b = np.zeros(w_count, np.int32)
-        place = np.zeros((w_count, 2), np.float32)
         calls_before = self.planner.calls
         self.outcomes = Counter()  # rollouts stopped so far, by outcome
         self.dead_ends = Counter()
         self._checks.clear()  # one run's observed states
-
-        def log(w) -> WorldLog:
-            return logs[slot[w]]
-
-        def finish(w: int, outcome: str, **data) -> None:
-            self.outcomes[outcome] += 1
-            active[w] = False
-            busy[w] = False
-            look_at[w] = -1
-            log(w).outcome = outcome
-            log(w).steps = int(self.worlds.step_count - born[w])
-            log(w).add("stop", outcome=outcome, **data)
-
-        due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
-        ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
         status = None
         stepped = False
         while True:
-            if begun < r_count and not active.all():
-                # Refill: each stopped world starts the next rollout from its start pose.
-                t0 = time.perf_counter()
-                free = np.flatnonzero(~active)[: r_count - begun]
-                ids = np.arange(begun, begun + len(free))
-                begun += len(free)
-                self._restart(free, ids, starts, first)
-                slot[free] = ids
-                active[free], busy[free], need_plan[free], due[free] = True, False, True, True
-                step[free], unsolvable_seen[free], unsolvable_since[free] = 0, 0, -1
-                look_at[free], born[free] = -1, self.worlds.step_count
-                for w in free:
-                    plans[w] = None
-                self.timing["reset"] += time.perf_counter() - t0
-            if due.any():
-                which = np.flatnonzero(due)
-                view = self._observe(which)
-                if ended.any():
-                    view = self._judge(np.flatnonzero(ended), view, status, busy, started, plans,
-                                       step, need_plan, log)  # fmt: skip
-                self._decide(which, view, goal, active, busy, started, plans, step, need_plan,
-                             unsolvable_seen, unsolvable_since, (kind, cube_a, cube_b, place),
-                             log, finish)  # fmt: skip
-                ended[:] = False
-                # A world that is neither acting nor stopped nor waiting on a dead end (its
-                # precondition check failed) is decided for again now, from a new look.
-                idle = np.flatnonzero(active & ~busy & due)
-                waiting = idle[unsolvable_since[idle] >= 0]
-                look_at[waiting] = self.worlds.step_count + self.look_steps
-                due[:] = False
-                due[idle[unsolvable_since[idle] < 0]] = True
+            if begun < r_count and not s.active.all():
+                begun = self._refill(begun, r_count, starts, first)
+            if s.due.any():
+                self._round(status)
                 if stepped and progress is not None:
-                    progress(begun - int(active.sum()), r_count)
+                    progress(begun - int(s.active.sum()), r_count)
                 stepped = False
-            if due.any() or (begun < r_count and not active.all()):
+            if s.due.any() or (begun < r_count and not s.active.all()):
                 continue
-            if not active.any():
+            if not s.active.any():
                 break
-            new = kind != 0
-            if new.any():
-                if self.perturber is not None:
-                    self.perturber.before_action(kind)
-                self.worlds.command(kind, cube_a, cube_b, place)
-                kind[:], cube_a[:], cube_b[:], place[:] = 0, 0, 0, 0
-            # Simulate until some world's action ends, the oldest action's budget is spent, or
-            # a waiting world's next look is due.
-            waiting = active & ~busy & (look_at >= 0)
-            steps = None
-            if busy.any():
-                steps = max(1, self.steps_per_action - int((self.worlds.step_count - started[busy]).max()))
-            if waiting.any():
-                to_look = max(1, int((look_at[waiting] - self.worlds.step_count).min()))
-                steps = to_look if steps is None else min(steps, to_look)
-            t0 = time.perf_counter()
-            status = self.worlds.run(steps, until="any" if busy.any() else "steps")
-            self.timing["simulate"] += time.perf_counter() - t0
+            status = self._execute()
             stepped = True
-            elapsed = self.worlds.step_count - started
-            ended = busy & ((status != SkillStatus.RUNNING) | (elapsed >= self.steps_per_action))
-            due = ended | (waiting & (self.worlds.step_count >= look_at))
-            look_at[due] = -1
         if progress is not None:
             progress(r_count, r_count)
         self.planner_calls += self.planner.calls - calls_before
-        return logs
+        return self._logs
 
-    def _judge(self, ended, view: View, status, busy, started, plans, step, need_plan, log) -> View:
+    def _log(self, w) -> WorldLog:
+        return self._logs[self._s.rollout[w]]
+
+    def _begin(self, w: int) -> None:
+        """World `w`'s log (its current rollout's) gets the rollout's clock."""
+        dt = float(getattr(getattr(self.worlds, "config", None), "dt_s", 0.0) or 0.0)
+        born = int(self._s.born[w])
+        self._log(w).clock = lambda: (self.worlds.step_count - born) * dt
+
+    def _finish(self, w: int, outcome: str, **data) -> None:
+        s = self._s
+        log = self._log(w)
+        self.outcomes[outcome] += 1
+        s.active[w] = False
+        s.busy[w] = False
+        s.look_at[w] = -1
+        log.outcome = outcome
+        log.steps = int(self.worlds.step_count - s.born[w])
+        log.add("stop", outcome=outcome, **data)
+
+    def _refill(self, begun: int, r_count: int, starts, first: int) -> int:
+        """Each stopped world starts the next rollout from its start pose; returns the count
+        of rollouts begun."""
+        t0 = time.perf_counter()
+        s = self._s
+        free = np.flatnonzero(~s.active)[: r_count - begun]
+        ids = np.arange(begun, begun + len(free))
+        self.worlds.reset_worlds(free, starts[0][ids], starts[1][ids])
+        if self.perturber is not None:
+            self.perturber.restart(free, first + ids)
+        s.start(free, ids, self.worlds.step_count)
+        for w in free:
+            self._begin(int(w))
+        if self.recorder is not None:
+            self.recorder.start(free, first + ids, self.worlds.step_count)
+        self.timing["reset"] += time.perf_counter() - t0
+        return begun + len(free)
+
+    def _round(self, status) -> None:
+        """Observe the due worlds, check the effects of the actions that just ended, and
+        decide for each; then mark which worlds are due again at once."""
+        s = self._s
+        which = np.flatnonzero(s.due)
+        view = self._observe(which)
+        if s.ended.any():
+            view = self._check_effects(np.flatnonzero(s.ended), view, status)
+        self._decide(which, view)
+        s.ended[:] = False
+        # A world that is neither acting nor stopped nor waiting on a dead end (its
+        # precondition check failed) is decided for again now, from a new look.
+        idle = np.flatnonzero(s.active & ~s.busy & s.due)
+        waiting = idle[s.unsolvable_since[idle] >= 0]
+        s.look_at[waiting] = self.worlds.step_count + self.look_steps
+        s.due[:] = False
+        s.due[idle[s.unsolvable_since[idle] < 0]] = True
+
+    def _observe(self, which) -> View:
+        t0 = time.perf_counter()
+        obs_true = self.worlds.observe()
+        obs = self.perturber.noisy(obs_true, which) if self.perturber is not None else obs_true
+        view = View(obs_true, obs, self.observer.states(obs, which))
+        self.timing["observe"] += time.perf_counter() - t0
+        return view
+
+    def _true_states(self, view: View, which: list[int]) -> list[State | None]:
+        """The true (noise-free) states of the worlds in `which`, from the same observation."""
+        if view.seen is view.true:
+            return view.states
+        return self.observer.states(view.true, which)
+
+    def _check(self, log: WorldLog, which: str, step: PlanStep, state: State) -> bool:
+        """Check a step's pre- or postconditions on an observed state; log the result."""
+        key = (which, step, state)
+        result = self._checks.get(key)
+        if result is None:
+            schema = self.schemas[step.action]
+            lits = (preconditions if which == "pre" else effects)(schema, step.args)
+            result = self._checks[key] = check_result(lits, state)
+        ok, failures = result
+        if ok:
+            log.add("check", check=which, action=step.text(), ok=True)
+        else:
+            log.add("check", check=which, action=step.text(), ok=False, failed=list(failures))
+        return ok
+
+    # -- Fig. 3: execute ------------------------------------------------------------------
+
+    def _execute(self) -> np.ndarray:
+        """Send the commands decided this round and simulate until some world's action ends,
+        the oldest action's budget is spent, or a waiting world's next look is due; marks
+        those worlds due. Returns the skill status of every world."""
+        from batchlfd.kernels.skills import SkillStatus
+
+        s = self._s
+        new = s.kind != 0
+        if new.any():
+            if self.perturber is not None:
+                self.perturber.before_action(s.kind)
+                self._log_action_faults(np.flatnonzero(new))
+            self.worlds.command(s.kind, s.cube_a, s.cube_b, s.place)
+            s.clear_commands()
+        waiting = s.active & ~s.busy & (s.look_at >= 0)
+        steps = None
+        if s.busy.any():
+            oldest = int((self.worlds.step_count - s.started[s.busy]).max())
+            steps = max(1, self.steps_per_action - oldest)
+        if waiting.any():
+            to_look = max(1, int((s.look_at[waiting] - self.worlds.step_count).min()))
+            steps = to_look if steps is None else min(steps, to_look)
+        t0 = time.perf_counter()
+        until = "any" if s.busy.any() else "steps"
+        if self.recorder is not None:
+            status = self.worlds.run(steps, until=until, on_frame=self._record_frame,
+                                     frame_every=self.recorder.every_frames)  # fmt: skip
+        else:
+            status = self.worlds.run(steps, until=until)
+        self.timing["simulate"] += time.perf_counter() - t0
+        elapsed = self.worlds.step_count - s.started
+        s.ended[:] = s.busy & ((status != SkillStatus.RUNNING) | (elapsed >= self.steps_per_action))
+        s.due[:] = s.ended | (waiting & (self.worlds.step_count >= s.look_at))
+        s.look_at[s.due] = -1
+        return status
+
+    def _record_frame(self) -> None:
+        self.recorder.frame(self.worlds.observe(), self._s.active, self.worlds.step_count)
+
+    def _log_action_faults(self, worlds: np.ndarray) -> None:
+        """The grasp failures, drops and placement errors just drawn for the actions that
+        start in `worlds`, as perturbation events (completed with where the cube went when
+        the action ends)."""
+        spec = self.perturber.spec
+        if spec.grasp_failure[0] <= 0 and spec.drop[0] <= 0 and spec.placement_error[0] <= 0:
+            return
+        from batchlfd.kernels.skills import Fault
+
+        s = self._s
+        fault = self.worlds.fault.numpy()
+        offset = self.worlds.place_offset_m.numpy()
+        for w in worlds:
+            step = s.plans[w][s.step[w]]
+            base = {"action": step.text(), "cube": step.args[0]}
+            if fault[w] & int(Fault.GRASP):
+                s.armed[w].append(
+                    self._log(w).add("perturbation", perturbation="grasp_failure", **base)
+                )
+            if fault[w] & int(Fault.DROP):
+                s.armed[w].append(self._log(w).add("perturbation", perturbation="drop", **base))
+            size = float(np.hypot(*offset[w]))
+            if size > 0:
+                s.armed[w].append(self._log(w).add(
+                    "perturbation", perturbation="placement_error", **base,
+                    magnitude_m=round(size, 4), offset_m=_xyz(offset[w])))  # fmt: skip
+
+    # -- Fig. 3: check effects ------------------------------------------------------------
+
+    def _check_effects(self, ended, view: View, status) -> View:
         """The worlds in `ended` (indices) have just ended an action: log it, check its
         postconditions (with error handling), and let the perturbations move cubes between
         actions; a world whose cube was moved is observed again. Returns the view to decide on."""
         t0 = time.perf_counter()
+        s = self._s
         now = self.worlds.step_count
         for w in ended:
-            s = plans[w][step[w]]
-            log(w).actions += 1
-            log(w).add("action", action=s.text(), status=self.status_name[int(status[w])],
-                       steps=int(now - started[w]))  # fmt: skip
-            if self.error_handling and not self._check(log(w), "post", s, view.states[w]):
-                need_plan[w] = True
+            step = s.plans[w][s.step[w]]
+            log = self._log(w)
+            for event in s.armed[w]:  # where the perturbed action left its cube
+                event["to"] = _xyz(view.true.cube_pos_m[w, self.index[event["cube"]]])
+            s.armed[w] = []
+            log.actions += 1
+            log.add("action", action=step.text(), status=self.status_name[int(status[w])],
+                    steps=int(now - s.started[w]))  # fmt: skip
+            if self.error_handling and not self._check(log, "post", step, view.states[w]):
+                s.need_plan[w] = True
                 continue
-            step[w] += 1
-        busy[ended] = False
+            s.step[w] += 1
+        s.busy[ended] = False
         self.timing["decide"] += time.perf_counter() - t0
         if self.perturber is None:
             return view
+        return self._perturb_between_actions(ended, view)
+
+    def _perturb_between_actions(self, ended, view: View) -> View:
         acted = np.zeros(self.worlds.world_count, bool)
         acted[ended] = True
         displaced, pushed = self.perturber.between_actions(acted, view.true.held)
         moved = np.flatnonzero(acted & ((displaced >= 0) | (pushed >= 0)))
+        if not len(moved):
+            return view
+        after = self._observe(moved)
         for w in moved:
-            cube = displaced[w] if displaced[w] >= 0 else pushed[w]
-            log(w).add("perturbation", cube=self.planner.cube_names[cube],
-                       what="displaced" if displaced[w] >= 0 else "pushed out of reach")  # fmt: skip
-        return merge_views(view, self._observe(moved), moved) if len(moved) else view
+            cube = int(displaced[w] if displaced[w] >= 0 else pushed[w])
+            kind = "displace" if displaced[w] >= 0 else "out_of_reach"
+            before, to = view.true.cube_pos_m[w, cube], after.true.cube_pos_m[w, cube]
+            self._log(w).add("perturbation", perturbation=kind, cube=self.planner.cube_names[cube],
+                             magnitude_m=round(float(np.linalg.norm(to - before)), 4),
+                             **{"from": _xyz(before), "to": _xyz(to)})  # fmt: skip
+        return merge_views(view, after, moved)
 
-    def _decide(self, which, view: View, goal, active, busy, started, plans, step, need_plan,
-                unsolvable_seen, unsolvable_since, commands, log, finish) -> None:  # fmt: skip
+    # -- Fig. 3: decide (goal check, replan, check preconditions) -------------------------
+
+    def _decide(self, which, view: View) -> None:
         """One decision for each world in `which` (indices) on `view`: a world whose state is
         not finite stops; the goal check; planning (one planner call per distinct observed
-        state); the precondition check and the next action's command (into `commands`)."""
+        state); the precondition check and the next action's command."""
         t0 = time.perf_counter()
         planned_s = self.timing["plan"]
-        kind, cube_a, cube_b, place = commands
+        s = self._s
         which = np.asarray(which)
-        was_active = active[which].copy()
-        for w in which[active[which] & ~view.true.finite[which]]:
-            finish(int(w), "physics", reason="simulation state is not finite")
-        idle = which[active[which] & ~busy[which]]
-        # Goal check: every time with error handling; open-loop only before the first plan
-        # and once the plan is used up.
-        seen_goal = []
-        for w in idle:
-            plan_done = plans[w] is not None and step[w] >= len(plans[w])
-            if self.error_handling or plans[w] is None or plan_done:
-                if goal <= view.states[w]:
-                    seen_goal.append(int(w))
-                elif plan_done and not self.error_handling:
-                    finish(int(w), "goal-not-reached")
-                elif plan_done:
-                    need_plan[w] = True
-        # The verdict is the true state at the moment the world stops.
-        true_states = self._true_states(view, seen_goal) if seen_goal else []
-        for w in seen_goal:
-            if goal <= true_states[w]:
-                finish(w, "success")
-            else:
-                finish(w, "goal-not-reached", reason="observed goal, true state differs")
-        # Plan, one planner call per distinct observed state (the calls run in parallel).
-        to_plan = []
-        for w in idle[active[idle] & need_plan[idle]]:
-            # The looks of a world waiting on a dead end are one replan, logged once.
-            if plans[w] is not None and unsolvable_since[w] < 0:
-                log(w).replans += 1
-                if log(w).replans > self.max_replans:
-                    finish(int(w), "replan-budget", replans=log(w).replans - 1)
-                    continue
-            to_plan.append(int(w))
-        t_plan = time.perf_counter()
-        outs = self.planner.plan_many([view.states[w] for w in to_plan], goal)
-        self.timing["plan"] += time.perf_counter() - t_plan
-        for w, out in zip(to_plan, outs, strict=True):
-            waiting = unsolvable_since[w] >= 0
-            if not (waiting and out.status == "unsolvable"):
-                log(w).add(
-                    "plan",
-                    status=out.status,
-                    plan=[s.text() for s in out.plan],
-                    cached=out.cached,
-                    reason=out.reason,
-                )
-            if out.status == "solved":
-                plans[w], step[w], need_plan[w] = out.plan, 0, False
-                unsolvable_seen[w], unsolvable_since[w] = 0, -1
-            elif out.status == "unsolvable":
-                # A single noisy observation can show a state no action leads out of (a
-                # cube seen hovering over the one it rests on), and so can a moment of
-                # motion (a cube slid off a tower, still falling): look again, after the
-                # world has had time to settle, before giving up.
-                unsolvable_seen[w] += 1
-                if unsolvable_since[w] < 0:
-                    unsolvable_since[w] = self.worlds.step_count
-                settled = self.worlds.step_count - unsolvable_since[w] >= self.settle_steps
-                if unsolvable_seen[w] >= self.unsolvable_confirmations and settled:
-                    seen = dead_end_situations(view.states[w], self.planner.cube_names)
-                    kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
-                    self.dead_ends.update(kinds)
-                    finish(int(w), "unsolvable", reason=out.reason,
-                           seen=[t for _, t in seen], seen_kinds=kinds)  # fmt: skip
-            elif out.status != "already-satisfied":
-                finish(int(w), "planner", reason=out.reason)
-        # Precondition checks, then the next action of every idle world that is ready.
-        for w in idle[active[idle] & ~busy[idle] & ~need_plan[idle]]:
-            if log(w).actions >= self.max_actions:
-                finish(int(w), "action-limit")
-                continue
-            s = plans[w][step[w]]
-            schema = self.schemas[s.action]
-            if self.error_handling and not self._check(log(w), "pre", s, view.states[w]):
-                need_plan[w] = True
-                continue
-            kind[w] = self.kind_of[s.action]
-            cube_a[w] = self.index[s.args[0]]
-            cube_b[w] = self.index[s.args[1]] if len(s.args) > 1 else -1
-            if schema.skill == "release":
-                place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
-            busy[w] = True
-            started[w] = self.worlds.step_count
-        self._explain_stops(which[was_active & ~active[which]], view, goal, log)
+        was_active = s.active[which].copy()
+        for w in which[s.active[which] & ~view.true.finite[which]]:
+            self._finish(int(w), "physics", reason="simulation state is not finite")
+        idle = which[s.active[which] & ~s.busy[which]]
+        self._log_observation_noise(idle, view)
+        self._check_goal(idle, view)
+        self._replan(idle[s.active[idle] & s.need_plan[idle]], view)
+        self._check_preconditions_and_command(
+            idle[s.active[idle] & ~s.busy[idle] & ~s.need_plan[idle]], view
+        )
+        self._explain_stops(which[was_active & ~s.active[which]], view)
         # (planning time has its own entry)
         self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
 
-    def _explain_stops(self, stopped, view: View, goal, log) -> None:
-        """The stop event of each world that stopped here gets the true final state against
-        the goal: ``goal_met`` (how many goal atoms hold) and ``goal_unmet`` (those that do
-        not, as text), so a failed world's log says what was left undone."""
-        stopped = [int(w) for w in stopped if view.true.finite[w]]
-        if not stopped:
+    def _log_observation_noise(self, idle, view: View) -> None:
+        """A decision on a noisy observation whose symbolic state differs from the true one
+        is logged as the observation noise firing: the atoms it got wrong and its size."""
+        if view.seen is view.true or not len(idle):
             return
-        true = self._true_states(view, stopped)
-        for w in stopped:
-            event = log(w).events[-1]
+        s = self._s
+        # Open-loop, an observation is used only before the first plan and once it is spent.
+        used = [int(w) for w in idle if self.error_handling or s.plans[w] is None
+                or s.step[w] >= len(s.plans[w])]  # fmt: skip
+        if not used:
+            return
+        true = self._true_states(view, used)
+        for w in used:
+            if view.states[w] != true[w]:
+                err = np.linalg.norm(view.seen.cube_pos_m[w] - view.true.cube_pos_m[w], axis=1)
+                self._log(w).add("perturbation", perturbation="observation_noise",
+                                 cube=self.planner.cube_names[int(np.argmax(err))],
+                                 magnitude_m=round(float(err.max()), 4),
+                                 wrong=state_difference(view.states[w], true[w]))  # fmt: skip
+
+    def _check_goal(self, idle, view: View) -> None:
+        """Goal check: every time with error handling; open-loop only before the first plan
+        and once the plan is used up. The verdict is the true state at the moment the world
+        stops."""
+        s = self._s
+        seen_goal = []
+        for w in idle:
+            plan_done = s.plans[w] is not None and s.step[w] >= len(s.plans[w])
+            if self.error_handling or s.plans[w] is None or plan_done:
+                if self._goal <= view.states[w]:
+                    seen_goal.append(int(w))
+                elif plan_done and not self.error_handling:
+                    self._finish(int(w), "goal-not-reached")
+                elif plan_done:
+                    s.need_plan[w] = True
+        true_states = self._true_states(view, seen_goal) if seen_goal else []
+        for w in seen_goal:
+            if self._goal <= true_states[w]:
+                self._finish(w, "success")
+            else:
+                self._finish(w, "goal-not-reached", reason="observed goal, true state differs")
+
+    def _replan(self, need, view: View) -> None:
+        """Plan, one planner call per distinct observed state (the calls run in parallel)."""
+        s = self._s
+        to_plan = []
+        for w in need:
+            # The looks of a world waiting on a dead end are one replan, logged once.
+            if s.plans[w] is not None and s.unsolvable_since[w] < 0:
+                self._log(w).replans += 1
+                if self._log(w).replans > self.max_replans:
+                    self._finish(int(w), "replan-budget", replans=self._log(w).replans - 1)
+                    continue
+            to_plan.append(int(w))
+        t_plan = time.perf_counter()
+        outs = self.planner.plan_many([view.states[w] for w in to_plan], self._goal)
+        self.timing["plan"] += time.perf_counter() - t_plan
+        for w, out in zip(to_plan, outs, strict=True):
+            waiting = s.unsolvable_since[w] >= 0
+            if not (waiting and out.status == "unsolvable"):
+                extra = (
+                    {"state": sorted(atom_text(a) for a in view.states[w])}
+                    if s.plans[w] is not None
+                    else {}
+                )
+                self._log(w).add("plan", status=out.status, plan=[p.text() for p in out.plan],
+                                 cached=out.cached, reason=out.reason, **extra)  # fmt: skip
+            if out.status == "solved":
+                s.plans[w], s.step[w], s.need_plan[w] = out.plan, 0, False
+                s.unsolvable_seen[w], s.unsolvable_since[w] = 0, -1
+            elif out.status == "unsolvable":
+                self._confirm_dead_end(w, out, view)
+            elif out.status != "already-satisfied":
+                self._finish(int(w), "planner", reason=out.reason)
+
+    def _confirm_dead_end(self, w: int, out, view: View) -> None:
+        """A single noisy observation can show a state no action leads out of (a cube seen
+        hovering over the one it rests on), and so can a moment of motion (a cube slid off a
+        tower, still falling): look again, after the world has had time to settle, before
+        giving up."""
+        s = self._s
+        s.unsolvable_seen[w] += 1
+        if s.unsolvable_since[w] < 0:
+            s.unsolvable_since[w] = self.worlds.step_count
+        settled = self.worlds.step_count - s.unsolvable_since[w] >= self.settle_steps
+        if s.unsolvable_seen[w] >= self.unsolvable_confirmations and settled:
+            seen = dead_end_situations(view.states[w], self.planner.cube_names)
+            kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
+            self.dead_ends.update(kinds)
+            self._finish(int(w), "unsolvable", reason=out.reason,
+                         seen=[t for _, t in seen], seen_kinds=kinds)  # fmt: skip
+
+    def _check_preconditions_and_command(self, ready, view: View) -> None:
+        """Precondition checks, then the next action of every idle world that is ready."""
+        s = self._s
+        for w in ready:
+            if self._log(w).actions >= self.max_actions:
+                self._finish(int(w), "action-limit")
+                continue
+            step = s.plans[w][s.step[w]]
+            schema = self.schemas[step.action]
+            if self.error_handling and not self._check(self._log(w), "pre", step, view.states[w]):
+                s.need_plan[w] = True
+                continue
+            s.kind[w] = self.kind_of[step.action]
+            s.cube_a[w] = self.index[step.args[0]]
+            s.cube_b[w] = self.index[step.args[1]] if len(step.args) > 1 else -1
+            if schema.skill == "release":
+                s.place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
+            s.busy[w] = True
+            s.started[w] = self.worlds.step_count
+
+    def _explain_stops(self, stopped, view: View) -> None:
+        """The stop event of each world that stopped here gets the true final state against
+        the goal: ``goal_met`` (how many goal atoms hold), ``goal_held`` and ``goal_unmet``
+        (as text), so a failed world's log says what was left undone. The recorder keeps
+        the poses of the stopped rollouts it was asked for."""
+        stopped = [int(w) for w in stopped]
+        finite = [w for w in stopped if view.true.finite[w]]
+        true = self._true_states(view, finite) if finite else []
+        for w in finite:
+            event = self._log(w).events[-1]
             if event.get("kind") != "stop":
                 continue
-            unmet = sorted(goal - true[w])
-            event["goal_met"] = len(goal) - len(unmet)
-            event["goal_unmet"] = [f"{p}({', '.join(a)})" for p, a in unmet]
+            unmet = sorted(self._goal - true[w])
+            event["goal_met"] = len(self._goal) - len(unmet)
+            event["goal_held"] = [atom_text(a) for a in sorted(self._goal & true[w])]
+            event["goal_unmet"] = [atom_text(a) for a in unmet]
+        if self.recorder is not None:
+            for w in stopped:
+                self.recorder.stop(w, self._log(w))
 
 
 def merge_views(view: View, new: View, rows: np.ndarray) -> View:

@@ -19,7 +19,7 @@ EVENT_FIELDS: dict[str, dict[str, type | tuple[type, ...]]] = {
     "plan": {"status": str, "plan": list},
     "check": {"check": str, "action": str, "ok": bool},
     "action": {"action": str},
-    "perturbation": {"cube": str, "what": str},
+    "perturbation": {"perturbation": str, "cube": str},
     "stop": {"outcome": str},
 }
 

@@ -54,12 +54,18 @@ class ModeResult:
     slots: int = 0  # worlds simulated at once (0: one per rollout)
     slot_rollout: list = field(default_factory=list)  # the log each world ran last
     batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
+    replays: list = field(default_factory=list)  # batchlfd.execute.replay.Replay, kept ones
 
     @property
     def rate(self) -> float:
         return self.successes / self.worlds if self.worlds else 0.0
 
-    def to_json(self, with_worlds: bool = True) -> dict:
+    def to_json(self, with_worlds: bool = True, events: str = "all") -> dict:
+        """The mode's statistics; `with_worlds` adds the per-world entries, each failed one
+        with its cause, and with ``events="failed"`` only failed worlds keep their events
+        (successful ones are summarised: a results file of 65,536 worlds stays small)."""
+        from batchlfd.execute.explain import explain
+
         lo, hi = wilson_interval(self.successes, self.worlds)
         out = {
             "mode": self.mode,
@@ -79,7 +85,18 @@ class ModeResult:
             "timing_s": self.timing,
         }
         if with_worlds:
-            out["per_world"] = [log.to_json() for log in self.logs]
+            worlds = []
+            causes: Counter = Counter()
+            for log in self.logs:
+                entry = log.to_json(events=events == "all" or not log.success)
+                if not log.success:
+                    cause = explain(log.to_json())
+                    entry["cause"] = cause.to_json()
+                    causes[cause.kind] += 1
+                worlds.append(entry)
+            out["causes"] = dict(sorted(causes.items(), key=lambda kv: (-kv[1], kv[0])))
+            out["events_kept"] = events
+            out["per_world"] = worlds
         return out
 
     @classmethod
@@ -168,6 +185,8 @@ def run_goal(
     on_event: Callable[[str, int, dict], None] | None = None,
     batch: int | None = None,
     rollouts: tuple[int, int] | None = None,
+    replay=None,
+    replay_every: int = 1,
 ) -> dict:
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
     "error-handling": ModeResult}. `on_event(mode, rollout, event)` sees each event as it
@@ -176,8 +195,11 @@ def run_goal(
     below the shard's rollouts, only `batch` worlds are simulated at once and each one that
     stops takes the next rollout (`sim_worlds`, if given, has that many worlds).
     `progress(goal, mode, done, total, executor)` is called as rollouts stop; the
-    BatchExecutor carries the live `timing` and `outcomes`."""
+    BatchExecutor carries the live `timing` and `outcomes`. With `replay` (a
+    `batchlfd.execute.replay.ReplayChoice`) the poses of the chosen rollouts are recorded
+    every `replay_every` control frames (`ModeResult.replays`)."""
     from batchlfd.execute.execution import BatchExecutor
+    from batchlfd.execute.replay import PoseRecorder
     from batchlfd.execute.sim.perturbations import Perturber
     from batchlfd.execute.sim.worlds import ArmWorlds
     from batchlfd.kernels.evaluator import PredicateEvaluator
@@ -202,11 +224,16 @@ def run_goal(
         hits0, calls0 = planner.cache.hits, planner.calls
         steps0 = sim.step_count
         t0 = time.perf_counter()
+        recorder = None
+        if replay is not None:
+            recorder = PoseRecorder(sim.world_count, sim.cube_count, sim.config.dt_s,
+                                    replay_every, replay)  # fmt: skip
         ex = BatchExecutor(
             sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
             steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),
             settle_steps=round(SETTLE_S / sim.config.dt_s),
             on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
+            recorder=recorder,
         )  # fmt: skip
         logs = ex.run(
             goal_atoms,
@@ -228,6 +255,7 @@ def run_goal(
             slots=slots,
             slot_rollout=[int(r) for r in ex.slot_rollout],
             batch_steps=sim.step_count - steps0,
+            replays=recorder.kept if recorder is not None else [],
         )
     return results
 
