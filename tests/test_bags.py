@@ -14,7 +14,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from batchlfd.cli_ingest import add_parsers
+from batchlfd.commands.ingest import add_parsers
 from batchlfd.demo.analysis import analyse
 from batchlfd.demo.bag_export import export_bag
 from batchlfd.demo.bag_import import import_bag

@@ -219,7 +219,7 @@ def test_addresses():
     assert parse_address("127.0.0.1:7001") == ("127.0.0.1", 7001)
     assert parse_address(":0") == ("0.0.0.0", 0)
     assert parse_address("[::1]:9") == ("::1", 9)
-    from batchlfd.cli_ingest import add_parsers
+    from batchlfd.commands.ingest import add_parsers
 
     p = argparse.ArgumentParser(prog="batchlfd")
     add_parsers(p.add_subparsers(dest="command"))
@@ -231,7 +231,7 @@ def test_addresses():
 
 RECORD = """\
 import argparse, sys
-from batchlfd.cli_ingest import add_parsers
+from batchlfd.commands.ingest import add_parsers
 p = argparse.ArgumentParser(prog="batchlfd")
 add_parsers(p.add_subparsers(dest="command", required=True))
 args = p.parse_args(sys.argv[1:])
