@@ -368,6 +368,8 @@ class BatchExecutor:
         if progress is not None:
             progress(r_count, r_count)
         self.planner_calls += self.planner.calls - calls_before
+        for log in self._logs:
+            log.clock = None
         return self._logs
 
     def _log(self, w) -> WorldLog:
@@ -389,6 +391,7 @@ class BatchExecutor:
         log.outcome = outcome
         log.steps = int(self.worlds.step_count - s.born[w])
         log.add("stop", outcome=outcome, **data)
+        log.clock = None  # a finished log holds no reference to the simulation
 
     def _refill(self, begun: int, r_count: int, starts, first: int) -> int:
         """Each stopped world starts the next rollout from its start pose; returns the count
