@@ -61,12 +61,14 @@ class BatchlfdApp(App):
     ]
 
     def __init__(
-        self, session: Session, results: str | None = None, record_dir: str | Path | None = None
-    ) -> None:
+        self, session: Session, results: str | None = None, record_dir: str | Path | None = None,
+        planner_times: str | Path | None = None,
+    ) -> None:  # fmt: skip
         super().__init__()
         self.session = session
         self.results = results
         self.record_dir = record_dir
+        self.planner_times = planner_times
         self.set_sub_title()
 
     def set_sub_title(self) -> None:
@@ -78,7 +80,9 @@ class BatchlfdApp(App):
             for tab, title in self.TABS:
                 with TabPane(title, id=f"tab-{tab}"):
                     if tab == "rollouts":
-                        yield RolloutsPane(self.results, id=tab)
+                        yield RolloutsPane(self.results, self.session, id=tab)
+                    elif tab == "plan":
+                        yield PlanPane(self.session, self.planner_times, id=tab)
                     elif tab == "record":
                         yield RecordPane(self.session, self.record_dir, id=tab)
                     else:
@@ -126,6 +130,14 @@ class BatchlfdApp(App):
         self.action_open_tab("rollouts")
         self.pane("rollouts").action_chart()
 
+    def action_rollouts_new_batch(self) -> None:
+        self.action_open_tab("rollouts")
+        self.pane("rollouts").action_new_batch()
+
+    def action_plan_times(self) -> None:
+        self.action_open_tab("plan")
+        self.pane("plan").action_times()
+
     def action_help(self) -> None:
         sections = {
             "everywhere": [b for b in self.BINDINGS if b.description],
@@ -153,7 +165,7 @@ class BatchlfdApp(App):
             old, self.session = self.session, message.session
             newest = self.session.analyses[-1].demo.name
             self.pane("demo").set_session(self.session, show=newest)
-            for tab in ("actions", "domain", "plan", "record"):
+            for tab in ("actions", "domain", "plan", "rollouts", "record"):
                 self.pane(tab).set_session(self.session)
             self.set_sub_title()
             old.close()  # its planner worker; the new session starts its own
@@ -163,7 +175,7 @@ class BatchlfdApp(App):
         """A scene became a goal: every screen takes the session with it; the Plan screen
         plans it."""
         old, self.session = self.session, self.session.with_goal(message.name, message.arrangement)
-        for tab in ("actions", "domain", "plan", "record"):
+        for tab in ("actions", "domain", "plan", "rollouts", "record"):
             self.pane(tab).set_session(self.session)
         old.close()  # its planner worker; the new session starts its own
         self.notify(f"the arrangement is goal {message.name!r}", title="goal")
@@ -183,10 +195,14 @@ def make_app(
     results: str | Path | None = None,
     planner: str = "pyperplan",
     record_dir: str | Path | None = None,
+    planner_times: str | Path | None = None,
 ) -> BatchlfdApp:
     """Load and learn everything (the slow part, before the UI starts) and build the app.
     ``demos``: exactly these recordings (None: the shipped ones); ``record_dir``: where the
     Record screen saves (None: ``recordings/`` under the working directory, made at the first
-    save)."""
+    save); ``planner_times``: a ``batchlfd bench planner`` JSON, shown as Fig. 7 on the Plan
+    screen (None: the screen offers to open one, key t)."""
     session = load_session(scenario, demos, domain, planner)
-    return BatchlfdApp(session, str(results) if results is not None else None, record_dir)
+    return BatchlfdApp(
+        session, str(results) if results is not None else None, record_dir, planner_times
+    )

@@ -1,5 +1,5 @@
 """Command palette: open a screen, plan a goal, go to a frame or time, switch the Rollouts
-chart."""
+chart, start a batch, show Fig. 7."""
 
 from __future__ import annotations
 
@@ -30,6 +30,10 @@ class BatchlfdCommands(Provider):
              "at the recording's own speed"),
             ("Rollouts: Fig. 6 or table", app.action_rollouts_chart,
              "success per goal and mode with Wilson intervals, or the table of numbers"),
+            ("Rollouts: start a batch", app.action_rollouts_new_batch,
+             "goals, worlds, perturbations, seed, device, planner; runs here"),
+            ("Plan: Fig. 7 planner times", app.action_plan_times,
+             "planning time against domain size, from a bench planner JSON"),
         ]  # fmt: skip
         return out
 

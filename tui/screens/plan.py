@@ -1,8 +1,13 @@
 """Plan: choose a goal, plan it in a worker thread, step through the plan with the symbolic
-state before and after each action (the learned schemas applied with batchlfd.learn.symbolic)."""
+state before and after each action (the learned schemas applied with batchlfd.learn.symbolic).
+
+``t`` shows Fig. 7 instead (planning time against domain size, per planner) from a
+``batchlfd bench planner`` JSON: the one the app was given, or one opened by its path here.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import ClassVar
 
 from rich.text import Text
@@ -11,7 +16,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.message import Message
-from textual.widgets import OptionList, Select, Static
+from textual.widgets import Input, OptionList, Select, Static
 from textual.widgets.option_list import Option
 from textual.worker import get_current_worker
 
@@ -19,7 +24,9 @@ from batchlfd.errors import BatchLfdError
 from batchlfd.learn.symbolic import apply, failed, preconditions
 from batchlfd.plan.solve import PlanOutcome
 from batchlfd.symbols import State, atom_text
+from batchlfd.tui.planner_times import PlannerTimesError, load_planner_times
 from batchlfd.tui.session import Session
+from batchlfd.tui.widgets.time_chart import PlannerTimesChart
 
 
 def state_diff(before: State, after: State) -> Text:
@@ -38,6 +45,8 @@ class PlanPane(Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("p", "plan", "Plan goal"),
         Binding("g", "next_goal", "Next goal"),
+        Binding("t", "times", "Fig. 7"),
+        Binding("escape", "leave_field", "Leave the path field", show=False),
     ]
 
     class Planned(Message):
@@ -45,9 +54,10 @@ class PlanPane(Vertical, can_focus=True):
             super().__init__()
             self.goal, self.outcome, self.error = goal, outcome, error
 
-    def __init__(self, session: Session, **kwargs) -> None:
+    def __init__(self, session: Session, planner_times: str | Path | None = None, **kwargs) -> None:
         super().__init__(**kwargs)
         self.session = session
+        self.times_path = str(planner_times) if planner_times is not None else None
         self.outcome: PlanOutcome | None = None
         self.states: list[State] = []
 
@@ -61,6 +71,47 @@ class PlanPane(Vertical, can_focus=True):
             yield OptionList(id="plan-steps")
             with VerticalScroll(id="plan-state"):
                 yield Static("press p to plan the selected goal", id="plan-detail")
+        with Vertical(id="fig7-box"):
+            yield Input(
+                placeholder="planner benchmark JSON path (batchlfd bench planner), enter to open",
+                value=self.times_path or "",
+                id="times-path",
+            )
+            yield PlannerTimesChart(id="fig7")
+
+    def on_mount(self) -> None:
+        if self.times_path:
+            self.open_times(self.times_path, announce=False)
+
+    def action_times(self) -> None:
+        """Fig. 7 or the plan; Fig. 7 without a file loaded starts in its path field."""
+        self.toggle_class("-fig7")
+        if self.has_class("-fig7") and not self.query_one("#fig7", PlannerTimesChart).rows:
+            self.query_one("#times-path", Input).focus()
+        elif not self.has_class("-fig7"):
+            self.focus()
+
+    def action_leave_field(self) -> None:
+        self.focus()
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        event.stop()
+        if event.value.strip():
+            self.open_times(event.value.strip())
+
+    def open_times(self, path: str, announce: bool = True) -> bool:
+        try:
+            rows = load_planner_times(path)
+        except PlannerTimesError as exc:
+            self.notify(str(exc), severity="error", title="planner times")
+            return False
+        self.query_one("#fig7", PlannerTimesChart).show(rows)
+        self.times_path = path
+        self.add_class("-fig7")
+        if announce:
+            self.focus()
+            self.notify(f"opened {path}", title="planner times")
+        return True
 
     @property
     def goal(self) -> str:
