@@ -17,7 +17,9 @@ from batchlfd.execute.replay import PoseRecorder, Replay, ReplayChoice, save_rep
 from batchlfd.execute.results import load_results
 from batchlfd.execute.stats import ModeResult
 
-DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+DEMOS = sorted(
+    Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl")
+)
 
 # Each kind alone at rate 1, in the mode where it shows: open-loop, the physical ones break
 # the goal; with error handling, observation noise makes the monitor see a wrong state.
@@ -66,7 +68,9 @@ def test_each_perturbation_kind_is_named_as_the_cause_of_the_worlds_it_failed(ev
             assert w["cause"]["kind"] == kind, w["cause"]
             assert explain(w).kind == kind  # read again from the events alone
             fired = [e for e in w["events"] if e["kind"] == "perturbation"]
-            assert fired and all(e["perturbation"] == kind and "t_s" in e and e["cube"] for e in fired)
+            assert fired and all(
+                e["perturbation"] == kind and "t_s" in e and e["cube"] for e in fired
+            )
         assert result["causes"] == {kind: len(failed)}
 
 
@@ -78,7 +82,9 @@ def test_perturbation_events_say_where_the_cube_went(every_kind):
         assert all(len(e["to"]) == 3 and e["action"] for e in events[kind]), kind
     assert all(e["magnitude_m"] == pytest.approx(0.04, abs=1e-4) for e in events["placement_error"])
     for kind in ("displace", "out_of_reach"):
-        assert all(len(e["from"]) == 3 and len(e["to"]) == 3 and e["magnitude_m"] > 0 for e in events[kind])
+        assert all(
+            len(e["from"]) == 3 and len(e["to"]) == 3 and e["magnitude_m"] > 0 for e in events[kind]
+        )
     reach = events["out_of_reach"][0]
     assert np.hypot(*reach["to"][:2]) > 0.9  # beyond the arm's reach from its base
     noise = events["observation_noise"][0]
@@ -109,10 +115,22 @@ def world(events, outcome="replan-budget"):
 def test_a_check_that_failed_on_a_misperceived_literal_is_observation_noise():
     events = [
         ev("perturbation", perturbation="displace", cube="red", t_s=1.0),
-        ev("perturbation", perturbation="observation_noise", cube="blue", magnitude_m=0.01,
-           wrong=["-is_on_table(blue, table)"], t_s=2.0),  # fmt: skip
-        ev("check", check="pre", action="pick(blue)", ok=False,
-           failed=["is_on_table(blue, table) expected true"], t_s=2.0),  # fmt: skip
+        ev(
+            "perturbation",
+            perturbation="observation_noise",
+            cube="blue",
+            magnitude_m=0.01,
+            wrong=["-is_on_table(blue, table)"],
+            t_s=2.0,
+        ),
+        ev(
+            "check",
+            check="pre",
+            action="pick(blue)",
+            ok=False,
+            failed=["is_on_table(blue, table) expected true"],
+            t_s=2.0,
+        ),
         ev("stop", outcome="replan-budget"),
     ]
     cause = explain(world(events))
@@ -123,9 +141,20 @@ def test_a_check_that_failed_on_a_misperceived_literal_is_observation_noise():
 def test_a_failed_post_check_blames_its_own_actions_fault_over_an_earlier_one():
     events = [
         ev("perturbation", perturbation="displace", cube="blue", t_s=1.0),
-        ev("perturbation", perturbation="drop", action="stack(blue, green)", cube="blue", to=[0.3, 0.1, 0.025]),
-        ev("check", check="post", action="stack(blue, green)", ok=False,
-           failed=["is_above(blue, green) expected true"]),  # fmt: skip
+        ev(
+            "perturbation",
+            perturbation="drop",
+            action="stack(blue, green)",
+            cube="blue",
+            to=[0.3, 0.1, 0.025],
+        ),
+        ev(
+            "check",
+            check="post",
+            action="stack(blue, green)",
+            ok=False,
+            failed=["is_above(blue, green) expected true"],
+        ),
         ev("stop", outcome="replan-budget"),
     ]
     assert explain(world(events)).kind == "drop"
@@ -134,10 +163,19 @@ def test_a_failed_post_check_blames_its_own_actions_fault_over_an_earlier_one():
 def test_open_loop_blames_the_earliest_fault_of_an_action_meant_for_an_unmet_atom():
     events = [
         ev("perturbation", perturbation="drop", action="release(blue)", cube="blue"),  # harmless
-        ev("perturbation", perturbation="placement_error", action="stack(green, red)", cube="green",
-           magnitude_m=0.04),  # fmt: skip
+        ev(
+            "perturbation",
+            perturbation="placement_error",
+            action="stack(green, red)",
+            cube="green",
+            magnitude_m=0.04,
+        ),
         ev("perturbation", perturbation="drop", action="stack(blue, green)", cube="blue"),
-        ev("stop", outcome="goal-not-reached", goal_unmet=["is_above(blue, green)", "is_above(green, red)"]),
+        ev(
+            "stop",
+            outcome="goal-not-reached",
+            goal_unmet=["is_above(blue, green)", "is_above(green, red)"],
+        ),
     ]
     cause = explain(world(events, "goal-not-reached"))
     assert cause.kind == "placement_error" and "stack(green, red)" in cause.text
@@ -150,14 +188,19 @@ def test_without_a_perturbation_a_failed_skill_or_the_stop_is_the_cause():
     cause = explain(world(planner, "planner"))
     assert cause.kind == "planner" and "timed out" in cause.text
     assert explain({"world": 1, "outcome": "success", "events": []}).kind == "success"
-    assert cause_counts([world(skill), world(planner, "planner"), world(skill)]) == {"skill": 2, "planner": 1}
+    assert cause_counts([world(skill), world(planner, "planner"), world(skill)]) == {
+        "skill": 2,
+        "planner": 1,
+    }
 
 
 # --- compact results ----------------------------------------------------------------------
 
 
 def mode_result(logs):
-    return ModeResult("error-handling", len(logs), sum(g.success for g in logs), 0.0, 0, 0, {}, 1.0, 0, logs)
+    return ModeResult(
+        "error-handling", len(logs), sum(g.success for g in logs), 0.0, 0, 0, {}, 1.0, 0, logs
+    )
 
 
 def test_successful_worlds_are_summarised_and_failed_ones_kept_in_full():
@@ -179,7 +222,9 @@ def test_a_summarised_successful_world_is_small_enough_for_65536_worlds():
     events = [ev("plan", status="solved", plan=["unstack(blue, red)"] * 6)]
     events += [ev("check", check="pre", action="pick(a)", ok=True, t_s=1.0)] * 12
     events += [ev("action", action="pick(a)", status="done", steps=1500, t_s=2.0)] * 6
-    log = WorldLog(123456, [*events, ev("stop", outcome="success", goal_met=6)], "success", 0, 6, 9000)
+    log = WorldLog(
+        123456, [*events, ev("stop", outcome="success", goal_met=6)], "success", 0, 6, 9000
+    )
     full = len(json.dumps(log.to_json()))
     small = len(json.dumps(log.to_json(events=False)))
     assert small < 200 and small * 8 < full
@@ -238,3 +283,48 @@ def test_a_replay_is_a_recording_with_its_events(tmp_path):
 def test_pose_buffers_beyond_the_memory_bound_are_refused_in_one_line():
     with pytest.raises(BatchLfdError, match="replay recording: 4000000 worlds need more than"):
         PoseRecorder(4_000_000, 8, 0.002, every_frames=1, choice=ReplayChoice())
+
+
+# --- the command line ---------------------------------------------------------------------
+
+
+def test_stats_replay_writes_a_replay_of_each_failed_world_beside_the_results(tmp_path, capsys):
+    from batchlfd.cli import main
+
+    out = tmp_path / "run"
+    args = ["stats", "--goal", "goal1", "--worlds", "1", "--perturb", "drop=1", "--dt-ms", "4",
+            "--planner", "pyperplan", "--out", f"{out}/", "--replay", "--replay-every-ms", "100"]  # fmt: skip
+    assert main(args) == 0
+    assert "caused by drop 1" in capsys.readouterr().out
+    data = load_results(out / "results.json")
+    for mode, result in data["goals"]["goal1"].items():
+        for w in result["per_world"]:
+            if w["outcome"] == "success":
+                assert "replay" not in w and "events" not in w
+                continue
+            demo = load_demonstration(out / w["replay"])
+            meta = demo.meta["replay"]
+            assert (meta["goal"], meta["mode"], meta["rollout"]) == ("goal1", mode, w["world"])
+            assert meta["events"] == w["events"] and meta["outcome"] == w["outcome"]
+            assert demo.rate_hz == pytest.approx(10.0)
+            assert demo.t_s[-1] == pytest.approx(w["steps"] * 0.004, abs=0.1)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--replay"], "--replay needs --out"),
+        (
+            ["--replay", "--out", "{tmp}/r/", "--replay-every-ms", "30"],
+            "multiple of the 20 ms control frame",
+        ),
+        (["--replay", "x", "--out", "{tmp}/r/"], "expected failed, all, or rollout numbers"),
+    ],
+)
+def test_bad_replay_options_are_one_line_errors(tmp_path, capsys, extra, message):
+    from batchlfd.cli import main
+
+    args = ["stats", "--goal", "goal1", "--worlds", "1", *[a.format(tmp=tmp_path) for a in extra]]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1

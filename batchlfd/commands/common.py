@@ -73,7 +73,9 @@ def scenario_with_goal(args, scenario):
         from batchlfd.plan.goal_scene import goal_from_file, with_goal
 
         args.goal = "scene"
-        return with_goal(scenario, args.goal, goal_from_file(args.goal_from, args.goal_at, scenario))
+        return with_goal(
+            scenario, args.goal, goal_from_file(args.goal_from, args.goal_at, scenario)
+        )
     if args.goal_at is not None:
         raise UsageError("--goal-at needs --goal-from")
     return scenario
@@ -155,3 +157,31 @@ def load_schemas(args, scenario):
             )
         schemas = learn_from_files(demos)[0].schemas
     return schemas, build_domain(schemas)
+
+
+def replay_arguments(s: argparse.ArgumentParser, *, into: str) -> None:
+    """--replay (which rollouts' poses to record) and how often (run and stats)."""
+    from batchlfd.arguments import positive_float, whole
+
+    if into == "dir":
+        s.add_argument("--replay", metavar="DIR",
+                       help="record each mode's world (cube and gripper poses, events) as a replay in DIR")  # fmt: skip
+    else:
+        s.add_argument("--replay", nargs="?", const="failed", metavar="WHICH",
+                       help="with --out, record pose replays of failed rollouts (or: all, or rollout "
+                       "numbers like 3,17) beside the results")  # fmt: skip
+        s.add_argument("--replay-limit", type=whole, default=20,
+                       help="replays kept per shard of a goal and mode, failed or all (default 20)")  # fmt: skip
+    s.add_argument("--replay-every-ms", type=positive_float, default=20.0,
+                   help="record a replay frame this often (ms, a multiple of the 20 ms control frame)")  # fmt: skip
+
+
+def replay_frames(every_ms: float, config) -> int:
+    """Control frames between replay frames, from --replay-every-ms."""
+    frame_ms = config.frame_dt_s * 1e3
+    frames = round(every_ms / frame_ms)
+    if frames < 1 or abs(frames * frame_ms - every_ms) > 1e-6:
+        raise UsageError(
+            f"--replay-every-ms {every_ms:g}: must be a multiple of the {frame_ms:g} ms control frame"
+        )
+    return frames

@@ -10,18 +10,27 @@ from batchlfd.commands.common import (
     console,
     goal_names,
     load_schemas,
+    output_dir,
     perturbation_spec,
+    replay_arguments,
+    replay_frames,
     scenario_with_goal,
     world_arguments,
 )
 
 
 def cmd_run(args) -> int:
+    from pathlib import Path
+
+    from batchlfd.execute.replay import ReplayChoice, write_replays
+    from batchlfd.execute.sim.config import SimConfig
     from batchlfd.execute.stats import run_goal
     from batchlfd.plan.planner import Planner
     from batchlfd.report import event_line
     from batchlfd.scenario import load_scenario
 
+    replay_dir = output_dir(Path(args.replay), "--replay") if args.replay else None
+    every = replay_frames(args.replay_every_ms, SimConfig())
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goal = goal_names(args.goal, scenario)[0]
     spec = perturbation_spec(args.perturb, scenario)
@@ -39,13 +48,19 @@ def cmd_run(args) -> int:
     console.print("building the simulation (the first run compiles kernels)...")
     result = run_goal(
         scenario, goal, schemas, 1, spec, args.seed, device, args.max_replans, planner,
-        on_event=show,
+        on_event=show, replay=ReplayChoice("all") if replay_dir else None, replay_every=every,
     )  # fmt: skip
     for mode, m in result.items():
         log = m.logs[0]
         console.print(
-            f"{mode}: {log.outcome} after {log.actions} actions, {log.replans} replans", markup=False
+            f"{mode}: {log.outcome} after {log.actions} actions, {log.replans} replans",
+            markup=False,
         )
+        if replay_dir is not None:
+            for path in write_replays(
+                m, replay_dir, replay_dir, goal, mode, scenario, {"seed": args.seed}
+            ):
+                console.print(f"  replay: {path}", markup=False)
     return 0 if result["error-handling"].logs[0].success else 5
 
 
@@ -54,4 +69,5 @@ def add_parsers(sub) -> None:
     ``stats`` (:func:`~batchlfd.commands.common.world_arguments`), then its own."""
     s = sub.add_parser("run", help="execute one world with error handling, printing its event log")
     world_arguments(s, several_goals=False, device_default="cpu", device_help="cpu or cuda[:N]")
+    replay_arguments(s, into="dir")
     s.set_defaults(func=cmd_run)

@@ -19,6 +19,8 @@ from batchlfd.commands.common import (
     output_dir,
     output_file,
     perturbation_spec,
+    replay_arguments,
+    replay_frames,
     scenario_with_goal,
     sim_config,
     world_arguments,
@@ -43,6 +45,7 @@ def cmd_stats(args) -> int:
     _check_counts(args)
     results_path, shard_dir = _stats_outputs(args.out) if args.out else (None, None)
     config = sim_config(args.dt_ms)
+    replay = _replay_settings(args, config, results_path)
     if args.goal_from and args.resume:
         raise UsageError("--resume takes a scenario goal (--goal), not --goal-from")
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
@@ -66,6 +69,7 @@ def cmd_stats(args) -> int:
         planner = Planner(domain, scenario.cube_names, args.planner)
         batch = _open_batch(args, scenario, goals, spec, planner, device, kind, actors,
                             results_path, shard_dir)  # fmt: skip
+        batch.replay = replay
         try:
             with sigterm_interrupts():
                 if actors is None:
@@ -93,7 +97,24 @@ def _check_counts(args) -> None:
     if args.ray_actors is not None and args.ray is None:
         raise UsageError("--ray-actors needs --ray")
     if args.resume and not args.out:
-        raise UsageError("--resume needs --out: the run's directory, or the FILE.json beside its FILE.shards/")
+        raise UsageError(
+            "--resume needs --out: the run's directory, or the FILE.json beside its FILE.shards/"
+        )
+
+
+def _replay_settings(args, config, results_path):
+    """(ReplayChoice, control frames between replay frames, the replays' folder) of
+    --replay, or None."""
+    from batchlfd.execute.replay import ReplayChoice
+
+    if args.replay is None:
+        return None
+    if results_path is None:
+        raise UsageError("--replay needs --out: the replays are written beside the results")
+    folder = results_path.with_name(results_path.stem + ".replays")
+    output_dir(folder, "--replay")
+    choice = ReplayChoice.parse(args.replay, limit=args.replay_limit)
+    return choice, replay_frames(args.replay_every_ms, config), folder
 
 
 def available_memory_bytes() -> int | None:
@@ -130,7 +151,11 @@ def _stats_outputs(out: str) -> tuple[Path, Path]:
         directory = output_dir(path, "--out")
         return output_file(directory / "results.json", "--out"), directory
     results = output_file(path, "--out")
-    shards = results.with_suffix(".shards") if results.suffix else results.with_name(results.name + ".shards")
+    shards = (
+        results.with_suffix(".shards")
+        if results.suffix
+        else results.with_name(results.name + ".shards")
+    )
     return results, output_dir(shards, "--out")
 
 
@@ -159,14 +184,25 @@ class _Batch:
     device: str  # as reported: the device, or ray:KIND
     extra: dict  # the results' shards and ray sections
     written: set[str] = field(default_factory=set)  # goals whose results were written
+    replay: tuple | None = None  # (ReplayChoice, frames between replay frames, folder)
 
     def finished(self, done) -> None:
-        """A shard is in: keep its file; once a goal is whole, rewrite the results."""
+        """A shard is in: write its replays and keep its file; once a goal is whole, rewrite
+        the results."""
+        if self.replay is not None and done.result.replays:
+            from batchlfd.execute.replay import write_replays
+
+            write_replays(done.result, self.replay[2], self.results_path.parent, done.shard.goal,
+                          done.shard.mode, self.scenario, {"seed": self.args.seed})  # fmt: skip
         if self.store is not None:
             self.store.write(done)
         self.results.add(done)
         goal = done.shard.goal
-        if self.results_path is not None and self.results.goal_done(goal) and goal not in self.written:
+        if (
+            self.results_path is not None
+            and self.results.goal_done(goal)
+            and goal not in self.written
+        ):
             self.written.add(goal)
             self.write(self.results.per_goal())
 
@@ -204,7 +240,9 @@ def _open_batch(args, scenario, goals, spec, planner, device, kind, actors, resu
     if actors is not None:
         extra["ray"] = {"address": args.ray or "local", "actors": actors, "device": kind}
     shown_device = device if actors is None else f"ray:{kind}"
-    return _Batch(args, scenario, goals, plan, slots, results, store, results_path, shown_device, extra)
+    return _Batch(
+        args, scenario, goals, plan, slots, results, store, results_path, shown_device, extra
+    )
 
 
 def _interrupted(batch: _Batch) -> int:
@@ -267,9 +305,12 @@ def _stats_here(args, scenario, spec, device, config, schemas, planner, batch: _
                 args.max_replans, planner, sim_worlds=sim, progress=report,
                 jitter_m=args.start_jitter_m, batch=slots, modes=(shard.mode,),
                 rollouts=(shard.start, shard.stop),
+                **({"replay": batch.replay[0], "replay_every": batch.replay[1]} if batch.replay else {}),
             )  # fmt: skip
             base[(shard.goal, shard.mode)] += shard.rollouts
-            batch.finished(ShardResult(shard, res[shard.mode], started, time.time(), worker_name(device)))
+            batch.finished(
+                ShardResult(shard, res[shard.mode], started, time.time(), worker_name(device))
+            )
 
 
 def _stats_on_ray(args, scenario, spec, device, config, schemas, actors, kind, batch: _Batch,
@@ -288,6 +329,7 @@ def _stats_on_ray(args, scenario, spec, device, config, schemas, actors, kind, b
         planner_workers=max(1, default_workers() // actors), spec=spec, seed=args.seed,
         max_replans=args.max_replans, jitter_m=args.start_jitter_m, config=config, slots=batch.slots,
         device=device, worlds=args.worlds,
+        replay=batch.replay[0] if batch.replay else None, replay_every=batch.replay[1] if batch.replay else 1,
     )  # fmt: skip
     resumed = [s for s in plan if s in results.done]
     with ray_stats.ClusterProgress(out_console, plan, args.worlds, resumed) as progress:
@@ -313,6 +355,14 @@ def add_parsers(sub) -> None:
         help="write results (per-world outcomes included) as JSON, and each finished "
         "shard at once: FILE.json with its shards in FILE.shards/, or DIR/ (results.json)",
     )
+    s.add_argument(
+        "--events",
+        choices=("failed", "all"),
+        default="failed",
+        help="per-world events kept in the results: of failed worlds, successful ones "
+        "summarised (default), or of all",
+    )
+    replay_arguments(s, into="results")
     s.add_argument(
         "--resume",
         action="store_true",

@@ -46,7 +46,10 @@ def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=
         "start_jitter_m": args.start_jitter_m,
         "dt_ms": args.dt_ms,
         "goals": {
-            g: {m: r.to_json(with_worlds) for m, r in modes.items()}
+            g: {
+                m: r.to_json(with_worlds, events=getattr(args, "events", "all"))
+                for m, r in modes.items()
+            }
             for g, modes in per_goal.items()
         },
         **(extra or {}),
@@ -60,5 +63,7 @@ def write_results(args, scenario, device, per_goal, unfinished=(), path=None, sl
     keeps every goal already finished, and says which it left out (`unfinished_goals`)."""
     from batchlfd.files import atomic_write_text
 
-    result = results_json(args, scenario, device, per_goal, unfinished=unfinished, slots=slots, extra=extra)
+    result = results_json(
+        args, scenario, device, per_goal, unfinished=unfinished, slots=slots, extra=extra
+    )
     atomic_write_text(path or args.out, json.dumps(result) + "\n")

@@ -180,6 +180,8 @@ class WorkerSetup:
     slots: int  # worlds each actor simulates at once
     device: str  # the actor's Warp device
     worlds: int  # rollouts per goal and mode in the whole run
+    replay: object = None  # batchlfd.execute.replay.ReplayChoice, or None
+    replay_every: int = 1  # control frames between replay frames
 
 
 class RolloutWorker:
@@ -242,6 +244,7 @@ class RolloutWorker:
             s.scenario, shard.goal, list(s.schemas), s.worlds, s.spec, s.seed, self.sim.device,
             s.max_replans, self.planner, sim_worlds=self.sim, progress=progress, jitter_m=s.jitter_m,
             modes=(shard.mode,), batch=s.slots, rollouts=(shard.start, shard.stop),
+            replay=s.replay, replay_every=s.replay_every,
         )  # fmt: skip
         return ShardResult(shard, res[shard.mode], started, time.time(), self.name)
 

@@ -13,6 +13,7 @@ its header under ``"replay"``: the TUI plays it in the Demonstration tab's views
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -209,3 +210,20 @@ def save_replay(
         },
     )
     save_demonstration(demo, path, digits=4)
+
+
+def write_replays(
+    result, directory: Path, base: Path, goal: str, mode: str, scenario, about: dict
+) -> list[Path]:
+    """Write the replays a mode's result kept (``ModeResult.replays``) into `directory`,
+    and give each rollout's log its path relative to `base` (the results file's folder)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for replay in result.replays:
+        path = directory / replay_name(goal, mode, replay.rollout)
+        save_replay(replay, path, scenario.cube_names, scenario.edges_m,
+                    {"scenario": scenario.name, "goal": goal, "mode": mode, **about})  # fmt: skip
+        replay.log.replay = os.path.relpath(path, base)
+        paths.append(path)
+    result.replays = []  # written: the poses need not stay in memory
+    return paths

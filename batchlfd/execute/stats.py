@@ -56,6 +56,13 @@ class ModeResult:
     batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
     replays: list = field(default_factory=list)  # batchlfd.execute.replay.Replay, kept ones
 
+    def causes(self) -> dict[str, int]:
+        """Failed rollouts by cause (`batchlfd.execute.explain`), most frequent first."""
+        from batchlfd.execute.explain import explain
+
+        counts = Counter(explain(log.to_json()).kind for log in self.logs if not log.success)
+        return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
     @property
     def rate(self) -> float:
         return self.successes / self.worlds if self.worlds else 0.0
@@ -86,15 +93,12 @@ class ModeResult:
         }
         if with_worlds:
             worlds = []
-            causes: Counter = Counter()
             for log in self.logs:
                 entry = log.to_json(events=events == "all" or not log.success)
                 if not log.success:
-                    cause = explain(log.to_json())
-                    entry["cause"] = cause.to_json()
-                    causes[cause.kind] += 1
+                    entry["cause"] = explain(log.to_json()).to_json()
                 worlds.append(entry)
-            out["causes"] = dict(sorted(causes.items(), key=lambda kv: (-kv[1], kv[0])))
+            out["causes"] = self.causes()
             out["events_kept"] = events
             out["per_world"] = worlds
         return out
@@ -107,7 +111,15 @@ class ModeResult:
 
         steps = list(rollout_steps) if rollout_steps is not None else [0] * len(data["per_world"])
         logs = [
-            WorldLog(w["world"], list(w["events"]), w["outcome"], w["replans"], w["actions"], n)
+            WorldLog(
+                w["world"],
+                list(w["events"]),
+                w["outcome"],
+                w["replans"],
+                w["actions"],
+                n,
+                replay=w.get("replay"),
+            )
             for w, n in zip(data["per_world"], steps, strict=True)
         ]
         return cls(
@@ -279,9 +291,15 @@ def print_stats(console, per_goal: dict, header: str) -> None:
             lo, hi = wilson_interval(m.successes, m.worlds)
             mode = "handled" if m.mode == "error-handling" else "open"
             if m.failures:
+                causes = m.causes()
                 failures.append(
                     f"  {escape(goal)} {mode}: "
                     + ", ".join(f"{escape(k)} {v}" for k, v in sorted(m.failures.items()))
+                    + (
+                        "; caused by " + ", ".join(f"{escape(k)} {v}" for k, v in causes.items())
+                        if causes
+                        else ""
+                    )
                 )
             t.add_row(
                 escape(goal),
