@@ -120,19 +120,13 @@ def world_arguments(s: argparse.ArgumentParser, *, several_goals: bool, device_d
 
 def perturbation_spec(text: str, scenario):
     """--perturb: a preset of the scenario, or name=rate[:magnitude],..."""
-    from batchlfd.execute.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.batch import BatchError
+    from batchlfd.execute.batch import perturbation_spec as spec_of
 
-    preset = scenario.perturbation_presets.get(text)
-    spec_text = preset if preset is not None else text
-    if preset is None and "=" not in text:
-        known = ", ".join(scenario.perturbation_presets) or "none"
-        raise UsageError(
-            f"--perturb: {text!r} is neither a preset of {scenario.name} ({known}) nor name=rate[:magnitude],..."
-        )
     try:
-        return PerturbationSpec.parse(spec_text)
-    except ValueError as exc:
-        raise UsageError(f"--perturb: {exc}") from None
+        return spec_of(text, scenario, label="--perturb")
+    except BatchError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def load_schemas(args, scenario):

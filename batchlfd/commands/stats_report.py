@@ -33,28 +33,18 @@ def report_stats(args, scenario, device, slots, per_goal, unfinished=(), results
 
 def results_json(args, scenario, device, per_goal, with_worlds=True, unfinished=(), slots=None,
                  extra=None) -> dict:  # fmt: skip
-    """The statistics as JSON; `unfinished` names the goals an interrupt left out."""
-    interrupted = {"interrupted": True, "unfinished_goals": list(unfinished)} if unfinished else {}
-    return {
-        "scenario": scenario.name,
-        "worlds": args.worlds,
-        "batch": slots if slots is not None else min(args.batch or args.worlds, args.worlds),
-        "perturb": args.perturb,
-        "seed": args.seed,
-        "device": device,
-        "max_replans": args.max_replans,
-        "start_jitter_m": args.start_jitter_m,
-        "dt_ms": args.dt_ms,
-        "goals": {
-            g: {
-                m: r.to_json(with_worlds, events=getattr(args, "events", "all"))
-                for m, r in modes.items()
-            }
-            for g, modes in per_goal.items()
-        },
-        **(extra or {}),
-        **interrupted,
-    }
+    """The statistics as JSON (`batchlfd.execute.batch.results_json` with the options of
+    ``stats``); `unfinished` names the goals an interrupt left out."""
+    from batchlfd.execute.batch import BatchParameters
+    from batchlfd.execute.batch import results_json as batch_json
+
+    params = BatchParameters(
+        goals=tuple(per_goal), worlds=args.worlds, perturb=args.perturb, seed=args.seed,
+        device=device, planner=args.planner, max_replans=args.max_replans,
+        start_jitter_m=args.start_jitter_m, dt_ms=args.dt_ms, batch=args.batch, extra=extra or {},
+    )  # fmt: skip
+    return batch_json(params, scenario, device, per_goal, unfinished, with_worlds,
+                      events=getattr(args, "events", "failed"), slots=slots)  # fmt: skip
 
 
 def write_results(args, scenario, device, per_goal, unfinished=(), path=None, slots=None,

@@ -52,21 +52,22 @@ class BatchParameters:
         return min(self.batch or self.worlds, self.worlds)
 
 
-def perturbation_spec(text: str, scenario: Scenario):
-    """The PerturbationSpec of a preset name of ``scenario`` or of ``name=rate[:magnitude],...``."""
+def perturbation_spec(text: str, scenario: Scenario, label: str = "perturbations"):
+    """The PerturbationSpec of a preset name of ``scenario`` or of ``name=rate[:magnitude],...``;
+    a BatchError starting with `label` otherwise."""
     from batchlfd.execute.sim.perturbations import PerturbationSpec
 
     preset = scenario.perturbation_presets.get(text)
     if preset is None and "=" not in text:
         known = ", ".join(scenario.perturbation_presets) or "none"
         raise BatchError(
-            f"perturbations: {text!r} is neither a preset of {scenario.name} ({known}) "
+            f"{label}: {text!r} is neither a preset of {scenario.name} ({known}) "
             "nor name=rate[:magnitude],..."
         )
     try:
         return PerturbationSpec.parse(preset if preset is not None else text)
     except ValueError as exc:
-        raise BatchError(f"perturbations: {exc}") from None
+        raise BatchError(f"{label}: {exc}") from None
 
 
 def available_devices() -> list[str]:
@@ -102,21 +103,28 @@ def results_json(
     device: str,
     per_goal: dict[str, dict[str, ModeResult]],
     unfinished: Sequence[str] = (),
+    with_worlds: bool = True,
+    events: str = "failed",
+    slots: int | None = None,
 ) -> dict:
     """The results in the shape of ``stats --out``; ``unfinished`` names the goals a
-    cancellation left incomplete."""
+    cancellation or an interrupt left incomplete; `with_worlds` and `events` as in
+    `ModeResult.to_json`; `slots`, the worlds simulated at once, if not `params.slots`."""
     interrupted = {"interrupted": True, "unfinished_goals": list(unfinished)} if unfinished else {}
     return {
         "scenario": scenario.name,
         "worlds": params.worlds,
-        "batch": params.slots,
+        "batch": params.slots if slots is None else slots,
         "perturb": params.perturb,
         "seed": params.seed,
         "device": device,
         "max_replans": params.max_replans,
         "start_jitter_m": params.start_jitter_m,
         "dt_ms": params.dt_ms,
-        "goals": {g: {m: r.to_json() for m, r in modes.items()} for g, modes in per_goal.items()},
+        "goals": {
+            g: {m: r.to_json(with_worlds, events=events) for m, r in modes.items()}
+            for g, modes in per_goal.items()
+        },
         **params.extra,
         **interrupted,
     }
