@@ -18,12 +18,14 @@ from textual.widgets import Footer, TabbedContent, TabPane
 
 from batchlfd.tui.commands import BatchlfdCommands
 from batchlfd.tui.messages import JumpToFrames, Relearned, SceneGoal
+from batchlfd.tui.replays import ReplayError, load_replay
 from batchlfd.tui.screens.actions import ActionsPane
 from batchlfd.tui.screens.demo import DemoPane
 from batchlfd.tui.screens.domain import DomainPane
 from batchlfd.tui.screens.help import HelpScreen
 from batchlfd.tui.screens.plan import PlanPane
 from batchlfd.tui.screens.record import RecordPane
+from batchlfd.tui.screens.replay import ReplayScreen
 from batchlfd.tui.screens.rollouts import RolloutsPane
 from batchlfd.tui.session import Session, load_session
 
@@ -62,9 +64,10 @@ class BatchlfdApp(App):
 
     def __init__(
         self, session: Session, results: str | None = None, record_dir: str | Path | None = None,
-        planner_times: str | Path | None = None,
+        planner_times: str | Path | None = None, replay: str | Path | None = None,
     ) -> None:  # fmt: skip
         super().__init__()
+        self.replay = replay  # a pose replay shown over the tabs at start-up
         self.session = session
         self.results = results
         self.record_dir = record_dir
@@ -91,6 +94,18 @@ class BatchlfdApp(App):
 
     def on_mount(self) -> None:
         self.focus_pane("demo")
+        if self.replay is not None:
+            self.open_replay(self.replay)
+
+    def open_replay(self, path: str | Path) -> bool:
+        """The replay view of a pose replay file; a missing or malformed one is notified."""
+        try:
+            replay = load_replay(path)
+        except ReplayError as exc:
+            self.notify(str(exc), severity="error", title="replay")
+            return False
+        self.push_screen(ReplayScreen(replay, self.session.scenario))
+        return True
 
     def on_unmount(self) -> None:
         self.session.close()  # the planner worker process, a plan under way in it included
@@ -142,6 +157,7 @@ class BatchlfdApp(App):
         sections = {
             "everywhere": [b for b in self.BINDINGS if b.description],
             **{title: list(PANES[tab].BINDINGS) for tab, title in self.TABS},
+            "Replay": list(ReplayScreen.BINDINGS),
         }
         self.push_screen(HelpScreen(sections))
 
@@ -196,13 +212,14 @@ def make_app(
     planner: str = "pyperplan",
     record_dir: str | Path | None = None,
     planner_times: str | Path | None = None,
+    replay: str | Path | None = None,
 ) -> BatchlfdApp:
     """Load and learn everything (the slow part, before the UI starts) and build the app.
     ``demos``: exactly these recordings (None: the shipped ones); ``record_dir``: where the
     Record screen saves (None: ``recordings/`` under the working directory, made at the first
     save); ``planner_times``: a ``batchlfd bench planner`` JSON, shown as Fig. 7 on the Plan
-    screen (None: the screen offers to open one, key t)."""
+    screen (None: the screen offers to open one, key t); ``replay``: a pose replay file
+    (``batchlfd stats`` with replays), opened in the replay view over the tabs."""
     session = load_session(scenario, demos, domain, planner)
-    return BatchlfdApp(
-        session, str(results) if results is not None else None, record_dir, planner_times
-    )
+    path = str(results) if results is not None else None
+    return BatchlfdApp(session, path, record_dir, planner_times, replay=replay)

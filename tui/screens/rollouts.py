@@ -32,6 +32,7 @@ from batchlfd.execute.results import ResultsError, load_results
 from batchlfd.execute.stats import wilson_interval
 from batchlfd.files import atomic_write_text
 from batchlfd.report import event_line
+from batchlfd.tui.replays import ReplayError, world_replay_path
 from batchlfd.tui.screens.batch import BatchFormScreen, BatchRequest
 from batchlfd.tui.widgets.interval_chart import IntervalChart
 from batchlfd.tui.worlds import (
@@ -91,6 +92,7 @@ class RolloutsPane(Vertical, can_focus=True):
         Binding("n", "new_batch", "New batch"),
         Binding("x", "cancel_batch", "Cancel batch"),
         Binding("f", "filter(1)", "Filter"),
+        Binding("r", "replay", "Replay"),
         Binding("F,shift+f", "filter(-1)", "Previous filter", key_display="shift+f", show=False),
         Binding("s", "sort(1)", "Sort", show=False),
         Binding("S,shift+s", "sort(-1)", "Previous sort", key_display="shift+s", show=False),
@@ -328,6 +330,23 @@ class RolloutsPane(Vertical, can_focus=True):
 
     def action_worlds(self) -> None:
         self.query_one("#worlds", DataTable).focus()
+
+    def action_replay(self) -> None:
+        """The highlighted world's pose replay (its ``"replay"`` file) in the replay view."""
+        worlds = self.query_one("#worlds", DataTable)
+        if not worlds.row_count:
+            self.notify("no world to replay", title="replay")
+            return
+        row = self.rows[int(worlds.coordinate_to_cell_key(worlds.cursor_coordinate).row_key.value)]
+        try:
+            path = world_replay_path(row.raw, self.results_path)
+        except ReplayError as exc:
+            self.notify(str(exc), severity="error", title="replay")
+            return
+        if path is None:
+            self.notify(f"{COLUMNS['world'](row)}: no replay was kept for it", title="replay")
+        else:
+            self.app.open_replay(path)
 
     def action_chart(self) -> None:
         self.toggle_class("-chart")
