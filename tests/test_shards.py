@@ -29,7 +29,7 @@ CARRY = np.array([0.17, 0.0, 0.2])
 
 # The run every Newton test here (and tests/test_ray.py) compares with: 4 rollouts of goal1
 # with the default perturbations, all 4 worlds at once, one shard per mode.
-REFERENCE = ["stats", "--goal", "goal1", "--worlds", "4", "--perturb", "default",
+REFERENCE = ["stats", "--goal", "goal1", "--worlds", "4", "--perturb", "default", "--events", "all",
              "--planner", "pyperplan", "--dt-ms", "4", "--format", "json"]  # fmt: skip
 
 

@@ -27,216 +27,20 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from batchlfd.execute.monitor import Observer, View, check_result, merge_views
+from batchlfd.execute.perturbation_log import PerturbationLog, xyz
+from batchlfd.execute.slots import Slots, free_spot, release_spots
+from batchlfd.execute.worldlog import OUTCOMES, WorldLog
 from batchlfd.learn.learning import ActionSchema
-from batchlfd.learn.symbolic import GroundLiteral, effects, failed, preconditions
+from batchlfd.learn.symbolic import effects, preconditions
 from batchlfd.plan.planner import Planner
 from batchlfd.plan.solve import PlanStep
-from batchlfd.symbols import Atom, State, atom_text, dead_end_situations, state_of
+from batchlfd.symbols import Atom, State, atom_text, dead_end_situations
 
-OUTCOMES = (
-    "success",
-    "unsolvable",
-    "replan-budget",
-    "physics",
-    "planner",
-    "goal-not-reached",
-    "action-limit",
-)
-
-
-@dataclass
-class WorldLog:
-    """What happened in one rollout: events (dicts, JSON-ready) and the outcome.
-
-    `clock`, set by the executor while the rollout runs, gives its simulated time (s); each
-    event gets it as ``t_s``."""
-
-    world: int
-    events: list[dict] = field(default_factory=list)
-    outcome: str = ""
-    replans: int = 0
-    actions: int = 0
-    steps: int = 0  # physics steps from the rollout's start to its stop (its world-steps)
-    listener: Callable[[int, dict], None] | None = field(default=None, repr=False, compare=False)
-    clock: Callable[[], float] | None = field(default=None, repr=False, compare=False)
-    replay: str | None = None  # its pose replay's path, relative to the results file
-
-    @property
-    def success(self) -> bool:
-        return self.outcome == "success"
-
-    def add(self, kind: str, **data) -> dict:
-        event = {"kind": kind, **data}
-        if self.clock is not None:
-            event["t_s"] = round(self.clock(), 3)
-        self.events.append(event)
-        if self.listener is not None:
-            self.listener(self.world, event)
-        return event
-
-    def to_json(self, events: bool = True) -> dict:
-        """Its entry in a results file: with its events, or (``events=False``) a summary
-        of them (counts of perturbations by kind, failed checks, plans)."""
-        out = {
-            "world": self.world,
-            "outcome": self.outcome,
-            "replans": self.replans,
-            "actions": self.actions,
-            "steps": self.steps,
-        }
-        if self.replay is not None:
-            out["replay"] = self.replay
-        if events:
-            out["events"] = self.events
-        else:
-            out["summary"] = self.summary()
-        return out
-
-    def summary(self) -> dict:
-        kinds = Counter(e.get("perturbation") for e in self.events if e["kind"] == "perturbation")
-        return {
-            "events": len(self.events),
-            "perturbations": dict(sorted(kinds.items())),
-            "failed_checks": sum(e["kind"] == "check" and not e["ok"] for e in self.events),
-            "plans": sum(e["kind"] == "plan" for e in self.events),
-        }
-
-
-def literal_failure(lit: GroundLiteral) -> str:
-    pred, args = lit.atom
-    return f"{pred}({', '.join(args)}) expected {'true' if lit.value else 'false'}"
-
-
-def check_result(lits: list[GroundLiteral], state: State) -> tuple[bool, list[str]]:
-    """(every literal holds, the texts of those that do not) on an observed state."""
-    bad = failed(lits, state)
-    return not bad, [literal_failure(b) for b in bad]
-
-
-def state_difference(seen: State, true: State) -> list[str]:
-    """What an observation got wrong: ``+atom`` seen but not true, ``-atom`` true but not seen."""
-    return [f"+{atom_text(a)}" for a in sorted(seen - true)] + [
-        f"-{atom_text(a)}" for a in sorted(true - seen)
-    ]
-
-
-def _xyz(p) -> list[float]:
-    return [round(float(v), 3) for v in p]
-
-
-class Observer:
-    """Observed symbolic states of every world, from one predicate launch; identical
-    predicate rows share one State object (so grouping by state is cheap)."""
-
-    def __init__(self, evaluator, cube_names: Sequence[str]) -> None:
-        self.evaluator = evaluator
-        self.cube_names = tuple(cube_names)
-        self._memo: dict[bytes, State] = {}
-
-    def states(self, obs, which: Sequence[int] | None = None) -> list[State | None]:
-        """One State per world (all worlds are evaluated in one launch); with `which`, only
-        those worlds' States are built and the others are None."""
-        held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
-        t = self.evaluator.evaluate(
-            obs.cube_pos_m,
-            obs.cube_quat_xyzw,
-            obs.hand_pos_m,
-            np.asarray(obs.hand_closed, np.int32),
-            held,
-        )
-        w = t.batch
-        rows = np.concatenate(
-            [
-                t.interactable,
-                t.grasped,
-                t.reachable,
-                t.on_table,
-                t.above.reshape(w, -1),
-                t.in_touch.reshape(w, -1),
-                t.gripper_empty[:, None],
-            ],
-            axis=1,
-        )
-        packed = np.packbits(rows, axis=1)
-        out: list[State | None] = [None] * w
-        for b in range(w) if which is None else which:
-            key = packed[b].tobytes()
-            st = self._memo.get(key)
-            if st is None:
-                st = state_of(t, b, self.cube_names)
-                self._memo[key] = st
-            out[b] = st
-        return out
-
-
-@dataclass
-class View:
-    """One observation of every world: the true one, what the monitor sees (noisy), and
-    the monitor's symbolic states (built only for the worlds that need one)."""
-
-    true: object
-    seen: object
-    states: list
-
-
-def release_spots(
-    cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1
-) -> np.ndarray:
-    xs = np.arange(area_m[0], area_m[1] + 1e-9, spacing_m)
-    ys = np.arange(area_m[2], area_m[3] + 1e-9, spacing_m)
-    return np.array([(x, y) for x in xs for y in ys])
-
-
-def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.ndarray:
-    """The first spot at least ``clearance_m`` from every cube's xy (a clean table place)."""
-    d = np.linalg.norm(spots[:, None, :] - cube_xy[None, :, :], axis=2).min(axis=1)
-    ok = np.flatnonzero(d >= clearance_m)
-    return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
-
-
-class Slots:
-    """The executor's per-world state: (W,) arrays, one entry per world, a slot that runs
-    one rollout after another (`rollout`: the index of its log)."""
-
-    def __init__(self, w_count: int, step_count: int) -> None:
-        self.rollout = np.arange(w_count)
-        self.active = np.ones(w_count, bool)
-        self.busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
-        self.started = np.zeros(w_count, np.int64)  # step count at its command
-        self.born = np.full(w_count, step_count, np.int64)  # step count at its rollout's start
-        self.plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
-        self.step = np.zeros(w_count, int)
-        self.need_plan = np.ones(w_count, bool)
-        self.unsolvable_seen = np.zeros(w_count, int)
-        self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
-        self.look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
-        self.due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
-        self.ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
-        # The commands decided at this step, sent together before the next physics step.
-        self.kind = np.zeros(w_count, np.int32)
-        self.cube_a = np.zeros(w_count, np.int32)
-        self.cube_b = np.zeros(w_count, np.int32)
-        self.place = np.zeros((w_count, 2), np.float32)
-        # Each world's perturbation events of its current action, completed when it ends.
-        self.armed: list[list[dict]] = [[] for _ in range(w_count)]
-
-    def start(self, worlds: np.ndarray, ids: np.ndarray, step_count: int) -> None:
-        """Worlds `worlds` begin rollouts `ids` (log indices)."""
-        self.rollout[worlds] = ids
-        self.active[worlds], self.busy[worlds] = True, False
-        self.need_plan[worlds], self.due[worlds] = True, True
-        self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
-        self.look_at[worlds], self.born[worlds] = -1, step_count
-        for w in worlds:
-            self.plans[w] = None
-            self.armed[w] = []
-
-    def clear_commands(self) -> None:
-        self.kind[:], self.cube_a[:], self.cube_b[:], self.place[:] = 0, 0, 0, 0
+__all__ = ["OUTCOMES", "BatchExecutor", "Observer", "View", "WorldLog", "merge_views"]
 
 
 class BatchExecutor:
@@ -280,6 +84,11 @@ class BatchExecutor:
         self.on_event = on_event  # called with (world, event) as each event happens
         # A `batchlfd.execute.replay.PoseRecorder`: poses of chosen rollouts, frame by frame.
         self.recorder = recorder
+        self.perturbation_log = None
+        if perturber is not None:
+            self.perturbation_log = PerturbationLog(
+                perturber, worlds, planner.cube_names, self._log
+            )
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
         self.planner_calls = 0
@@ -471,7 +280,7 @@ class BatchExecutor:
         if new.any():
             if self.perturber is not None:
                 self.perturber.before_action(s.kind)
-                self._log_action_faults(np.flatnonzero(new))
+                self.perturbation_log.action_faults(np.flatnonzero(new), s)
             self.worlds.command(s.kind, s.cube_a, s.cube_b, s.place)
             s.clear_commands()
         waiting = s.active & ~s.busy & (s.look_at >= 0)
@@ -499,33 +308,6 @@ class BatchExecutor:
     def _record_frame(self) -> None:
         self.recorder.frame(self.worlds.observe(), self._s.active, self.worlds.step_count)
 
-    def _log_action_faults(self, worlds: np.ndarray) -> None:
-        """The grasp failures, drops and placement errors just drawn for the actions that
-        start in `worlds`, as perturbation events (completed with where the cube went when
-        the action ends)."""
-        spec = self.perturber.spec
-        if spec.grasp_failure[0] <= 0 and spec.drop[0] <= 0 and spec.placement_error[0] <= 0:
-            return
-        from batchlfd.kernels.skills import Fault
-
-        s = self._s
-        fault = self.worlds.fault.numpy()
-        offset = self.worlds.place_offset_m.numpy()
-        for w in worlds:
-            step = s.plans[w][s.step[w]]
-            base = {"action": step.text(), "cube": step.args[0]}
-            if fault[w] & int(Fault.GRASP):
-                s.armed[w].append(
-                    self._log(w).add("perturbation", perturbation="grasp_failure", **base)
-                )
-            if fault[w] & int(Fault.DROP):
-                s.armed[w].append(self._log(w).add("perturbation", perturbation="drop", **base))
-            size = float(np.hypot(*offset[w]))
-            if size > 0:
-                s.armed[w].append(self._log(w).add(
-                    "perturbation", perturbation="placement_error", **base,
-                    magnitude_m=round(size, 4), offset_m=_xyz(offset[w])))  # fmt: skip
-
     # -- Fig. 3: check effects ------------------------------------------------------------
 
     def _check_effects(self, ended, view: View, status) -> View:
@@ -539,7 +321,7 @@ class BatchExecutor:
             step = s.plans[w][s.step[w]]
             log = self._log(w)
             for event in s.armed[w]:  # where the perturbed action left its cube
-                event["to"] = _xyz(view.true.cube_pos_m[w, self.index[event["cube"]]])
+                event["to"] = xyz(view.true.cube_pos_m[w, self.index[event["cube"]]])
             s.armed[w] = []
             log.actions += 1
             log.add("action", action=step.text(), status=self.status_name[int(status[w])],
@@ -552,24 +334,7 @@ class BatchExecutor:
         self.timing["decide"] += time.perf_counter() - t0
         if self.perturber is None:
             return view
-        return self._perturb_between_actions(ended, view)
-
-    def _perturb_between_actions(self, ended, view: View) -> View:
-        acted = np.zeros(self.worlds.world_count, bool)
-        acted[ended] = True
-        displaced, pushed = self.perturber.between_actions(acted, view.true.held)
-        moved = np.flatnonzero(acted & ((displaced >= 0) | (pushed >= 0)))
-        if not len(moved):
-            return view
-        after = self._observe(moved)
-        for w in moved:
-            cube = int(displaced[w] if displaced[w] >= 0 else pushed[w])
-            kind = "displace" if displaced[w] >= 0 else "out_of_reach"
-            before, to = view.true.cube_pos_m[w, cube], after.true.cube_pos_m[w, cube]
-            self._log(w).add("perturbation", perturbation=kind, cube=self.planner.cube_names[cube],
-                             magnitude_m=round(float(np.linalg.norm(to - before)), 4),
-                             **{"from": _xyz(before), "to": _xyz(to)})  # fmt: skip
-        return merge_views(view, after, moved)
+        return self.perturbation_log.between_actions(ended, view, self._observe)
 
     # -- Fig. 3: decide (goal check, replan, check preconditions) -------------------------
 
@@ -596,24 +361,14 @@ class BatchExecutor:
         self.timing["decide"] += time.perf_counter() - t0 - (self.timing["plan"] - planned_s)
 
     def _log_observation_noise(self, idle, view: View) -> None:
-        """A decision on a noisy observation whose symbolic state differs from the true one
-        is logged as the observation noise firing: the atoms it got wrong and its size."""
-        if view.seen is view.true or not len(idle):
+        if view.seen is view.true or not len(idle) or self.perturbation_log is None:
             return
         s = self._s
         # Open-loop, an observation is used only before the first plan and once it is spent.
         used = [int(w) for w in idle if self.error_handling or s.plans[w] is None
                 or s.step[w] >= len(s.plans[w])]  # fmt: skip
-        if not used:
-            return
-        true = self._true_states(view, used)
-        for w in used:
-            if view.states[w] != true[w]:
-                err = np.linalg.norm(view.seen.cube_pos_m[w] - view.true.cube_pos_m[w], axis=1)
-                self._log(w).add("perturbation", perturbation="observation_noise",
-                                 cube=self.planner.cube_names[int(np.argmax(err))],
-                                 magnitude_m=round(float(err.max()), 4),
-                                 wrong=state_difference(view.states[w], true[w]))  # fmt: skip
+        if used:
+            self.perturbation_log.observation_noise(used, view, self._true_states(view, used))
 
     def _check_goal(self, idle, view: View) -> None:
         """Goal check: every time with error handling; open-loop only before the first plan
@@ -726,26 +481,3 @@ class BatchExecutor:
         if self.recorder is not None:
             for w in stopped:
                 self.recorder.stop(w, self._log(w))
-
-
-def merge_views(view: View, new: View, rows: np.ndarray) -> View:
-    """`view` with the worlds `rows` (indices) taken from `new`, a later observation."""
-
-    def merged(old, fresh):
-        if old is fresh:
-            return old
-        out = {}
-        for f in fields(old):
-            a, b = getattr(old, f.name), getattr(fresh, f.name)
-            if isinstance(a, np.ndarray) and a.ndim and len(a) == len(view.states):
-                a = a.copy()
-                a[rows] = b[rows]
-            out[f.name] = a
-        return replace(old, **out)
-
-    true = merged(view.true, new.true)
-    seen = true if new.seen is new.true else merged(view.seen, new.seen)
-    states = list(view.states)
-    for w in rows:
-        states[w] = new.states[w]
-    return View(true, seen, states)

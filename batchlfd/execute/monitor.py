@@ -1,0 +1,108 @@
+"""What the monitor sees: symbolic states of every world from one predicate launch, the
+checks of literals on them, and what a noisy observation got wrong."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from batchlfd.learn.symbolic import GroundLiteral, failed
+from batchlfd.symbols import State, atom_text, state_of
+
+
+def literal_failure(lit: GroundLiteral) -> str:
+    pred, args = lit.atom
+    return f"{pred}({', '.join(args)}) expected {'true' if lit.value else 'false'}"
+
+
+def check_result(lits: list[GroundLiteral], state: State) -> tuple[bool, list[str]]:
+    """(every literal holds, the texts of those that do not) on an observed state."""
+    bad = failed(lits, state)
+    return not bad, [literal_failure(b) for b in bad]
+
+
+def state_difference(seen: State, true: State) -> list[str]:
+    """What an observation got wrong: ``+atom`` seen but not true, ``-atom`` true but not seen."""
+    return [f"+{atom_text(a)}" for a in sorted(seen - true)] + [
+        f"-{atom_text(a)}" for a in sorted(true - seen)
+    ]
+
+
+class Observer:
+    """Observed symbolic states of every world, from one predicate launch; identical
+    predicate rows share one State object (so grouping by state is cheap)."""
+
+    def __init__(self, evaluator, cube_names: Sequence[str]) -> None:
+        self.evaluator = evaluator
+        self.cube_names = tuple(cube_names)
+        self._memo: dict[bytes, State] = {}
+
+    def states(self, obs, which: Sequence[int] | None = None) -> list[State | None]:
+        """One State per world (all worlds are evaluated in one launch); with `which`, only
+        those worlds' States are built and the others are None."""
+        held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
+        t = self.evaluator.evaluate(
+            obs.cube_pos_m,
+            obs.cube_quat_xyzw,
+            obs.hand_pos_m,
+            np.asarray(obs.hand_closed, np.int32),
+            held,
+        )
+        w = t.batch
+        rows = np.concatenate(
+            [
+                t.interactable,
+                t.grasped,
+                t.reachable,
+                t.on_table,
+                t.above.reshape(w, -1),
+                t.in_touch.reshape(w, -1),
+                t.gripper_empty[:, None],
+            ],
+            axis=1,
+        )
+        packed = np.packbits(rows, axis=1)
+        out: list[State | None] = [None] * w
+        for b in range(w) if which is None else which:
+            key = packed[b].tobytes()
+            st = self._memo.get(key)
+            if st is None:
+                st = state_of(t, b, self.cube_names)
+                self._memo[key] = st
+            out[b] = st
+        return out
+
+
+@dataclass
+class View:
+    """One observation of every world: the true one, what the monitor sees (noisy), and
+    the monitor's symbolic states (built only for the worlds that need one)."""
+
+    true: object
+    seen: object
+    states: list
+
+
+def merge_views(view: View, new: View, rows: np.ndarray) -> View:
+    """`view` with the worlds `rows` (indices) taken from `new`, a later observation."""
+
+    def merged(old, fresh):
+        if old is fresh:
+            return old
+        out = {}
+        for f in fields(old):
+            a, b = getattr(old, f.name), getattr(fresh, f.name)
+            if isinstance(a, np.ndarray) and a.ndim and len(a) == len(view.states):
+                a = a.copy()
+                a[rows] = b[rows]
+            out[f.name] = a
+        return replace(old, **out)
+
+    true = merged(view.true, new.true)
+    seen = true if new.seen is new.true else merged(view.seen, new.seen)
+    states = list(view.states)
+    for w in rows:
+        states[w] = new.states[w]
+    return View(true, seen, states)

@@ -1,0 +1,63 @@
+"""The executor's per-world state, and where a released cube goes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from batchlfd.plan.solve import PlanStep
+
+
+def release_spots(
+    cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1
+) -> np.ndarray:
+    xs = np.arange(area_m[0], area_m[1] + 1e-9, spacing_m)
+    ys = np.arange(area_m[2], area_m[3] + 1e-9, spacing_m)
+    return np.array([(x, y) for x in xs for y in ys])
+
+
+def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.ndarray:
+    """The first spot at least ``clearance_m`` from every cube's xy (a clean table place)."""
+    d = np.linalg.norm(spots[:, None, :] - cube_xy[None, :, :], axis=2).min(axis=1)
+    ok = np.flatnonzero(d >= clearance_m)
+    return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
+
+
+class Slots:
+    """The executor's per-world state: (W,) arrays, one entry per world, a slot that runs
+    one rollout after another (`rollout`: the index of its log)."""
+
+    def __init__(self, w_count: int, step_count: int) -> None:
+        self.rollout = np.arange(w_count)
+        self.active = np.ones(w_count, bool)
+        self.busy = np.zeros(w_count, bool)  # a skill is commanded and not yet judged
+        self.started = np.zeros(w_count, np.int64)  # step count at its command
+        self.born = np.full(w_count, step_count, np.int64)  # step count at its rollout's start
+        self.plans: list[tuple[PlanStep, ...] | None] = [None] * w_count
+        self.step = np.zeros(w_count, int)
+        self.need_plan = np.ones(w_count, bool)
+        self.unsolvable_seen = np.zeros(w_count, int)
+        self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
+        self.look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
+        self.due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
+        self.ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
+        # The commands decided at this step, sent together before the next physics step.
+        self.kind = np.zeros(w_count, np.int32)
+        self.cube_a = np.zeros(w_count, np.int32)
+        self.cube_b = np.zeros(w_count, np.int32)
+        self.place = np.zeros((w_count, 2), np.float32)
+        # Each world's perturbation events of its current action, completed when it ends.
+        self.armed: list[list[dict]] = [[] for _ in range(w_count)]
+
+    def start(self, worlds: np.ndarray, ids: np.ndarray, step_count: int) -> None:
+        """Worlds `worlds` begin rollouts `ids` (log indices)."""
+        self.rollout[worlds] = ids
+        self.active[worlds], self.busy[worlds] = True, False
+        self.need_plan[worlds], self.due[worlds] = True, True
+        self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
+        self.look_at[worlds], self.born[worlds] = -1, step_count
+        for w in worlds:
+            self.plans[w] = None
+            self.armed[w] = []
+
+    def clear_commands(self) -> None:
+        self.kind[:], self.cube_a[:], self.cube_b[:], self.place[:] = 0, 0, 0, 0
