@@ -17,11 +17,21 @@ def cmd_tui(args) -> int:
     record_dir = Path(args.record_dir) if args.record_dir is not None else None
     if record_dir is not None and record_dir.exists() and not record_dir.is_dir():
         raise UsageError(f"--record-dir: {record_dir} exists and is not a directory")
+    # A missing or malformed file: one line naming it, exit 1, before the UI starts.
     if args.results:
-        load_results(args.results)  # a missing or malformed file: one line, exit 1
+        load_results(args.results)
+    if args.replay:
+        from batchlfd.tui.replays import load_replay
+
+        load_replay(args.replay)
+    if args.planner_times:
+        from batchlfd.tui.planner_times import load_planner_times
+
+        load_planner_times(args.planner_times)
     app = make_app(
         scenario=args.scenario, demos=demo_paths(args.demo or (), only=args.only),
-        domain=args.domain, results=args.results, record_dir=record_dir,
+        domain=args.domain, results=args.results, record_dir=record_dir, replay=args.replay,
+        planner_times=args.planner_times,
     )  # fmt: skip
     app.run()
     return app.return_code or 0  # Textual sets 1 when the app ended on an error
@@ -35,6 +45,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--only", action="store_true", help="show the --demo recordings alone")
     s.add_argument("--domain")
     s.add_argument("--results", help="a stats --out JSON file")
+    s.add_argument("--replay", metavar="FILE", help="a pose replay (stats --replay) to play back")
+    s.add_argument("--planner-times", metavar="FILE",
+                   help="a bench planner --format json output: Fig. 7 on the Plan screen")  # fmt: skip
     s.add_argument("--record-dir", metavar="DIR",
                    help="where the Record screen saves (default: recordings/, made at the first save)")  # fmt: skip
     s.set_defaults(func=cmd_tui)
