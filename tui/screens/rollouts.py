@@ -66,11 +66,14 @@ def event_text(ev: dict) -> Text:
 
 
 def world_summary(row: WorldRow, wall_s: float | None) -> Text:
-    """The top of a world's events: why it failed (the first failed check, else the stop),
-    or what it recovered from, then what it was."""
+    """The top of a world's events: why it failed (the first failed check, else the stop)
+    and its cause (`batchlfd.execute.explain`), or what it recovered from, then what it was."""
     out = Text()
     if row.failed:
         out.append(why(row) + "\n", "bold red")
+        cause = row.cause
+        culprit = cause.text.split(" -> ")[0]
+        out.append(f"cause: {cause.kind}" + (f": {culprit}" if culprit != cause.kind else "") + "\n", "red")
     elif row.failed_checks:
         out.append(f"{why(row)} (recovered)\n", "bold yellow")
     else:
