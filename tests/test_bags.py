@@ -431,3 +431,29 @@ def test_cli_export_then_import(tmp_path, capsys):
     np.testing.assert_allclose(back.cube_pos_m, ref.cube_pos_m, atol=2e-5)
     with pytest.raises(SystemExit):
         parser().parse_args(["import", str(bag), "-o", str(out), "--max-gap-periods", "0.5"])
+
+
+def test_a_rollout_replay_exports_and_imports_like_a_recording(tmp_path):
+    """A pose replay (stats --replay) is a recording: it goes to a bag and back with its
+    poses, held cube and the rollout's events."""
+    from batchlfd.execute.replay import Replay, save_replay
+    from batchlfd.execute.worldlog import WorldLog
+
+    frames = 40
+    t = 0.02 * np.arange(1, frames + 1)
+    pos = np.zeros((frames, 2, 3))
+    pos[:, 0] = np.c_[0.4 + 0.002 * np.arange(frames), np.zeros(frames), np.full(frames, 0.025)]
+    pos[:, 1] = [0.5, 0.1, 0.025]
+    events = [{"kind": "perturbation", "perturbation": "drop", "cube": "red", "t_s": 0.3},
+              {"kind": "stop", "outcome": "goal-not-reached", "t_s": 0.8}]  # fmt: skip
+    log = WorldLog(7, events, "goal-not-reached")
+    held = np.where(np.arange(frames) < 20, 0, -1)
+    replay = Replay(7, t, pos, np.tile([0, 0, 0, 1.0], (frames, 2, 1)), pos[:, 0] + [0, 0, 0.05],
+                    held >= 0, held, log)  # fmt: skip
+    path = tmp_path / "goal1-open-loop-7.jsonl"
+    save_replay(replay, path, ("red", "blue"), (0.05, 0.05), {"goal": "goal1", "mode": "open-loop"})
+    demo = load_demonstration(path)
+    back = import_bag(export_bag(demo, tmp_path / "replay_bag")).demo
+    np.testing.assert_allclose(back.cube_pos_m, demo.cube_pos_m, atol=1e-6)
+    np.testing.assert_array_equal(back.held, demo.held)
+    assert back.side == "robot" and back.meta["replay"]["events"] == events
