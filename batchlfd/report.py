@@ -51,22 +51,33 @@ def literal_compact(lit: tuple[str, tuple[str, ...], bool]) -> str:
     return f"{'' if value else '¬'}{name}{call}"
 
 
+def _number(v) -> float | None:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
+
 def _where(p) -> str:
-    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")" if isinstance(p, list) else "?"
+    xs = [_number(v) for v in p] if isinstance(p, list) else []
+    if not xs or None in xs:
+        return "?"
+    return "(" + ", ".join(f"{v:.2f}" for v in xs) + ")"
 
 
 def perturbation_text(ev: dict) -> str:
-    """One perturbation event in words."""
-    kind = ev.get("perturbation", "?")
-    at = f" at {ev['t_s']:.1f} s" if isinstance(ev.get("t_s"), int | float) else ""
-    cube = ev.get("cube", "?")
+    """One perturbation event in words (fields as in docs/results.md; any missing or of
+    the wrong type is left out, not an error)."""
+    kind = str(ev.get("perturbation", "?"))
+    t = _number(ev.get("t_s"))
+    at = f" at {t:.1f} s" if t is not None else ""
+    cube = str(ev.get("cube", "?"))
+    size_m = _number(ev.get("magnitude_m"))
     if kind == NOISE:
-        wrong = ", ".join(ev.get("wrong", [])[:3])
-        return f"observation noise{at} ({ev.get('magnitude_m', 0) * 1e3:.0f} mm): saw {wrong}"
+        wrong = ev.get("wrong") if isinstance(ev.get("wrong"), list) else []
+        mm = f" ({size_m * 1e3:.0f} mm)" if size_m is not None else ""
+        return f"observation noise{at}{mm}: saw {', '.join(str(w) for w in wrong[:3])}"
     if kind in ("displace", "out_of_reach"):
         what = "displaced" if kind == "displace" else "pushed out of reach"
         return f"{cube} {what}{at}: {_where(ev.get('from'))} -> {_where(ev.get('to'))}"
-    during = f" during {ev['action']}" if ev.get("action") else ""
-    size = f" of {ev['magnitude_m'] * 1e3:.0f} mm" if kind == "placement_error" else ""
+    during = f" during {ev['action']}" if isinstance(ev.get("action"), str) else ""
+    size = f" of {size_m * 1e3:.0f} mm" if kind == "placement_error" and size_m is not None else ""
     went = f": {cube} ended at {_where(ev['to'])}" if "to" in ev else ""
     return f"{kind.replace('_', ' ')}{size}{during}{at}{went}"

@@ -328,3 +328,45 @@ def test_bad_replay_options_are_one_line_errors(tmp_path, capsys, extra, message
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+# --- any file the loader accepts can be explained ------------------------------------------
+
+
+def random_event(rng):
+    kinds = ["plan", "check", "action", "perturbation", "stop"]
+    values = [None, True, 3, -1.5, "x", "is_above(a, b) expected true", [], ["+is_on(a)"], [0.1, "y"],
+              [0.1, 0.2, 0.3], {"a": 1}]  # fmt: skip
+    kind = rng.choice(kinds)
+    required = {"plan": {"status": "solved", "plan": []}, "check": {"check": "pre", "action": "pick(a)", "ok": False},
+                "action": {"action": "pick(a)"}, "perturbation": {"perturbation": rng.choice(
+                    ["drop", "displace", "observation_noise", "grasp_failure", "placement_error", "?"]), "cube": "a"},
+                "stop": {"outcome": rng.choice(["unsolvable", "planner", "success"])}}[kind]  # fmt: skip
+    extra = {k: rng.choice(values) for k in rng.sample(
+        ["failed", "to", "from", "magnitude_m", "t_s", "wrong", "goal_unmet", "seen", "action", "status", "reason"],
+        rng.randint(0, 5))}  # fmt: skip
+    return {"kind": kind, **extra, **required}
+
+
+def test_any_results_file_the_loader_accepts_is_explained_without_an_error(tmp_path):
+    import os
+    import random
+
+    from batchlfd.report import event_line
+
+    rng = random.Random(11)
+    for case in range(int(os.environ.get("BATCHLFD_FUZZ_CASES", "25")) * 8):
+        events = [random_event(rng) for _ in range(rng.randint(0, 8))]
+        world_entry = {"world": case, "outcome": rng.choice(["success", "replan-budget", "physics"]),
+                       "replans": 0, "actions": 0, "events": events}  # fmt: skip
+        path = tmp_path / "r.json"
+        path.write_text(json.dumps({"goals": {"g": {"open-loop": {"success_rate": 0.5, "per_world": [world_entry]}}}}))
+        try:
+            load_results(path)
+        except BatchLfdError:
+            continue
+        cause = explain(world_entry)
+        assert isinstance(cause.kind, str) and isinstance(cause.text, str)
+        for e in events:
+            if e["kind"] == "perturbation":
+                assert isinstance(event_line(e), str)

@@ -34,6 +34,11 @@ class Cause:
         return {"kind": self.kind, "text": self.text}
 
 
+def _texts(value) -> list[str]:
+    """A list field of an event as texts (a file may hold anything there)."""
+    return [str(v) for v in value] if isinstance(value, list) else []
+
+
 def _names(texts) -> set[str]:
     out: set[str] = set()
     for t in texts:
@@ -59,9 +64,9 @@ def _anchor_text(ev: dict | None) -> str:
     if ev is None:
         return "no stop logged"
     if ev.get("kind") == "check":
-        failed = "; ".join(ev.get("failed", [])) or "failed"
+        failed = "; ".join(_texts(ev.get("failed"))) or "failed"
         return f"{ev.get('check', '')}-check {ev.get('action', '')} failed: {failed}"
-    unmet = ev.get("goal_unmet")
+    unmet = _texts(ev.get("goal_unmet"))
     left = f", goal not met: {', '.join(unmet)}" if unmet else ""
     reason = f" ({ev['reason']})" if ev.get("reason") else ""
     return f"stop {ev.get('outcome', '?')}{reason}{left}"
@@ -80,23 +85,23 @@ def _culprit(before: list[dict], anchor: dict | None) -> dict | None:
     if anchor is not None and anchor.get("kind") == "check":
         # The check failed on a misperceived literal, or after its own action went wrong,
         # or after a cube it names was moved: the latest such perturbation.
-        atoms = {_atom(t) for t in anchor.get("failed", [])}
+        atoms = {_atom(t) for t in _texts(anchor.get("failed"))}
         for ev in reversed(perturbations):
-            if ev.get("perturbation") == NOISE and atoms & {_atom(t) for t in ev.get("wrong", [])}:
+            if ev.get("perturbation") == NOISE and atoms & {_atom(t) for t in _texts(ev.get("wrong"))}:
                 return ev
         for ev in reversed(physical):
             if ev.get("action") == anchor.get("action"):
                 return ev
-        cubes = _names(anchor.get("failed", []))
+        cubes = _names(_texts(anchor.get("failed")))
     else:
         # At the stop, the earliest perturbation of an action meant to make an unmet goal
         # atom (stack(a, b) for is_above(a, b)), else of a cube the unmet atoms name.
-        unmet = anchor.get("goal_unmet", []) if anchor else []
+        unmet = _texts(anchor.get("goal_unmet")) if anchor else []
         wanted = {_args(t) for t in unmet}
         for ev in physical:
-            if ev.get("action") and _args(ev["action"]) in wanted:
+            if isinstance(ev.get("action"), str) and _args(ev["action"]) in wanted:
                 return ev
-        cubes = _names(unmet) | _names(anchor.get("seen", []) if anchor else [])
+        cubes = _names(unmet) | _names(_texts(anchor.get("seen")) if anchor else [])
         for ev in physical:
             if ev.get("cube") in cubes:
                 return ev
