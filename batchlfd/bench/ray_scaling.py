@@ -107,15 +107,16 @@ def with_ray(cmd_bench):
 def ray_bench(args) -> int:
     """`batchlfd bench rollouts --ray [ADDRESS]`: `ray_scaling` printed as the other bench
     results are (tables, or JSON with --format json; Ctrl-C keeps the finished rows)."""
-    from batchlfd import cli
     from batchlfd.bench.predicates import machine_description
+    from batchlfd.commands.bench import _print_bench
+    from batchlfd.commands.common import console, sim_config
     from batchlfd.errors import UsageError
 
     if args.ray_actors is not None and args.ray_actors < 1:
         raise UsageError(f"--ray-actors must be at least 1, got {args.ray_actors}")
     if args.rollouts_per_world < 1:
         raise UsageError(f"--rollouts-per-world must be at least 1, got {args.rollouts_per_world}")
-    cli._sim_config(args.dt_ms)
+    sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
     rows = Rows()
     driver = machine_description("cpu")
     try:
@@ -128,9 +129,9 @@ def ray_bench(args) -> int:
     except ValueError as exc:
         raise UsageError(f"bench rollouts --ray: {exc}") from None
     except KeyboardInterrupt:
-        cli._print_bench({"machine": f"driver {driver}", "interrupted": True, "rows": rows.kept()},
-                         args, cli.console)  # fmt: skip
+        _print_bench({"machine": f"driver {driver}", "interrupted": True, "rows": rows.kept()},
+                     args, console)  # fmt: skip
         print("batchlfd bench: interrupted; the rows above are what had finished", file=sys.stderr)
         return 130
-    cli._print_bench({"machine": f"{about}; driver {driver}", "rows": rows}, args, cli.console)
+    _print_bench({"machine": f"{about}; driver {driver}", "rows": rows}, args, console)
     return 0
