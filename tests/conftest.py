@@ -33,3 +33,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "gpu" in item.keywords:
             item.add_marker(skip_gpu)
+
+
+@pytest.fixture(scope="session")
+def session():
+    """The shipped scenario and demos, learned once for every TUI test (pyperplan plans)."""
+    from batchlfd.tui.session import load_session
+
+    return load_session(planner="pyperplan")

@@ -2,42 +2,20 @@
 
 from __future__ import annotations
 
-import asyncio
-import functools
 import json
 
 import pytest
 from textual.widgets import OptionList, Static
+from tui_support import static_text, sync
 
 from batchlfd.demo.recognition import Phase
 from batchlfd.tui.app import BatchlfdApp, make_app
-from batchlfd.tui.session import load_session
 
 pytestmark = [
     pytest.mark.tui,
     pytest.mark.filterwarnings("ignore:Pyperplan does not support timeout"),
 ]
 SIZE = (100, 32)
-
-
-@pytest.fixture(scope="module")
-def session():
-    """The shipped scenario and demos, learned once for the module (pyperplan plans)."""
-    return load_session(planner="pyperplan")
-
-
-def sync(test):
-    """Run an async Pilot test with asyncio (the project has no pytest async plugin)."""
-
-    @functools.wraps(test)
-    def run(*args, **kwargs):
-        return asyncio.run(test(*args, **kwargs))
-
-    return run
-
-
-def static_text(app, selector: str) -> str:
-    return str(app.query_one(selector, Static).render())
 
 
 def results_file(tmp_path):

@@ -3,17 +3,15 @@ stand-in for the simulation), and Fig. 7 (planner times) on the Plan screen; sna
 
 from __future__ import annotations
 
-import asyncio
-import functools
 import json
 import time
 
 import pytest
 from textual.widgets import Input, ProgressBar, Select, SelectionList, Static
+from tui_support import sync
 
 from batchlfd.execute.results import load_results
 from batchlfd.tui.app import BatchlfdApp
-from batchlfd.tui.session import load_session
 
 pytestmark = [
     pytest.mark.tui,
@@ -29,19 +27,6 @@ TIMES = {
     ]
     + [{"planner": "pyperplan", "actions": 64, "status": "timeout", "mean_s": 120.0}],
 }
-
-
-@pytest.fixture(scope="module")
-def session():
-    return load_session(planner="pyperplan")
-
-
-def sync(test):
-    @functools.wraps(test)
-    def run(*args, **kwargs):
-        return asyncio.run(test(*args, **kwargs))
-
-    return run
 
 
 def fill_form(screen, goals, worlds="2", preset="none", save=""):

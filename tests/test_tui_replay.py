@@ -3,14 +3,12 @@ given to the app; a synthetic replay written with save_replay, no simulation."""
 
 from __future__ import annotations
 
-import asyncio
-import functools
 import json
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from textual.widgets import Static
+from tui_support import static_text, sync
 
 from batchlfd.execute.replay import Replay, save_replay
 from batchlfd.report import event_line
@@ -18,7 +16,6 @@ from batchlfd.tui.app import BatchlfdApp
 from batchlfd.tui.playback import frame_at
 from batchlfd.tui.replays import ReplayError, load_replay, world_replay_path
 from batchlfd.tui.screens.replay import ReplayScreen
-from batchlfd.tui.session import load_session
 
 pytestmark = [
     pytest.mark.tui,
@@ -39,23 +36,6 @@ EVENTS = [
     {"kind": "plan", "status": "solved", "plan": ["pick(green)", "stack(green, red)"], "t_s": 2.5},
     {"kind": "stop", "outcome": "replan-budget", "reason": "5 replans", "t_s": 4.1},
 ]  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def session():
-    return load_session(planner="pyperplan")
-
-
-def sync(test):
-    @functools.wraps(test)
-    def run(*args, **kwargs):
-        return asyncio.run(test(*args, **kwargs))
-
-    return run
-
-
-def static_text(screen, selector: str) -> str:
-    return str(screen.query_one(selector, Static).render())
 
 
 def write_replay(path, events=EVENTS) -> None:
