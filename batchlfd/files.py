@@ -1,4 +1,5 @@
-"""Files batchlfd writes: checked before any work is done, replaced atomically when written.
+"""Files batchlfd writes: checked before any work is done, replaced atomically when written;
+and JSON files it reads, with one-line errors.
 
 A result written halfway (a crash, a full disk, Ctrl-C) never replaces a good file: the text
 goes to a temporary file beside the target, which is then renamed over it.
@@ -6,6 +7,7 @@ goes to a temporary file beside the target, which is then renamed over it.
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -24,6 +26,22 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def read_json_file(path: str | Path, error: type[Exception], what: str):
+    """The JSON value in `path`; raises `error` with one line naming the file when it cannot
+    be read, is not UTF-8, is not JSON, or is nested too deeply to be `what`."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except RecursionError:
+        raise error(f"{path}: nested too deeply to be {what}") from None
+    except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
+        where = f" at line {exc.lineno}" if isinstance(exc, json.JSONDecodeError) else ""
+        raise error(f"{path}: not valid JSON ({str(exc).split(':')[0]}{where})") from None
 
 
 def _writable_dir(directory: Path, what: str) -> None:

@@ -4,11 +4,11 @@ against domain size per planner, read and checked for the Plan screen. No widget
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from batchlfd.errors import BatchLfdError
+from batchlfd.files import read_json_file
 
 
 class PlannerTimesError(BatchLfdError, ValueError):
@@ -75,12 +75,5 @@ def planner_times(data, path: Path | str = "<data>") -> list[TimeRow]:
 def load_planner_times(path: str | Path) -> list[TimeRow]:
     """Read a ``bench planner`` JSON file; raises PlannerTimesError naming the file."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise PlannerTimesError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise PlannerTimesError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except (ValueError, RecursionError) as exc:
-        raise PlannerTimesError(f"{path}: not valid JSON ({str(exc).split(':')[0]})") from None
+    data = read_json_file(path, PlannerTimesError, "a bench planner file")
     return planner_times(data, path)

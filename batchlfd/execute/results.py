@@ -4,10 +4,10 @@ the Rollouts screen, ``batchlfd tui --results`` and ``batchlfd chart``. No widge
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from batchlfd.errors import BatchLfdError
+from batchlfd.files import read_json_file
 
 
 class ResultsError(BatchLfdError, ValueError):
@@ -29,17 +29,7 @@ def load_results(path: str | Path) -> dict:
     [0, 1], every per-world log with the fields the Rollouts tab shows. Raises ResultsError
     naming the file and the first bad field."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ResultsError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise ResultsError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except RecursionError:
-        raise ResultsError(f"{path}: nested too deeply to be a results file") from None
-    except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
-        where = f" at line {exc.lineno}" if isinstance(exc, json.JSONDecodeError) else ""
-        raise ResultsError(f"{path}: not valid JSON ({str(exc).split(':')[0]}{where})") from None
+    data = read_json_file(path, ResultsError, "a results file")
     goals = data.get("goals") if isinstance(data, dict) else None
     if not isinstance(goals, dict) or not goals:
         raise ResultsError(
