@@ -3,37 +3,26 @@ goal and mode with its Wilson interval) and a table; the run's details; its worl
 and sorted by outcome, failure cause and replans; a world's event log, with why it failed
 (the first failed check, else the stop) on its first line and failed checks in red.
 
-``n`` starts a batch here (``batchlfd.execute.batch.run_batch`` in a worker thread, which
-reports only by messages): a progress bar per goal and mode, each finished (goal, mode)'s
-rate as it comes, ``x`` to cancel (the finished runs are kept), and the results shown here
-when it ends, saved first where the form names a file. Larger batches: ``batchlfd stats
---out``, then open the JSON here.
+``n`` starts a batch here, ``x`` cancels it (``batch_runner``). Larger batches: ``batchlfd
+stats --out``, then open the JSON here.
 """
 
 from __future__ import annotations
 
-import json
-import threading
-import time
 from typing import ClassVar
 
 from rich.text import Text
-from textual import events, work
+from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.message import Message
-from textual.widgets import DataTable, Input, ProgressBar, Static
+from textual.widgets import DataTable, Input, Static
 
-from batchlfd.errors import BatchLfdError
-from batchlfd.execute.batch import BatchCancelled, available_devices, run_batch
 from batchlfd.execute.charts import fig6_rows, run_details
 from batchlfd.execute.results import ResultsError, load_results
-from batchlfd.execute.stats import wilson_interval
-from batchlfd.files import atomic_write_text
 from batchlfd.report import event_line
 from batchlfd.tui.replays import ReplayError, world_replay_path
-from batchlfd.tui.screens.batch import BatchFormScreen, BatchRequest
+from batchlfd.tui.screens.batch_runner import BatchRunner
 from batchlfd.tui.widgets.interval_chart import IntervalChart
 from batchlfd.tui.worlds import (
     COLUMNS,
@@ -89,7 +78,7 @@ def _number(value) -> float | None:
     return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
-class RolloutsPane(Vertical, can_focus=True):
+class RolloutsPane(BatchRunner, Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("o", "open", "Open results"),
         Binding("n", "new_batch", "New batch"),
@@ -104,35 +93,10 @@ class RolloutsPane(Vertical, can_focus=True):
         Binding("escape", "leave_field", "Leave the path field", show=False),
     ]
 
-    class BatchProgress(Message):
-        """``done`` of ``total`` rollouts of (goal, mode) have stopped."""
-
-        def __init__(self, goal: str, mode: str, done: int, total: int) -> None:
-            super().__init__()
-            self.goal, self.mode, self.done, self.total = goal, mode, done, total
-
-    class BatchModeDone(Message):
-        """A (goal, mode) of the batch finished: ``successes`` of ``worlds``."""
-
-        def __init__(self, goal: str, mode: str, successes: int, worlds: int) -> None:
-            super().__init__()
-            self.goal, self.mode, self.successes, self.worlds = goal, mode, successes, worlds
-
-    class BatchEnded(Message):
-        """The batch ended: its results (None on an error, which ``error`` says), the file
-        they were saved to (None: not saved) and whether it was cancelled."""
-
-        def __init__(self, results: dict | None, saved: str | None, error: str = "") -> None:
-            super().__init__()
-            self.results, self.saved, self.error = results, saved, error
-
     def __init__(self, results: str | None = None, session=None, **kwargs) -> None:
         super().__init__(**kwargs)
         self.results_path = results
         self.session = session
-        self.batch_cancel: threading.Event | None = None  # set while a batch runs
-        self.batch_started_s = 0.0
-        self.batch_rates: list[Text] = []  # each finished (goal, mode)'s rate
         self.rows: list[WorldRow] = []
         self.shown: list[WorldRow] = []
         self.filters = filters([])
@@ -153,10 +117,7 @@ class RolloutsPane(Vertical, can_focus=True):
             id="results-path",
         )
         yield Static("no results loaded", id="run-details")
-        with Vertical(id="batch-run"):
-            yield Static(id="batch-status")
-            yield ProgressBar(id="batch-bar", show_eta=False)
-            yield Static(id="batch-rates")
+        yield from self.compose_batch()
         with Horizontal(id="rollout-top"):
             yield DataTable(id="rates", cursor_type="none", zebra_stripes=True)
             yield IntervalChart(id="fig6")
@@ -193,140 +154,12 @@ class RolloutsPane(Vertical, can_focus=True):
         """A new session (recordings learned, a scene as a goal): the next batch uses it."""
         self.session = session
 
-    # --- a batch started here ---------------------------------------------------------
-
-    @property
-    def batch_running(self) -> bool:
-        return self.batch_cancel is not None
-
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
         if action == "cancel_batch":
             return self.batch_running
         if action == "new_batch":  # hidden while one runs: the footer keeps Quit and Help
             return not self.batch_running
         return True
-
-    def action_new_batch(self) -> None:
-        if self.batch_running or self.session is None:
-            return
-        goal = self.rows[0].goal if self.rows else None
-        form = BatchFormScreen(
-            self.session.scenario, available_devices(), self.session.planner, goal
-        )
-        self.app.push_screen(form, self.start_batch)
-
-    def start_batch(self, request: BatchRequest | None) -> None:
-        if request is None:
-            return
-        schemas = self.session.schemas
-        if not schemas:  # a --domain without its actions.json: the schemas of the domain
-            from batchlfd.learn.domain import schemas_from_domain
-
-            schemas = tuple(schemas_from_domain(self.session.domain))
-        self.batch_cancel = threading.Event()
-        self.batch_started_s = time.monotonic()
-        p = request.params
-        self.query_one("#batch-status", Static).update(
-            Text(f"batch: {len(p.goals)} goals x 2 modes x {p.worlds} rollouts on {p.device}, "
-                 "building the worlds …  (x: cancel)")
-        )  # fmt: skip
-        self.batch_rates = []
-        self.query_one("#batch-rates", Static).update("")
-        self.query_one("#batch-bar", ProgressBar).update(total=None, progress=0)
-        self.add_class("-batch")
-        self.refresh_bindings()
-        self.batch_worker(request, self.session.scenario, schemas, self.batch_cancel)
-
-    def action_cancel_batch(self) -> None:
-        if self.batch_cancel is not None and not self.batch_cancel.is_set():
-            self.batch_cancel.set()
-            self.query_one("#batch-status", Static).update(
-                Text("batch: cancelling at the next action's end …", "bold yellow")
-            )
-
-    @work(thread=True, exclusive=True, group="batch")
-    def batch_worker(
-        self, request: BatchRequest, scenario, schemas, cancel: threading.Event
-    ) -> None:
-        """Runs the batch; reports only through messages. ``cancel`` set: the progress
-        callback raises BatchCancelled, and run_batch returns what finished."""
-        shown: dict[tuple[str, str], int] = {}
-
-        def progress(goal: str, mode: str, done: int, total: int) -> None:
-            if cancel.is_set():
-                raise BatchCancelled
-            if shown.get((goal, mode)) != done:
-                shown[goal, mode] = done
-                self.post_message(self.BatchProgress(goal, mode, done, total))
-
-        def finished(goal: str, mode: str, result) -> None:
-            self.post_message(self.BatchModeDone(goal, mode, result.successes, result.worlds))
-            if cancel.is_set():
-                raise BatchCancelled
-
-        try:
-            results = run_batch(request.params, scenario, schemas, progress, finished)
-        except BatchLfdError as exc:
-            self.post_message(self.BatchEnded(None, None, str(exc)))
-            return
-        saved = None
-        if request.save_path and results["goals"]:
-            try:
-                atomic_write_text(request.save_path, json.dumps(results) + "\n")
-                saved = request.save_path
-            except OSError as exc:
-                self.post_message(self.BatchEnded(results, None, f"{request.save_path}: {exc}"))
-                return
-        self.post_message(self.BatchEnded(results, saved))
-
-    def on_rollouts_pane_batch_progress(self, event: BatchProgress) -> None:
-        self.query_one("#batch-status", Static).update(
-            Text.assemble(
-                "batch: ", (f"{event.goal} {event.mode}", "bold"),
-                f" {event.done}/{event.total} rollouts", "  (x: cancel)",
-            )
-        )  # fmt: skip
-        self.query_one("#batch-bar", ProgressBar).update(total=event.total, progress=event.done)
-
-    def on_rollouts_pane_batch_mode_done(self, event: BatchModeDone) -> None:
-        lo, hi = wilson_interval(event.successes, event.worlds)
-        rate = event.successes / event.worlds if event.worlds else 0.0
-        line = Text.assemble(
-            (f"{event.goal} {MODE_SHORT.get(event.mode, event.mode)} ", "bold"),
-            f"{event.successes}/{event.worlds} {rate:.0%} ({lo:.0%}-{hi:.0%})",
-        )
-        self.batch_rates.append(line)
-        self.query_one("#batch-rates", Static).update(Text("   ").join(self.batch_rates))
-
-    def on_rollouts_pane_batch_ended(self, event: BatchEnded) -> None:
-        self.batch_cancel = None
-        self.remove_class("-batch")
-        self.refresh_bindings()
-        wall_s = time.monotonic() - self.batch_started_s
-        if event.results is None:
-            self.notify(event.error, severity="error", title="batch")
-            return
-        if event.error:
-            self.notify(f"not saved: {event.error}", severity="error", title="batch")
-        kept = ", ".join(event.results["goals"]) or "nothing"
-        if not event.results["goals"]:
-            self.notify("batch cancelled before any goal and mode finished", title="batch")
-            return
-        if event.saved is not None:
-            self.open_results(event.saved, announce=False)
-        else:
-            self.show_results(event.results)
-            self.results_path = None
-            self.query_one("#results-path", Input).value = ""
-        where = f", saved to {event.saved}" if event.saved else " (not saved)"
-        done = f"done in {wall_s:.0f} s"
-        what = f"cancelled; kept {kept}" if event.results.get("interrupted") else done
-        self.notify(f"batch {what}{where}", title="batch")
-        self.focus_default()
-
-    def on_unmount(self) -> None:
-        if self.batch_cancel is not None:  # the app is quitting: stop the batch's thread
-            self.batch_cancel.set()
 
     def action_open(self) -> None:
         self.query_one("#results-path", Input).focus()
