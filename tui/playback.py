@@ -1,10 +1,12 @@
 """Where is a recording played at real speed, and which frame does "frame 630" or "7.0 s"
-name? No widgets: the Demonstration screen asks these with the recording's ``t_s``
-(frame_count,), seconds."""
+name? No widgets: the Demonstration and Replay screens ask these with the recording's ``t_s``
+(frame_count,), seconds, and play it with :class:`PlaybackTimer`'s play/pause/tick."""
 
 from __future__ import annotations
 
 import re
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -53,3 +55,60 @@ class Playback:
 
     def done(self, now_s: float) -> bool:
         return self.frame(now_s) >= len(self.t_s) - 1
+
+
+class PlaybackTimer:
+    """Play/pause at real speed for a pane or screen with a ``frame``: ``action_play`` starts
+    a timer that redraws at most REDRAW_HZ a second, ``tick`` shows the frame of now and
+    pauses at the last. The host gives ``playback_t_s()`` (the shown recording's ``t_s``, None:
+    nothing to play), ``show_frame(frame)`` and ``show_playing()`` (redraws the ▶ mark)."""
+
+    REDRAW_HZ = 30.0  # playback redraws at most this often; frames follow the timestamps
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.clock: Callable[[], float] = time.monotonic  # wall-clock seconds (tests set it)
+        self.playback: Playback | None = None
+        self._timer = None
+
+    @property
+    def playing(self) -> bool:
+        return self.playback is not None
+
+    def action_play(self) -> None:
+        if self.playing:
+            self.pause()
+            return
+        t_s = self.playback_t_s()
+        if t_s is None:
+            return
+        if self.frame >= len(t_s) - 1:
+            self.show_frame(0)  # from the end, play starts again
+        self.playback = Playback(t_s, self.frame, self.clock())
+        self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self.tick)
+        self.show_playing()
+
+    def restart_playback(self) -> None:
+        """After a seek: playback, if on, goes on from the frame shown."""
+        if self.playback is not None:
+            self.playback = Playback(self.playback.t_s, self.frame, self.clock())
+
+    def pause(self, redraw: bool = True) -> None:
+        if self._timer is not None:
+            self._timer.stop()
+            self._timer = None
+        if self.playback is not None:
+            self.playback = None
+            if redraw:
+                self.show_playing()
+
+    def tick(self) -> None:
+        """Show the frame of now; pause at the end of the recording."""
+        if self.playback is None:
+            return
+        now = self.clock()
+        frame = self.playback.frame(now)
+        if frame != self.frame:
+            self.show_frame(frame)
+        if self.playback.done(now):
+            self.pause()

@@ -4,8 +4,6 @@ the recognised episodes."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from typing import ClassVar
 
 from rich.text import Text
@@ -18,14 +16,14 @@ from textual.widgets.option_list import Option
 
 from batchlfd.demo.recognition import Phase
 from batchlfd.symbols import format_state, state_of
-from batchlfd.tui.playback import Playback, parse_position
+from batchlfd.tui.playback import PlaybackTimer, parse_position
 from batchlfd.tui.screens.goto import GoToScreen
 from batchlfd.tui.session import Session
 from batchlfd.tui.widgets.scene_view import SceneView
 from batchlfd.tui.widgets.timeline import Timeline
 
 
-class DemoPane(Vertical, can_focus=True):
+class DemoPane(PlaybackTimer, Vertical, can_focus=True):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("space", "play", "Play/pause"),
         Binding("right", "step(1)", "Next frame", show=False),
@@ -40,20 +38,12 @@ class DemoPane(Vertical, can_focus=True):
         Binding("d", "demo(1)", "Next demo"),
         Binding("D,shift+d", "demo(-1)", "Prev demo", key_display="shift+d", show=False),
     ]
-    REDRAW_HZ = 30.0  # playback redraws at most this often; frames follow the timestamps
     frame: reactive[int] = reactive(0)
 
     def __init__(self, session: Session, **kwargs) -> None:
         super().__init__(**kwargs)
         self.session = session
         self.demo_index = 0
-        self.clock: Callable[[], float] = time.monotonic  # wall-clock seconds (tests set it)
-        self.playback: Playback | None = None
-        self._timer = None
-
-    @property
-    def playing(self) -> bool:
-        return self.playback is not None
 
     @property
     def analysis(self):
@@ -144,8 +134,7 @@ class DemoPane(Vertical, can_focus=True):
         if not self.session.analyses:
             return
         self.frame = min(max(0, frame), self.analysis.demo.frame_count - 1)
-        if self.playing:
-            self.playback = Playback(self.analysis.demo.t_s, self.frame, self.clock())
+        self.restart_playback()
 
     def action_step(self, delta: int) -> None:
         self.seek(self.frame + delta)
@@ -155,38 +144,14 @@ class DemoPane(Vertical, can_focus=True):
         if self.session.analyses:
             self.seek(frame if frame >= 0 else self.analysis.demo.frame_count + frame)
 
-    def action_play(self) -> None:
-        if self.playing:
-            self.pause()
-        elif self.session.analyses:
-            demo = self.analysis.demo
-            if self.frame >= demo.frame_count - 1:
-                self.frame = 0  # from the end, play starts again
-            self.playback = Playback(demo.t_s, self.frame, self.clock())
-            self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self.tick)
-            self.refresh_title()
+    def playback_t_s(self):
+        """The shown recording's frame times, (frame_count,) s (None: nothing loaded)."""
+        return self.analysis.demo.t_s if self.session.analyses else None
 
-    def pause(self, redraw: bool = True) -> None:
-        if self._timer is not None:
-            self._timer.stop()
-            self._timer = None
-        if self.playback is not None:
-            self.playback = None
-            if redraw:
-                self.refresh_title()
+    def show_frame(self, frame: int) -> None:
+        self.frame = frame
 
-    def tick(self) -> None:
-        """Show the frame of now; stop at the end of the recording."""
-        if self.playback is None:
-            return
-        now = self.clock()
-        frame = self.playback.frame(now)
-        if frame != self.frame:
-            self.frame = frame
-        if self.playback.done(now):
-            self.pause()
-
-    def refresh_title(self) -> None:
+    def show_playing(self) -> None:
         if self.session.analyses and self.frame >= 0:
             frame, self.frame = self.frame, -1
             self.frame = frame

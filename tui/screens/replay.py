@@ -5,8 +5,6 @@ Rollouts world list (r) or with a replay file (``BatchlfdApp(replay=...)``)."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 from typing import ClassVar
 
 from rich.text import Text
@@ -18,7 +16,7 @@ from textual.screen import Screen
 from textual.widgets import Footer, Static
 
 from batchlfd.report import event_line
-from batchlfd.tui.playback import Playback, parse_position
+from batchlfd.tui.playback import PlaybackTimer, parse_position
 from batchlfd.tui.replays import RolloutReplay, stands_out
 from batchlfd.tui.screens.goto import GoToScreen
 from batchlfd.tui.widgets.event_timeline import EventTimeline
@@ -39,7 +37,7 @@ class EventList(VerticalScroll, can_focus=False):
     """Scrolls with the shown event (and the mouse); never takes the keys of the screen."""
 
 
-class ReplayScreen(Screen[None]):
+class ReplayScreen(PlaybackTimer, Screen[None]):
     """One replay over the tabs; esc or q goes back to them (the Rollouts world list when
     opened from there)."""
 
@@ -56,7 +54,6 @@ class ReplayScreen(Screen[None]):
         Binding("g", "go_to", "Go to", show=False),
         Binding("escape,q", "back", "Back", key_display="esc"),
     ]
-    REDRAW_HZ = 30.0  # playback redraws at most this often; frames follow the timestamps
     frame: reactive[int] = reactive(-1, init=False)
 
     def __init__(self, replay: RolloutReplay, scenario, **kwargs) -> None:
@@ -64,13 +61,6 @@ class ReplayScreen(Screen[None]):
         self.replay = replay
         self.scenario = scenario
         self.event = -1  # the event shown: the frame's most recent, or the one [ ] went to
-        self.clock: Callable[[], float] = time.monotonic  # wall-clock seconds (tests set it)
-        self.playback: Playback | None = None
-        self._timer = None
-
-    @property
-    def playing(self) -> bool:
-        return self.playback is not None
 
     @property
     def last_frame(self) -> int:
@@ -172,8 +162,7 @@ class ReplayScreen(Screen[None]):
     def seek(self, frame: int, event: int | None = None) -> None:
         """Show ``frame``; playback goes on from there."""
         self.show(frame, event)
-        if self.playing:
-            self.playback = Playback(self.replay.demo.t_s, self.frame, self.clock())
+        self.restart_playback()
 
     def action_step(self, delta: int) -> None:
         self.seek(self.frame + delta)
@@ -188,34 +177,15 @@ class ReplayScreen(Screen[None]):
         if 0 <= index < len(self.replay.events):
             self.seek(self.replay.event_frame(index), index)
 
-    def action_play(self) -> None:
-        if self.playing:
-            self.pause()
-            return
-        if self.frame >= self.last_frame:
-            self.show(0)  # from the end, play starts again
-        self.playback = Playback(self.replay.demo.t_s, self.frame, self.clock())
-        self._timer = self.set_interval(1.0 / self.REDRAW_HZ, self.tick)
+    def playback_t_s(self):
+        """The replay's frame times, (frame_count,) s: what play plays."""
+        return self.replay.demo.t_s
+
+    def show_frame(self, frame: int) -> None:
+        self.show(frame)
+
+    def show_playing(self) -> None:
         self.redraw()
-
-    def pause(self) -> None:
-        if self._timer is not None:
-            self._timer.stop()
-            self._timer = None
-        if self.playback is not None:
-            self.playback = None
-            self.redraw()
-
-    def tick(self) -> None:
-        """Show the frame of now; stop at the end of the replay."""
-        if self.playback is None:
-            return
-        now = self.clock()
-        frame = self.playback.frame(now)
-        if frame != self.frame:
-            self.show(frame)
-        if self.playback.done(now):
-            self.pause()
 
     def action_go_to(self) -> None:
         demo = self.replay.demo
