@@ -82,16 +82,16 @@ wp.launch_tiled = launch_tiled
 
 import numpy as np  # noqa: E402
 
-from batchlfd.bench.rollouts import SolverLoad, _goal_still_holds, _learned, _warm_up  # noqa: E402
+from batchlfd.bench.rollouts import SolverLoad, _goal_still_holds, _learned  # noqa: E402
 from batchlfd.execute.sim.perturbations import PerturbationSpec  # noqa: E402
 from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig  # noqa: E402
-from batchlfd.execute.stats import run_goal, start_poses  # noqa: E402
+from batchlfd.execute.stats import run_goal, start_poses, warm_up  # noqa: E402
 
 out_path = sys.argv[1] if len(sys.argv) > 1 else "cuda_cache.tar.xz"
 t0 = time.perf_counter()
 scenario, schemas, planner = _learned("pyperplan")
 sim = ArmWorlds(scenario.edges_m, 2, device="cpu", config=SimConfig.with_step(0.004), solver="mujoco_warp")
-_warm_up(sim, scenario, monitor=True)
+warm_up(sim, scenario, monitor=True)
 spec = PerturbationSpec.parse(scenario.perturbation_presets["default"])
 with SolverLoad(sim):
     # Two rollouts in two worlds' slots each: refills (reset_worlds) happen too.

@@ -3,12 +3,10 @@
 
 from __future__ import annotations
 
-import sys
 import time
 
 from batchlfd.bench.rollout_setup import _learned, preset_spec
 from batchlfd.bench.rows import Rows, _emit
-from batchlfd.interrupts import sigterm_interrupts
 
 
 def ray_scaling(
@@ -90,48 +88,3 @@ def ray_scaling(
                 "efficiency": rate / (n * one),
             }, rows)  # fmt: skip
     return about, rows
-
-
-def with_ray(cmd_bench):
-    """The `bench` command (`batchlfd.commands.bench.cmd_bench`) with `bench rollouts --ray`
-    sent to `ray_bench`."""
-
-    def command(args) -> int:
-        if args.what == "rollouts" and getattr(args, "ray", None) is not None:
-            return ray_bench(args)
-        return cmd_bench(args)
-
-    return command
-
-
-def ray_bench(args) -> int:
-    """`batchlfd bench rollouts --ray [ADDRESS]`: `ray_scaling` printed as the other bench
-    results are (tables, or JSON with --format json; Ctrl-C keeps the finished rows)."""
-    from batchlfd.bench.predicates import machine_description
-    from batchlfd.commands.bench import _print_bench
-    from batchlfd.commands.common import console, sim_config
-    from batchlfd.errors import UsageError
-
-    if args.ray_actors is not None and args.ray_actors < 1:
-        raise UsageError(f"--ray-actors must be at least 1, got {args.ray_actors}")
-    if args.rollouts_per_world < 1:
-        raise UsageError(f"--rollouts-per-world must be at least 1, got {args.rollouts_per_world}")
-    sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
-    rows = Rows()
-    driver = machine_description("cpu")
-    try:
-        with sigterm_interrupts():
-            about, rows = ray_scaling(
-                args.ray or None, args.worlds[0], args.rollouts_per_world, preset=args.preset,
-                planner_name=args.planner, dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m,
-                max_actors=args.ray_actors, rows=rows,
-            )  # fmt: skip
-    except ValueError as exc:
-        raise UsageError(f"bench rollouts --ray: {exc}") from None
-    except KeyboardInterrupt:
-        _print_bench({"machine": f"driver {driver}", "interrupted": True, "rows": rows.kept()},
-                     args, console)  # fmt: skip
-        print("batchlfd bench: interrupted; the rows above are what had finished", file=sys.stderr)
-        return 130
-    _print_bench({"machine": f"{about}; driver {driver}", "rows": rows}, args, console)
-    return 0

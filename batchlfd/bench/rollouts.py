@@ -30,7 +30,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 
-from batchlfd.bench.ray_scaling import ray_bench, ray_scaling, with_ray
+from batchlfd.bench.ray_scaling import ray_scaling
 from batchlfd.bench.rollout_setup import _learned, env_overrides, preset_spec, sim_overrides
 from batchlfd.bench.rows import Rows, _emit
 from batchlfd.bench.solver_load import SolverLoad
@@ -47,12 +47,10 @@ __all__ = [
     "_progress_reporter",
     "env_overrides",
     "preset_spec",
-    "ray_bench",
     "ray_scaling",
     "run_rollout_bench",
     "sim_overrides",
     "step_sweep",
-    "with_ray",
 ]
 
 

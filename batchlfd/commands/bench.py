@@ -14,6 +14,9 @@ from batchlfd.errors import UsageError
 def cmd_bench(args) -> int:
     from batchlfd.bench import predicates as bench_predicates
 
+    if args.what == "rollouts" and args.ray is not None:
+        return _bench_rollouts_on_ray(args)
+
     if args.what == "planner" and args.chart:
         output_file(args.chart, "--chart")
         try:
@@ -60,7 +63,7 @@ def cmd_bench(args) -> int:
 
 
 def _bench_rollouts(args, device: str, machine) -> int:
-    """`bench rollouts` in this process (`--ray` is `batchlfd.bench.rollouts.ray_bench`)."""
+    """`bench rollouts` in this process (`--ray`: `_bench_rollouts_on_ray`)."""
     from batchlfd.bench.rollouts import Rows, run_rollout_bench, step_sweep
     from batchlfd.interrupts import sigterm_interrupts
 
@@ -87,6 +90,39 @@ def _bench_rollouts(args, device: str, machine) -> int:
     return 0
 
 
+def _bench_rollouts_on_ray(args) -> int:
+    """`batchlfd bench rollouts --ray [ADDRESS]`: `ray_scaling` printed as the other bench
+    results are (tables, or JSON with --format json; Ctrl-C keeps the finished rows)."""
+    from batchlfd.bench.predicates import machine_description
+    from batchlfd.bench.ray_scaling import ray_scaling
+    from batchlfd.bench.rows import Rows
+    from batchlfd.interrupts import sigterm_interrupts
+
+    if args.ray_actors is not None and args.ray_actors < 1:
+        raise UsageError(f"--ray-actors must be at least 1, got {args.ray_actors}")
+    if args.rollouts_per_world < 1:
+        raise UsageError(f"--rollouts-per-world must be at least 1, got {args.rollouts_per_world}")
+    sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
+    rows = Rows()
+    driver = machine_description("cpu")
+    try:
+        with sigterm_interrupts():
+            about, rows = ray_scaling(
+                args.ray or None, args.worlds[0], args.rollouts_per_world, preset=args.preset,
+                planner_name=args.planner, dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m,
+                max_actors=args.ray_actors, rows=rows,
+            )  # fmt: skip
+    except ValueError as exc:
+        raise UsageError(f"bench rollouts --ray: {exc}") from None
+    except KeyboardInterrupt:
+        _print_bench({"machine": f"driver {driver}", "interrupted": True, "rows": rows.kept()},
+                     args, console)  # fmt: skip
+        print("batchlfd bench: interrupted; the rows above are what had finished", file=sys.stderr)
+        return 130
+    _print_bench({"machine": f"{about}; driver {driver}", "rows": rows}, args, console)
+    return 0
+
+
 def _print_bench(result: dict, args, console) -> None:
     if args.format == "json":
         print(json.dumps(result))
@@ -99,7 +135,6 @@ def _print_bench(result: dict, args, console) -> None:
 def add_parsers(sub) -> None:
     """Add ``bench`` to an argparse subparsers object; each option's help names the
     benchmarks it applies to."""
-    from batchlfd.bench.rollouts import with_ray
     from batchlfd.plan.solve import PLANNERS
 
     s = sub.add_parser("bench", help="benchmarks (print the machine they ran on)")
@@ -155,4 +190,4 @@ def add_parsers(sub) -> None:
     s.add_argument("--demos", type=positive_int, default=100,
                    help="recognition: demonstrations per cell")  # fmt: skip
     s.add_argument("--format", choices=("human", "json"), default="human")
-    s.set_defaults(func=with_ray(cmd_bench))  # bench rollouts --ray: batchlfd.bench.rollouts
+    s.set_defaults(func=cmd_bench)
