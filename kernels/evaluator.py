@@ -13,16 +13,11 @@ from batchlfd.kernels.predicates import (
     evaluate_predicates_packed,
 )
 from batchlfd.kernels.predicates_config import CONFIG_CAPACITIES, per_config_kernel
-from batchlfd.kernels.predicates_rows import (
-    aabb_half_extents,
-    evaluate_predicates_rows,
-    launch_rows_packed,
-)
 from batchlfd.kernels.predicates_tile import TILE_ROWS, launch_tiled_packed, tiled_kernel
 from batchlfd.symbols import TABLE_FIELDS, PredicateTables
 
 LAYOUTS = ("packed", "bytes")
-THREADS = ("config", "cube", "tile", "rows")
+THREADS = ("config", "cube", "tile")
 
 __all__ = [
     "CONFIG_CAPACITIES",
@@ -86,9 +81,9 @@ class PredicateEvaluator:
             32 cubes: one thread per cube and configuration, `tile_rows // n` whole
             configurations per block, their AABBs in shared memory; `block_dim` defaults to
             `tile_rows`, and the CPU runs one lane per block unless
-            ``wp.config.enable_cpu_blocks`` is set) or "rows" (packed layout: a pass that
-            writes every AABB to a scratch array, then one thread per row); "auto": see
-            :func:`auto_threads`.
+            ``wp.config.enable_cpu_blocks`` is set); "auto": see :func:`auto_threads`. The
+            benchmark's experimental two-pass kernel is
+            :class:`batchlfd.bench.predicate_variants.RowsEvaluator`.
     """
 
     def __init__(
@@ -112,7 +107,7 @@ class PredicateEvaluator:
         if threads == "auto":
             on_gpu = wp.get_device(self.device).is_cuda
             threads = auto_threads(self.cube_count, layout, on_gpu, tile_rows)
-        packed_only = threads in ("tile", "rows") and layout != "packed"
+        packed_only = threads == "tile" and layout != "packed"
         if threads not in THREADS or (threads == "config" and not fits) or packed_only:
             raise ValueError(
                 f"threads {threads!r} is not available for layout {layout!r} and "
@@ -121,7 +116,6 @@ class PredicateEvaluator:
         self.threads = threads
         self.tile_rows = tile_rows
         self.block_dim = block_dim
-        self._scratch = None  # the "rows" kernels' AABB array
         # "packed": bit masks, 9 bytes written per cube; "bytes": one uint8 per atom.
         self.layout = layout
         self.thresholds = thresholds
@@ -190,12 +184,6 @@ class PredicateEvaluator:
             return [launch_tiled_packed((self._half, *self._params), inputs, self.out_packed,
                                         self.device, self.tile_rows, self.block_dim,
                                         record_cmd=True)]  # fmt: skip
-        if self.threads == "rows":
-            self._scratch, cmds = launch_rows_packed(
-                (self._half, *self._params), inputs, self.out_packed, self.device, self._scratch,
-                record_cmd=True,
-            )
-            return cmds
         if self.threads == "config":
             kernel, outputs = per_config_kernel(self.cube_count), list(self.out_packed)
             dim = inputs[0].shape[0]
@@ -215,8 +203,6 @@ class PredicateEvaluator:
         if self.threads == "tile":
             block = self.tile_rows if self.block_dim is None else self.block_dim
             return [("tile", tiled_kernel(self.tile_rows), block)]
-        if self.threads == "rows":
-            return [("aabb", aabb_half_extents, None), ("rows", evaluate_predicates_rows, None)]
         if self.threads == "config":
             return [("config", per_config_kernel(self.cube_count), None)]
         if self.layout == "packed":

@@ -3,9 +3,9 @@
 This module holds the definitions, the device functions every variant shares, and the
 one-thread-per-cube kernels (any cube count; the byte layout beyond 32 cubes). The other
 variants live beside it: :mod:`~batchlfd.kernels.predicates_config` (one thread per
-configuration), :mod:`~batchlfd.kernels.predicates_tile` (shared-memory tiles) and the
-experimental :mod:`~batchlfd.kernels.predicates_rows`; :func:`batchlfd.kernels.evaluator.auto_threads`
-says which a device uses.
+configuration) and :mod:`~batchlfd.kernels.predicates_tile` (shared-memory tiles);
+:func:`batchlfd.kernels.evaluator.auto_threads` says which a device uses. The benchmark's
+experimental two-pass variant is in :mod:`batchlfd.bench.predicate_variants`.
 
 Launch ``dim=(batch, cube_count)``: thread ``(b, i)`` computes the unary predicates of cube
 ``i`` in configuration ``b`` and row ``i`` of the pair tables. Geometry is that of each

@@ -35,6 +35,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from batchlfd.bench.predicate_variants import RowsEvaluator
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.kernels import evaluator
 from batchlfd.kernels.evaluator import PredicateEvaluator, evaluate
@@ -281,8 +282,8 @@ def test_kernel_equals_reference_on_stacked_clutter(device, threads, seed, batch
     assert_matches_reference(seeded_clutter(seed, batch, n), device, threads)
 
 
-# The experimental packed kernels (PredicateEvaluator threads "tile" and "rows"):
-# "tile" (AABBs in shared memory) and "rows" (two passes, AABBs in a scratch array). "tile" as
+# The further packed kernels: PredicateEvaluator threads "tile" (AABBs in shared memory) and
+# the benchmark's RowsEvaluator, "rows" (two passes, AABBs in a scratch array). "tile" as
 # launched on the CPU runs one lane per block, which then takes every row itself; "tile-32" and
 # "tile-128" run 32 or 128 lanes per block (wp.config.enable_cpu_blocks on the CPU), so a
 # block's rows are split between lanes as on CUDA (128: one row per lane, the CUDA default;
@@ -291,17 +292,24 @@ VARIANTS = pytest.mark.parametrize("variant", ["tile", "tile-32", "tile-128", "r
 VARIANT_CUBES = pytest.mark.parametrize("n", [4, 8, 16])
 
 
+def make_evaluator(edges_m, robot_base_m, thresholds, device: str, threads: str,
+                   block_dim: int | None = None) -> PredicateEvaluator:  # fmt: skip
+    """PredicateEvaluator with `threads`, or the benchmark's RowsEvaluator for "rows"."""
+    if threads == "rows":
+        return RowsEvaluator(edges_m, robot_base_m, thresholds, device)
+    return PredicateEvaluator(edges_m, robot_base_m, thresholds, device, threads=threads,
+                              block_dim=block_dim)  # fmt: skip
+
+
 def variant_evaluate(args: dict, device: str, variant: str) -> PredicateTables:
-    """evaluate(**args) with the experimental kernel named by `variant`."""
+    """evaluate(**args) with the further kernel named by `variant`."""
     import warp as wp
 
     threads, _, lanes = variant.partition("-")
     block_dim = int(lanes) if lanes else None
     a = {"robot_base_m": (0.0, 0.0, 0.0), **args}
-    ev = PredicateEvaluator(
-        a["edges_m"], a["robot_base_m"], a.get("thresholds", THRESHOLDS), device,
-        threads=threads, block_dim=block_dim,
-    )  # fmt: skip
+    ev = make_evaluator(a["edges_m"], a["robot_base_m"], a.get("thresholds", THRESHOLDS), device,
+                        threads, block_dim)  # fmt: skip
     saved = wp.config.enable_cpu_blocks
     wp.config.enable_cpu_blocks = block_dim is not None
     try:
@@ -708,6 +716,17 @@ def test_python_loop_equals_kernel_on_separated_scenes(device):
 def test_tile_and_rows_need_the_packed_layout():
     with pytest.raises(ValueError, match="threads 'tile' is not available for layout 'bytes'"):
         PredicateEvaluator(np.full(4, 0.05), layout="bytes", threads="tile")
+    with pytest.raises(ValueError, match="threads 'rows' is not available for layout 'bytes'"):
+        RowsEvaluator(np.full(4, 0.05), layout="bytes")
+    with pytest.raises(ValueError, match="layout 'packed' is not available for 33 cubes"):
+        RowsEvaluator(np.full(33, 0.05))
+
+
+def test_the_kernels_offer_only_their_own_threads():
+    """The kernels' evaluator does not offer "rows"; the benchmark's RowsEvaluator does."""
+    with pytest.raises(ValueError, match="threads 'rows' is not available"):
+        PredicateEvaluator(np.full(4, 0.05), threads="rows")
+    assert RowsEvaluator(np.full(4, 0.05)).threads == "rows"
 
 
 @pytest.mark.parametrize(
@@ -753,8 +772,7 @@ def test_recorded_launches_follow_the_arrays_they_are_given(device, threads):
     a = seeded_clutter(1, 6, 8)
     b = replace(seeded_clutter(2, 6, 8), edges_u=a.edges_u)  # one evaluator: one set of edges
     args = a.args()
-    ev = PredicateEvaluator(args["edges_m"], args["robot_base_m"], args["thresholds"], device=device,
-                            threads=threads)  # fmt: skip
+    ev = make_evaluator(args["edges_m"], args["robot_base_m"], args["thresholds"], device, threads)
 
     def upload(c: Configs) -> tuple:
         x = c.args()

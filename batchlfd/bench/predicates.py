@@ -41,8 +41,9 @@ PYTHON_MAX_CONFIGS = 2000
 # with one per cube.
 WARP_VARIANTS = (("packed", "config"), ("packed", "cube"), ("bytes", "cube"))
 # Further packed kernels: "tile", one thread per row with the configuration's AABBs in shared
-# memory (one launch; "auto" picks it on CUDA above 8 cubes), and "rows" (experimental), one
-# thread per row after a pass that writes every AABB to a scratch array.
+# memory (one launch; "auto" picks it on CUDA above 8 cubes), and "rows" (experimental, no
+# default: batchlfd.bench.predicate_variants), one thread per row after a pass that writes
+# every AABB to a scratch array.
 NEW_WARP_VARIANTS = (("packed", "tile"), ("packed", "rows"))
 ALL_WARP_VARIANTS = WARP_VARIANTS + NEW_WARP_VARIANTS
 
@@ -121,10 +122,16 @@ def time_warp(
     threads: str = "auto", resources: dict | None = None,
 ) -> float:  # fmt: skip
     """Median seconds of one synchronised launch on device-resident arrays. With a dict
-    for `resources`, also fills it with :func:`launch_resources` of the launched kernels."""
+    for `resources`, also fills it with :func:`launch_resources` of the launched kernels.
+    `threads` "rows" times :class:`~batchlfd.bench.predicate_variants.RowsEvaluator`."""
     from batchlfd.kernels.evaluator import PredicateEvaluator
 
-    ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout, threads=threads)
+    if threads == "rows":
+        from batchlfd.bench.predicate_variants import RowsEvaluator
+
+        ev = RowsEvaluator(configs["edges_m"], device=device, layout=layout)
+    else:
+        ev = PredicateEvaluator(configs["edges_m"], device=device, layout=layout, threads=threads)
     inputs = ev.upload(configs["cube_pos_m"], configs["cube_quat_xyzw"], configs["hand_pos_m"],
                        configs["hand_closed"], configs["held"])
     seconds = statistics.median(ev.time_launch(inputs, repeat))

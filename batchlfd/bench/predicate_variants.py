@@ -1,11 +1,17 @@
-"""The experimental two-pass predicate kernel (packed layout): a pass that writes every AABB
-to a scratch array, then one thread per row. No default uses it; ``bench predicates``
-compares it. Definitions: :mod:`batchlfd.kernels.predicates`."""
+"""Predicate kernels that only ``bench predicates`` times: the experimental two-pass kernel
+(packed layout), a pass that writes every AABB to a scratch array, then one thread per row,
+and :class:`RowsEvaluator`, which launches it. No device uses it by default; definitions:
+:mod:`batchlfd.kernels.predicates`."""
+
+# ruff: noqa: UP018  -- Warp kernels declare dynamic loop variables as float(...), bool(False).
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
+from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
+from batchlfd.kernels.evaluator import PredicateEvaluator
 from batchlfd.kernels.predicates import HELD_UNKNOWN, aabb_half_extent, unary_bits
 from batchlfd.kernels.predicates_tile import candidate, grasp_mode, row_pair_bits
 
@@ -105,7 +111,8 @@ def evaluate_predicates_rows(
 
 def launch_rows_packed(model: tuple, inputs: tuple, outputs: tuple, device: str,
                        scratch=None, record_cmd: bool = False):  # fmt: skip
-    """The two-pass kernel (arguments as :func:`launch_tiled_packed`): pass 1 writes the
+    """The two-pass kernel (arguments as
+    :func:`batchlfd.kernels.predicates_tile.launch_tiled_packed`): pass 1 writes the
     (batch, n) vec3 half extents to `scratch` (allocated when None or of another shape),
     pass 2 the packed tables. Returns the scratch array for reuse and, with `record_cmd`
     (then nothing runs), the two recorded launches, in order."""
@@ -126,3 +133,36 @@ def launch_rows_packed(model: tuple, inputs: tuple, outputs: tuple, device: str,
         record_cmd=record_cmd,
     )
     return (scratch, [first, second]) if record_cmd else scratch
+
+
+class RowsEvaluator(PredicateEvaluator):
+    """:class:`PredicateEvaluator` (packed layout, up to 32 cubes) whose :meth:`launch` runs
+    the two-pass kernel; buffers, recorded launches and tables are the evaluator's.
+    ``threads`` reads "rows". Raises ValueError for the bytes layout or above 32 cubes."""
+
+    def __init__(
+        self,
+        edges_m: np.ndarray,
+        robot_base_m=(0.0, 0.0, 0.0),
+        thresholds: Thresholds = DEFAULT_THRESHOLDS,
+        device: str | None = "cpu",
+        layout: str = "auto",
+    ) -> None:
+        if layout not in ("auto", "packed"):
+            raise ValueError(
+                f"threads 'rows' is not available for layout {layout!r} and {len(edges_m)} cubes"
+            )
+        # "cube" takes the packed layout for any cube count it allows; _record replaces its launch.
+        super().__init__(edges_m, robot_base_m, thresholds, device, layout="packed", threads="cube")
+        self.threads = "rows"
+        self._scratch = None  # pass 1's (batch, cube_count) AABB half extents
+
+    def _record(self, inputs: tuple) -> list:
+        self._scratch, cmds = launch_rows_packed(
+            (self._half, *self._params), inputs, self.out_packed, self.device, self._scratch,
+            record_cmd=True,
+        )
+        return cmds
+
+    def kernels(self) -> list[tuple[str, object, int | None]]:
+        return [("aabb", aabb_half_extents, None), ("rows", evaluate_predicates_rows, None)]
