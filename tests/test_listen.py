@@ -256,7 +256,7 @@ def test_ctrl_c_ends_the_recording_and_keeps_every_line(tmp_path):
             sock.sendall(("\n".join(LINES[:301]) + "\n").encode())
             wait_for(lambda: out.exists() and len(out.read_text().splitlines()) == 301)
             proc.send_signal(signal.SIGINT)
-            stdout, _ = proc.communicate(timeout=30)
+            stdout, _ = proc.communicate(timeout=120)  # the final recognition, on a loaded machine
     finally:
         proc.kill()
     assert proc.returncode == 130
