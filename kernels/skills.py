@@ -8,7 +8,7 @@ TCP is within tolerance of the waypoint. Worlds at different skills and phases r
 the same launch (after Newton's `examples/ik/example_ik_cube_stacking.py`).
 
 Phases per skill:
-    PICK, UNSTACK:   APPROACH -> DESCEND -> CLOSE -> LIFT -> DONE
+    PICK, UNSTACK:   APPROACH -> DESCEND -> CLOSE -> LIFT -> CLEAR -> DONE
     STACK, RELEASE:  MOVE -> PLACE -> OPEN -> RETRACT -> DONE
 
 A skill FAILS only when the controller gives up: a waypoint beyond the arm's reach with
@@ -17,11 +17,27 @@ duration by `timeout_s` (e.g. IK cannot get there). Cubes slipping is not a fail
 The hand always points down; its yaw follows the cube's yaw (mod 90 deg).
 
 Frames: world frame = robot workspace frame, z up, metres; quaternions (x, y, z, w).
+The controller settings (`SkillParams`), the hand and cube geometry and the waypoints that
+take more than a line are in :mod:`batchlfd.kernels.skill_phases`; this module holds the
+phase machine itself.
 """
 
 from enum import IntEnum
 
 import warp as wp
+
+from batchlfd.kernels.skill_phases import (
+    SkillParams,
+    approach_hover_z,
+    descend_duration,
+    eased,
+    hand_down,
+    held_offset,
+    place_pose,
+    reachable,
+    wrap_quarter,
+    yaw_of,
+)
 
 
 class SkillKind(IntEnum):
@@ -61,63 +77,6 @@ class Fault(IntEnum):
     DROP = 2  # fingers open halfway through the transport move
 
 
-@wp.struct
-class SkillParams:
-    """Controller settings (SI units), copied from `SimConfig`."""
-
-    frame_dt_s: float
-    approach_height_m: float
-    lift_height_m: float
-    retract_height_m: float
-    place_clearance_m: float
-    grasp_depth_m: float
-    position_tolerance_m: float
-    timeout_s: float
-    approach_s: float
-    descend_s: float
-    close_s: float
-    lift_s: float
-    move_s: float
-    place_s: float
-    open_s: float
-    retract_s: float
-    finger_open_m: float
-    finger_closed_m: float
-    shoulder_height_m: float
-    tcp_from_wrist_m: float
-    reach_m: float
-    carry_x_m: float
-    carry_y_m: float
-
-
-@wp.func
-def yaw_of(q: wp.quat) -> float:
-    """Rotation about world z [rad] of a frame whose z axis is (roughly) vertical."""
-    return wp.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
-
-
-@wp.func
-def wrap_quarter(a: float) -> float:
-    """Angle wrapped into [-pi/4, pi/4) (a cube looks the same every 90 deg)."""
-    h = 0.5 * wp.pi
-    return a - h * wp.floor(a / h + 0.5)
-
-
-@wp.func
-def hand_down(yaw: float) -> wp.quat:
-    """Hand orientation pointing straight down (tool z = -world z), turned by `yaw` [rad]."""
-    return wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw) * wp.quat_from_axis_angle(
-        wp.vec3(0.0, 1.0, 0.0), wp.pi
-    )
-
-
-@wp.func
-def hand_yaw(q: wp.quat) -> float:
-    """Yaw [rad] of a down-pointing hand orientation (inverse of `hand_down`)."""
-    r = q * wp.quat_inverse(wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), wp.pi))
-    return yaw_of(r)
-
-
 @wp.func
 def phase_duration(phase: int, p: SkillParams) -> float:
     d = p.retract_s
@@ -136,32 +95,6 @@ def phase_duration(phase: int, p: SkillParams) -> float:
     elif phase == SkillPhase.OPEN:
         d = p.open_s
     return d
-
-
-# Time constant [s] of the running estimate of where the held cube sits in the hand: it
-# follows a cube that moves in the fingers during the carry and averages out the cube's
-# swing when the hand stops.
-GRASP_FOLLOW_S = wp.constant(0.1)
-
-
-@wp.func
-def follow_grasp(offset: wp.vec3, rel: wp.vec3, edge: float, frame_dt: float, xy_only: bool) -> wp.vec3:
-    """The grasp-offset estimate after one frame of `frame_dt` [s] in which the cube centre was
-    seen at `rel` from the TCP; unchanged when the cube is not between the fingers. With
-    `xy_only` its height stays: while Place goes down, a cube that touches the one below
-    slides up in the fingers, and following that would drive the hand down further."""
-    if wp.length(rel) >= edge:
-        return offset
-    out = offset + (rel - offset) * (1.0 - wp.exp(-frame_dt / GRASP_FOLLOW_S))
-    if xy_only:
-        out = wp.vec3(out[0], out[1], offset[2])
-    return out
-
-
-@wp.func
-def reachable(target: wp.vec3, p: SkillParams) -> bool:
-    wrist = target + wp.vec3(0.0, 0.0, p.tcp_from_wrist_m)
-    return wp.length(wrist - wp.vec3(0.0, 0.0, p.shoulder_height_m)) <= p.reach_m
 
 
 @wp.kernel(enable_backward=False)
@@ -208,36 +141,107 @@ def start_skill_kernel(
 
 
 @wp.func
-def eased(t: float, duration: float) -> float:
-    """How far [0, 1] a phase's motion is at time `t` of `duration`: smoothstep, so the hand
-    starts and stops at rest."""
-    s = wp.clamp(t / duration, 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
-@wp.func
-def approach_hover_z(
+def phase_target(
+    phase: int,
+    p: SkillParams,
     body_q: wp.array[wp.transform],
     first_cube: int,
     cube_count: int,
     cube_edge_m: wp.array[float],
     a: int,
     pos_a: wp.vec3,
-) -> float:
-    """Height [m] of the highest cube centre among cube `a` and the cubes whose centres are
-    horizontally closer to its centre than the two cubes' edges added (for equal cubes, two
-    edges): the cubes beside `a` that the open fingers could touch on the way down. A tower
-    farther off that the palm overhangs is not looked at."""
-    z = pos_a[2]
-    for c in range(cube_count):
-        if c != a:
-            p = wp.transform_get_translation(body_q[first_cube + c])
-            reach = cube_edge_m[a] + cube_edge_m[c]
-            dx = p[0] - pos_a[0]
-            dy = p[1] - pos_a[1]
-            if wp.isfinite(p) and dx * dx + dy * dy < reach * reach:
-                z = wp.max(z, p[2])
-    return z
+    yaw_a: float,
+    place: wp.vec3,
+    place_rot: wp.quat,
+    offset: wp.vec3,
+    start_pos: wp.vec3,
+    start_rot: wp.quat,
+) -> tuple[wp.vec3, wp.quat]:
+    """The TCP waypoint [m] and hand orientation of `phase`; Close and Open stay at the pose
+    the phase began with (`start_pos`, `start_rot`). `place` is where the held cube's centre
+    goes (`place_pose`) and `offset` its centre seen from the TCP (`held_offset`)."""
+    target = start_pos
+    target_rot = start_rot
+    if phase == SkillPhase.APPROACH:
+        azimuth = wp.atan2(pos_a[1], pos_a[0])
+        # Above the cube, and above every cube near it: Descend then goes straight down past
+        # a tower beside it, where a straight line from the hand would sweep the tower's top.
+        hover = approach_hover_z(body_q, first_cube, cube_count, cube_edge_m, a, pos_a)
+        target = wp.vec3(pos_a[0], pos_a[1], hover + p.approach_height_m)
+        target_rot = hand_down(azimuth + wrap_quarter(yaw_a - azimuth))
+    elif phase == SkillPhase.DESCEND:
+        target = pos_a + wp.vec3(0.0, 0.0, p.grasp_depth_m)
+    elif phase == SkillPhase.LIFT:
+        target = wp.vec3(start_pos[0], start_pos[1], wp.max(p.lift_height_m, start_pos[2]))
+    elif phase == SkillPhase.CLEAR:
+        # The learned Pick/Unstack end with the cube clear of everything (touching nothing,
+        # above nothing): carry it to a spot outside the cube area, at lift height.
+        target = wp.vec3(p.carry_x_m, p.carry_y_m, wp.max(p.lift_height_m, start_pos[2]))
+    elif phase == SkillPhase.MOVE:
+        target = place - offset + wp.vec3(0.0, 0.0, p.approach_height_m)
+        target_rot = place_rot
+    elif phase == SkillPhase.PLACE:
+        target = place - offset
+    elif phase == SkillPhase.RETRACT:
+        target = start_pos + wp.vec3(0.0, 0.0, p.retract_height_m)
+    return target, target_rot
+
+
+@wp.func
+def phase_finger(phase: int, holds: bool, fault: int, s: float, p: SkillParams) -> float:
+    """Finger target [m] of `phase` at eased progress `s` [0, 1], with the injected `fault`
+    flags: Fault.GRASP reopens the fingers after Close, Fault.DROP opens them halfway
+    through Move. Outside Close and Open the fingers stay closed while a cube is held."""
+    finger = p.finger_open_m
+    if holds:
+        finger = p.finger_closed_m
+    if phase == SkillPhase.CLOSE:
+        finger = p.finger_open_m + (p.finger_closed_m - p.finger_open_m) * s
+    elif phase == SkillPhase.LIFT or phase == SkillPhase.CLEAR:
+        finger = p.finger_closed_m
+        if (fault & Fault.GRASP) != 0:
+            finger = p.finger_open_m
+    elif phase == SkillPhase.MOVE:
+        if (fault & Fault.DROP) != 0 and s >= 0.5:
+            finger = p.finger_open_m
+    elif phase == SkillPhase.PLACE:
+        if (fault & Fault.DROP) != 0:
+            finger = p.finger_open_m
+    elif phase == SkillPhase.OPEN:
+        finger = p.finger_closed_m + (p.finger_open_m - p.finger_closed_m) * s
+    elif phase == SkillPhase.RETRACT:
+        finger = p.finger_open_m
+    return finger
+
+
+@wp.func
+def cubes_valid(kind: int, a: int, b: int, cube_count: int) -> bool:
+    """Whether cube `a` (and `b`, for STACK and UNSTACK: another cube) is one of the world's."""
+    needs_b = kind == SkillKind.STACK or kind == SkillKind.UNSTACK
+    return a >= 0 and a < cube_count and not (needs_b and (b < 0 or b >= cube_count or b == a))
+
+
+@wp.func
+def checks_reach(phase: int) -> bool:
+    """Whether `phase` fails when its waypoint is out of the arm's reach."""
+    return (
+        phase == SkillPhase.APPROACH
+        or phase == SkillPhase.DESCEND
+        or phase == SkillPhase.CLEAR
+        or phase == SkillPhase.MOVE
+        or phase == SkillPhase.PLACE
+    )
+
+
+@wp.func
+def next_phase(phase: int) -> int:
+    """The phase after `phase` (see the module docstring)."""
+    nxt = phase + 1
+    if phase == SkillPhase.LIFT:
+        nxt = int(SkillPhase.CLEAR)
+    elif phase == SkillPhase.CLEAR or phase == SkillPhase.RETRACT:
+        nxt = int(SkillPhase.DONE)
+    return nxt
 
 
 @wp.kernel(enable_backward=False)
@@ -278,19 +282,16 @@ def skill_step_kernel(
         return
 
     base = world * bodies_per_world
+    first_cube = base + cube_body_start
     hand = body_q_in[base + hand_body]
     tcp = wp.transform_point(hand, tcp_offset_m)
-    finite = wp.isfinite(tcp)
-
     kind = skill_kind_in[world]
     a = cube_a_in[world]
     b = cube_b_in[world]
-    needs_b = kind == SkillKind.STACK or kind == SkillKind.UNSTACK
-    if a < 0 or a >= cube_count or (needs_b and (b < 0 or b >= cube_count or b == a)) or not finite:
+    if not cubes_valid(kind, a, b, cube_count) or not wp.isfinite(tcp):
         skill_status_out[world] = SkillStatus.FAILED
         return
-
-    cube_a = body_q_in[base + cube_body_start + a]
+    cube_a = body_q_in[first_cube + a]
     pos_a = wp.transform_get_translation(cube_a)
     if not wp.isfinite(pos_a):
         skill_status_out[world] = SkillStatus.FAILED
@@ -301,125 +302,51 @@ def skill_step_kernel(
     phase = phase_out[world]
     t = phase_time_out[world] + params.frame_dt_s
     phase_time_out[world] = t
-    duration = phase_duration(phase, params)
-    s = eased(t, duration)
-
     start_pos = start_pos_out[world]
     start_rot = start_rot_out[world]
-    target = start_pos
-    target_rot = start_rot
-    finger = params.finger_open_m
+    fault = fault_in[world]
     holds = kind == SkillKind.STACK or kind == SkillKind.RELEASE
-    if holds:
-        finger = params.finger_closed_m
-    gripper_phase = False
-    check_reach = False
 
-    # Where the held cube's centre goes, and its offset from the TCP: measured at MOVE start,
-    # then followed through MOVE and PLACE (`follow_grasp`).
+    # The held cube's offset from the TCP: measured at MOVE start, then followed through MOVE
+    # and PLACE; where it goes (`place`) and the hand's orientation there.
+    offset = grasp_offset_out[world]
+    if phase == SkillPhase.MOVE or phase == SkillPhase.PLACE:
+        in_move = phase == SkillPhase.MOVE
+        dropping = (fault & Fault.DROP) != 0
+        offset = held_offset(offset, pos_a - tcp, edge_a, t, in_move, dropping, params.frame_dt_s)
+        grasp_offset_out[world] = offset
     place = wp.vec3(0.0)
     place_rot = start_rot
-    offset = grasp_offset_out[world]
     if holds:
-        dxy = place_xy_in[world] + place_offset_in[world]
-        if kind == SkillKind.STACK:
-            cube_b = body_q_in[base + cube_body_start + b]
-            pos_b = wp.transform_get_translation(cube_b)
-            yaw_b = yaw_of(wp.transform_get_rotation(cube_b))
-            lift = 0.5 * (edge_a + cube_edge_m[b]) + params.place_clearance_m
-            place = pos_b + wp.vec3(place_offset_in[world][0], place_offset_in[world][1], lift)
-            # The held cube's yaw relative to the hand is fixed; turn the hand so it matches b.
-            cube_in_hand = yaw_a - hand_yaw(wp.transform_get_rotation(hand))
-            start_yaw = hand_yaw(start_rot)
-            place_rot = hand_down(start_yaw + wrap_quarter(yaw_b - cube_in_hand - start_yaw))
-        else:
-            place = wp.vec3(dxy[0], dxy[1], 0.5 * edge_a + params.place_clearance_m)
-
-    if phase == SkillPhase.APPROACH:
-        azimuth = wp.atan2(pos_a[1], pos_a[0])
-        # Above the cube, and above every cube near it: Descend then goes straight down past
-        # a tower beside it, where a straight line from the hand would sweep the tower's top.
-        hover = approach_hover_z(body_q_in, base + cube_body_start, cube_count, cube_edge_m, a, pos_a)
-        target = wp.vec3(pos_a[0], pos_a[1], hover + params.approach_height_m)
-        target_rot = hand_down(azimuth + wrap_quarter(yaw_a - azimuth))
-        check_reach = True
-    elif phase == SkillPhase.DESCEND:
-        target = pos_a + wp.vec3(0.0, 0.0, params.grasp_depth_m)
-        # Descend from higher than the approach point over the cube alone at the usual speed:
-        # longer. (SimConfig keeps the approach height above the grasp depth.)
-        drop = start_pos[2] - target[2]
-        usual = params.approach_height_m - params.grasp_depth_m
-        if drop > usual:
-            duration = duration * drop / usual
-            s = eased(t, duration)
-        check_reach = True
-    elif phase == SkillPhase.CLOSE:
-        gripper_phase = True
-        finger = params.finger_open_m + (params.finger_closed_m - params.finger_open_m) * s
-    elif phase == SkillPhase.LIFT:
-        target = wp.vec3(start_pos[0], start_pos[1], wp.max(params.lift_height_m, start_pos[2]))
-        finger = params.finger_closed_m
-        if (fault_in[world] & Fault.GRASP) != 0:
-            finger = params.finger_open_m
-    elif phase == SkillPhase.CLEAR:
-        # The learned Pick/Unstack end with the cube clear of everything (touching nothing,
-        # above nothing): carry it to a spot outside the cube area, at lift height.
-        target = wp.vec3(params.carry_x_m, params.carry_y_m, wp.max(params.lift_height_m, start_pos[2]))
-        finger = params.finger_closed_m
-        check_reach = True
-        if (fault_in[world] & Fault.GRASP) != 0:
-            finger = params.finger_open_m
-    elif phase == SkillPhase.MOVE:
-        rel = pos_a - tcp
-        if t <= params.frame_dt_s * 1.5:
-            offset = wp.vec3(0.0)
-            if wp.length(rel) < edge_a:
-                offset = rel
-        elif (fault_in[world] & Fault.DROP) == 0:  # not a cube being dropped
-            offset = follow_grasp(offset, rel, edge_a, params.frame_dt_s, False)
-        grasp_offset_out[world] = offset
-        target = place - offset + wp.vec3(0.0, 0.0, params.approach_height_m)
-        target_rot = place_rot
-        check_reach = True
-        if (fault_in[world] & Fault.DROP) != 0 and s >= 0.5:
-            finger = params.finger_open_m
-    elif phase == SkillPhase.PLACE:
-        if (fault_in[world] & Fault.DROP) == 0:
-            offset = follow_grasp(offset, pos_a - tcp, edge_a, params.frame_dt_s, True)
-        grasp_offset_out[world] = offset
-        target = place - offset
-        check_reach = True
-        if (fault_in[world] & Fault.DROP) != 0:
-            finger = params.finger_open_m
-    elif phase == SkillPhase.OPEN:
-        gripper_phase = True
-        finger = params.finger_closed_m + (params.finger_open_m - params.finger_closed_m) * s
-    elif phase == SkillPhase.RETRACT:
-        target = start_pos + wp.vec3(0.0, 0.0, params.retract_height_m)
-        finger = params.finger_open_m
-
-    if check_reach and not reachable(target, params):
+        place, place_rot = place_pose(
+            params, kind == SkillKind.STACK, body_q_in, first_cube, b, cube_edge_m, edge_a, yaw_a,
+            wp.transform_get_rotation(hand), start_rot, place_xy_in[world], place_offset_in[world],
+        )  # fmt: skip
+    target, target_rot = phase_target(
+        phase, params, body_q_in, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a,
+        place, place_rot, offset, start_pos, start_rot,
+    )  # fmt: skip
+    duration = phase_duration(phase, params)
+    if phase == SkillPhase.DESCEND:
+        duration = descend_duration(duration, start_pos, target, params)
+    s = eased(t, duration)
+    if checks_reach(phase) and not reachable(target, params):
         skill_status_out[world] = SkillStatus.FAILED
         return
 
-    cmd = start_pos + (target - start_pos) * s
     cmd_rot = wp.quat_slerp(start_rot, target_rot, s)
-    tcp_target_out[world] = cmd
+    tcp_target_out[world] = start_pos + (target - start_pos) * s
     rot_target_out[world] = wp.vec4(cmd_rot[0], cmd_rot[1], cmd_rot[2], cmd_rot[3])
-    finger_target_out[world] = finger
+    finger_target_out[world] = phase_finger(phase, holds, fault, s, params)
 
-    arrived = gripper_phase or wp.length(tcp - target) < params.position_tolerance_m
-    if t >= duration and arrived:
-        next_phase = phase + 1
-        if phase == SkillPhase.LIFT:
-            next_phase = int(SkillPhase.CLEAR)
-        elif phase == SkillPhase.CLEAR or phase == SkillPhase.RETRACT:
-            next_phase = int(SkillPhase.DONE)
-        phase_out[world] = next_phase
+    gripper_phase = phase == SkillPhase.CLOSE or phase == SkillPhase.OPEN
+    if t >= duration and (gripper_phase or wp.length(tcp - target) < params.position_tolerance_m):
+        nxt = next_phase(phase)
+        phase_out[world] = nxt
         phase_time_out[world] = 0.0
         start_pos_out[world] = target
         start_rot_out[world] = target_rot
-        if next_phase == SkillPhase.DONE:
+        if nxt == SkillPhase.DONE:
             skill_status_out[world] = SkillStatus.DONE
     elif t >= duration + params.timeout_s:
         skill_status_out[world] = SkillStatus.FAILED

@@ -1,0 +1,196 @@
+"""Skill geometry and waypoints the phase machine (:mod:`batchlfd.kernels.skills`) needs more
+than a line for: the controller settings, the yaw of cubes and of a down-pointing hand, the
+arm's reach, the eased motion, the hover height of Approach, the longer Descend, where
+Stack/Release put the held cube, and the running estimate of the held cube in the hand.
+
+Frames: world frame = robot workspace frame, z up, metres; quaternions (x, y, z, w).
+"""
+
+import warp as wp
+
+
+@wp.struct
+class SkillParams:
+    """Controller settings (SI units), copied from `SimConfig`."""
+
+    frame_dt_s: float
+    approach_height_m: float
+    lift_height_m: float
+    retract_height_m: float
+    place_clearance_m: float
+    grasp_depth_m: float
+    position_tolerance_m: float
+    timeout_s: float
+    approach_s: float
+    descend_s: float
+    close_s: float
+    lift_s: float
+    move_s: float
+    place_s: float
+    open_s: float
+    retract_s: float
+    finger_open_m: float
+    finger_closed_m: float
+    shoulder_height_m: float
+    tcp_from_wrist_m: float
+    reach_m: float
+    carry_x_m: float
+    carry_y_m: float
+
+
+@wp.func
+def yaw_of(q: wp.quat) -> float:
+    """Rotation about world z [rad] of a frame whose z axis is (roughly) vertical."""
+    return wp.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
+
+
+@wp.func
+def wrap_quarter(a: float) -> float:
+    """Angle wrapped into [-pi/4, pi/4) (a cube looks the same every 90 deg)."""
+    h = 0.5 * wp.pi
+    return a - h * wp.floor(a / h + 0.5)
+
+
+@wp.func
+def hand_down(yaw: float) -> wp.quat:
+    """Hand orientation pointing straight down (tool z = -world z), turned by `yaw` [rad]."""
+    return wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw) * wp.quat_from_axis_angle(
+        wp.vec3(0.0, 1.0, 0.0), wp.pi
+    )
+
+
+@wp.func
+def hand_yaw(q: wp.quat) -> float:
+    """Yaw [rad] of a down-pointing hand orientation (inverse of `hand_down`)."""
+    r = q * wp.quat_inverse(wp.quat_from_axis_angle(wp.vec3(0.0, 1.0, 0.0), wp.pi))
+    return yaw_of(r)
+
+
+# Time constant [s] of the running estimate of where the held cube sits in the hand: it
+# follows a cube that moves in the fingers during the carry and averages out the cube's
+# swing when the hand stops.
+GRASP_FOLLOW_S = wp.constant(0.1)
+
+
+@wp.func
+def follow_grasp(offset: wp.vec3, rel: wp.vec3, edge: float, frame_dt: float, xy_only: bool) -> wp.vec3:
+    """The grasp-offset estimate after one frame of `frame_dt` [s] in which the cube centre was
+    seen at `rel` from the TCP; unchanged when the cube is not between the fingers. With
+    `xy_only` its height stays: while Place goes down, a cube that touches the one below
+    slides up in the fingers, and following that would drive the hand down further."""
+    if wp.length(rel) >= edge:
+        return offset
+    out = offset + (rel - offset) * (1.0 - wp.exp(-frame_dt / GRASP_FOLLOW_S))
+    if xy_only:
+        out = wp.vec3(out[0], out[1], offset[2])
+    return out
+
+
+@wp.func
+def reachable(target: wp.vec3, p: SkillParams) -> bool:
+    wrist = target + wp.vec3(0.0, 0.0, p.tcp_from_wrist_m)
+    return wp.length(wrist - wp.vec3(0.0, 0.0, p.shoulder_height_m)) <= p.reach_m
+
+
+@wp.func
+def eased(t: float, duration: float) -> float:
+    """How far [0, 1] a phase's motion is at time `t` of `duration`: smoothstep, so the hand
+    starts and stops at rest."""
+    s = wp.clamp(t / duration, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+@wp.func
+def approach_hover_z(
+    body_q: wp.array[wp.transform],
+    first_cube: int,
+    cube_count: int,
+    cube_edge_m: wp.array[float],
+    a: int,
+    pos_a: wp.vec3,
+) -> float:
+    """Height [m] of the highest cube centre among cube `a` and the cubes whose centres are
+    horizontally closer to its centre than the two cubes' edges added (for equal cubes, two
+    edges): the cubes beside `a` that the open fingers could touch on the way down. A tower
+    farther off that the palm overhangs is not looked at."""
+    z = pos_a[2]
+    for c in range(cube_count):
+        if c != a:
+            p = wp.transform_get_translation(body_q[first_cube + c])
+            reach = cube_edge_m[a] + cube_edge_m[c]
+            dx = p[0] - pos_a[0]
+            dy = p[1] - pos_a[1]
+            if wp.isfinite(p) and dx * dx + dy * dy < reach * reach:
+                z = wp.max(z, p[2])
+    return z
+
+
+@wp.func
+def descend_duration(duration: float, start_pos: wp.vec3, target: wp.vec3, p: SkillParams) -> float:
+    """Duration [s] of a Descend to `target` from `start_pos`: from higher than the approach
+    point over the cube alone, at the usual speed, so longer. (SimConfig keeps the approach
+    height above the grasp depth.)"""
+    d = duration
+    drop = start_pos[2] - target[2]
+    usual = p.approach_height_m - p.grasp_depth_m
+    if drop > usual:
+        d = duration * drop / usual
+    return d
+
+
+@wp.func
+def place_pose(
+    p: SkillParams,
+    onto_b: bool,
+    body_q: wp.array[wp.transform],
+    first_cube: int,
+    b: int,
+    cube_edge_m: wp.array[float],
+    edge_a: float,
+    yaw_a: float,
+    hand_rot: wp.quat,
+    start_rot: wp.quat,
+    place_xy: wp.vec2,
+    place_offset: wp.vec2,
+) -> tuple[wp.vec3, wp.quat]:
+    """Where the held cube's centre goes [m] and the hand's orientation there: on cube `b`
+    (`onto_b`, Stack) shifted by `place_offset` [m], or on the table at `place_xy` +
+    `place_offset` (Release) with the hand as it was when the phase began (`start_rot`)."""
+    dxy = place_xy + place_offset
+    place = wp.vec3(dxy[0], dxy[1], 0.5 * edge_a + p.place_clearance_m)
+    place_rot = start_rot
+    if onto_b:
+        cube_b = body_q[first_cube + b]
+        pos_b = wp.transform_get_translation(cube_b)
+        yaw_b = yaw_of(wp.transform_get_rotation(cube_b))
+        lift = 0.5 * (edge_a + cube_edge_m[b]) + p.place_clearance_m
+        place = pos_b + wp.vec3(place_offset[0], place_offset[1], lift)
+        # The held cube's yaw relative to the hand is fixed; turn the hand so it matches b.
+        cube_in_hand = yaw_a - hand_yaw(hand_rot)
+        start_yaw = hand_yaw(start_rot)
+        place_rot = hand_down(start_yaw + wrap_quarter(yaw_b - cube_in_hand - start_yaw))
+    return place, place_rot
+
+
+@wp.func
+def held_offset(
+    offset: wp.vec3,
+    rel: wp.vec3,
+    edge_a: float,
+    t: float,
+    in_move: bool,
+    dropping: bool,
+    frame_dt: float,
+) -> wp.vec3:
+    """The held cube's centre seen from the TCP [m] after a frame of Move (`in_move`) or
+    Place at phase time `t` [s], given `offset`, the estimate so far, and `rel`, where the
+    cube is seen now: measured in Move's first frame, then followed (`follow_grasp`, in
+    Place horizontally only); while the cube is being dropped (`dropping`) it stays."""
+    out = offset
+    if in_move and t <= frame_dt * 1.5:
+        out = wp.vec3(0.0)
+        if wp.length(rel) < edge_a:
+            out = rel
+    elif not dropping:
+        out = follow_grasp(offset, rel, edge_a, frame_dt, not in_move)
+    return out
