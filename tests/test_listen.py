@@ -229,8 +229,11 @@ def test_addresses():
         p.parse_args(["record", "--listen", "localhost", "-o", "x.jsonl"])
 
 
+# Ctrl-C is SIGINT; a process started from a background job inherits SIGINT ignored, so the
+# recorder restores Python's own handler first (as it has in a terminal).
 RECORD = """\
-import argparse, sys
+import argparse, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from batchlfd.commands.ingest import add_parsers
 p = argparse.ArgumentParser(prog="batchlfd")
 add_parsers(p.add_subparsers(dest="command", required=True))
@@ -256,7 +259,7 @@ def test_ctrl_c_ends_the_recording_and_keeps_every_line(tmp_path):
             sock.sendall(("\n".join(LINES[:301]) + "\n").encode())
             wait_for(lambda: out.exists() and len(out.read_text().splitlines()) == 301)
             proc.send_signal(signal.SIGINT)
-            stdout, _ = proc.communicate(timeout=120)  # the final recognition, on a loaded machine
+            stdout, _ = proc.communicate(timeout=30)
     finally:
         proc.kill()
     assert proc.returncode == 130
