@@ -147,6 +147,32 @@ def test_interrupted_bench_rollouts_prints_what_it_has(capsys, monkeypatch):
     assert "interrupted: True" in out and "error-handling" in out
 
 
+def test_bench_rollouts_ray_passes_its_options_to_the_scaling_run(capsys, monkeypatch):
+    """`bench rollouts --ray`: the command hands its options to `ray_scaling` and prints the
+    rows with the cluster; a cluster that is too small is a one-line error."""
+    import batchlfd.bench.ray_scaling as rs
+
+    seen = {}
+
+    def scaling(address, worlds_per_actor, rollouts_per_world, rows=None, **kw):
+        seen.update(address=address, worlds=worlds_per_actor, per_world=rollouts_per_world, **kw)
+        if kw["max_actors"] == 9:
+            raise ValueError("--ray-actors 9: the Ray cluster has 2 CPUs")
+        rows.append({"part": "ray", "actors": 1, "rollouts_per_min": 10.0, "efficiency": 1.0})
+        return "Ray cluster of 0 GPUs and 2 CPUs, actors on cpu", rows
+
+    monkeypatch.setattr(rs, "ray_scaling", scaling)
+    argv = ["bench", "rollouts", "--ray", "--worlds", "3", "--rollouts-per-world", "2",
+            "--ray-actors", "2", "--planner", "pyperplan", "--dt-ms", "4", "--format", "json"]  # fmt: skip
+    assert main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["machine"].startswith("Ray cluster of 0 GPUs and 2 CPUs")
+    assert result["rows"][0]["rollouts_per_min"] == 10.0
+    assert seen["address"] is None and (seen["worlds"], seen["per_world"]) == (3, 2)
+    assert seen["max_actors"] == 2 and seen["planner_name"] == "pyperplan" and seen["dt_s"] == 0.004
+    one_line_error(capsys, 2, [*argv[:-6], "--ray-actors", "9"], "the Ray cluster has 2 CPUs")
+
+
 def test_interrupted_stats_reports_the_goals_that_finished(tmp_path, capsys, monkeypatch):
     """Ctrl-C (or timeout's SIGTERM) during `stats`: the goals already finished are printed
     and kept in --out, marked interrupted, the goal under way is named, and the exit is 130."""
