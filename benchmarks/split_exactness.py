@@ -1,6 +1,6 @@
-"""Does a rollout's result depend on how a run is split? One goal and mode run three ways on
-one device: all rollouts at once, the same again, and in two shards of half the worlds
-each. Prints, as JSON, how many rollouts have the same outcome, and the same outcome,
+"""Does a rollout's result depend on how a run is split? One goal and mode run four ways on
+one device: all rollouts at once, the same again, in two shards of half the worlds each,
+and all rollouts on half the worlds (a world that stops takes the next rollout). Prints, as JSON, how many rollouts have the same outcome, and the same outcome,
 replans, actions, world-steps and events (the `cached` flag left out), against the first
 run, and each run's success rate.
 
@@ -54,6 +54,8 @@ def main() -> None:
     ap.add_argument("--perturb", default="default")
     ap.add_argument("--dt-ms", type=float, default=4.0)
     ap.add_argument("--planner", default="pyperplan")
+    ap.add_argument("--status-check-frames", type=int, default=None,
+                    help="frames between skill status reads (default: 1 on the CPU, 10 on CUDA)")  # fmt: skip
     args = ap.parse_args()
 
     scenario = load_scenario("thesis")
@@ -62,6 +64,10 @@ def main() -> None:
     planner = Planner(build_domain(schemas), scenario.cube_names, args.planner)
     spec = PerturbationSpec.parse(scenario.perturbation_presets.get(args.perturb, args.perturb))
     config = SimConfig.with_step(args.dt_ms / 1e3)
+    if args.status_check_frames is not None:
+        from dataclasses import replace
+
+        config = replace(config, status_check_frames=args.status_check_frames)
     n, half = args.worlds, args.worlds // 2
 
     def run(worlds: int, span: tuple[int, int], sim) -> tuple[list, float]:
@@ -76,6 +82,7 @@ def main() -> None:
     part = ArmWorlds(scenario.edges_m, half, device=args.device, config=config)
     a, t_a = run(half, (0, half), part)
     b, t_b = run(n - half, (half, n), part) if n - half == half else run(n - half, (half, n), None)
+    refilled, t_refilled = run(half, (0, n), part)  # half the worlds, each taking the next rollout
     reference = rollouts(first)
 
     def compare(logs) -> dict:
@@ -89,9 +96,11 @@ def main() -> None:
     print(json.dumps({
         "machine": machine(args.device), "device": args.device, "worlds": n, "goal": args.goal,
         "mode": args.mode, "perturb": args.perturb, "dt_ms": args.dt_ms,
+        "status_check_frames": config.status_check_frames,
         "first": {"success_rate": sum(g.success for g in first) / n, "wall_s": round(t_first, 1)},
         "again": {**compare(again), "wall_s": round(t_again, 1)},
         "two_shards": {**compare(a + b), "wall_s": round(t_a + t_b, 1)},
+        "refilled": {**compare(refilled), "wall_s": round(t_refilled, 1)},
     }))  # fmt: skip
 
 
