@@ -24,7 +24,7 @@ from unified_planning.shortcuts import (
 )
 
 from batchlfd.errors import DomainError
-from batchlfd.files import atomic_write_text
+from batchlfd.files import atomic_write_text, read_json_file
 from batchlfd.learn.learning import ActionSchema, SourceEpisode
 from batchlfd.scene import GRIPPER, TABLE
 from batchlfd.symbols import PREDICATES
@@ -195,13 +195,9 @@ def schema_from_json(d: dict) -> ActionSchema:
 
 def load_actions(path: str | Path) -> list[ActionSchema]:
     path = Path(path)
+    data = read_json_file(path, DomainError, "an actions file")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
         schemas = [schema_from_json(d) for d in data["actions"]]
-    except OSError as exc:
-        raise DomainError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise DomainError(f"{path}: not UTF-8 text (byte {exc.start})") from None
     except RecursionError:
         raise DomainError(f"{path}: nested too deeply to be an actions file") from None
     except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
