@@ -60,8 +60,7 @@ class ModeResult:
         """Failed rollouts by cause (`batchlfd.execute.explain`), most frequent first."""
         from batchlfd.execute.explain import explain
 
-        counts = Counter(explain(log.to_json()).kind for log in self.logs if not log.success)
-        return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+        return _by_count(Counter(explain(log.to_json()).kind for log in self.logs if not log.success))
 
     @property
     def rate(self) -> float:
@@ -93,12 +92,15 @@ class ModeResult:
         }
         if with_worlds:
             worlds = []
+            causes: Counter = Counter()
             for log in self.logs:
                 entry = log.to_json(events=events == "all" or not log.success)
                 if not log.success:
-                    entry["cause"] = explain(log.to_json()).to_json()
+                    cause = explain(log.to_json())
+                    entry["cause"] = cause.to_json()
+                    causes[cause.kind] += 1
                 worlds.append(entry)
-            out["causes"] = self.causes()
+            out["causes"] = _by_count(causes)
             out["events_kept"] = events
             out["per_world"] = worlds
         return out
@@ -129,6 +131,11 @@ class ModeResult:
             world_steps=data["world_steps"], logs=logs, timing=dict(data["timing_s"]),
             slots=data["slots"],
         )  # fmt: skip
+
+
+def _by_count(counts: Counter) -> dict[str, int]:
+    """Most frequent first, ties by name."""
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def summarise(logs: Sequence) -> dict:
