@@ -361,3 +361,31 @@ def test_planners_sharing_a_cache_plan_a_state_once(setup):
     assert (one.calls, two.calls, two.cache.hits) == (1, 0, 1)
     assert again[0].plan == first[0].plan and again[0].cached
     assert shared.stats() == {"entries": 1, "asked": 2, "found": 1}
+
+
+def test_compare_results_finds_a_changed_event_and_refuses_summarised_worlds(tmp_path_factory, tmp_path, capsys):
+    """benchmarks/compare_results.py, the check run between a single-process and a Ray run
+    on a GPU: equal files compare equal; one moved event and a changed count are found."""
+    import copy
+    import runpy
+
+    compare = runpy.run_path(str(Path(__file__).parents[1] / "benchmarks" / "compare_results.py"))["main"]
+    reference = reference_result(tmp_path_factory)
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
+    a.write_text(json.dumps(reference))
+    changed = copy.deepcopy(reference)
+    world = changed["goals"]["goal1"]["error-handling"]["per_world"][1]
+    world["events"][-1]["t_s"] += 0.02
+    changed["goals"]["goal1"]["error-handling"]["world_steps"] += 1
+    b.write_text(json.dumps(changed))
+    summarised = copy.deepcopy(reference)
+    del summarised["goals"]["goal1"]["open-loop"]["per_world"][0]["events"]
+    c.write_text(json.dumps(summarised))
+    assert compare([str(a), str(a)]) == 0
+    capsys.readouterr()
+    assert compare([str(a), str(b)]) == 1
+    got = json.loads(capsys.readouterr().out)["goals"]["goal1 error-handling"]
+    assert (got["rollouts"], got["same_outcome"], got["same_everything"]) == (4, 4, 3)
+    assert got["first_differing"] == [world["world"]] and got["statistics_equal"]["world_steps"] is False
+    assert compare([str(a), str(c)]) == 2
+    assert "--events all" in capsys.readouterr().err
