@@ -6,7 +6,8 @@ run, and each run's success rate.
 
 On the CPU (MuJoCo C, one solver per world) every rollout must match. On CUDA (mujoco-warp,
 one batched solver) the repeat measures run-to-run determinism and the shards the effect of
-the batch a rollout runs in.
+the batch a rollout runs in. `--solver mujoco_warp` on the CPU runs that batched solver on
+Warp's CPU device: a test of the batch effect without a GPU's nondeterminism.
 
     python benchmarks/split_exactness.py --device cuda:0 --worlds 256
 """
@@ -54,6 +55,9 @@ def main() -> None:
     ap.add_argument("--perturb", default="default")
     ap.add_argument("--dt-ms", type=float, default=4.0)
     ap.add_argument("--planner", default="pyperplan")
+    ap.add_argument("--solver", default="auto", choices=("auto", "mujoco_cpu", "mujoco_warp"),
+                    help="auto: MuJoCo C on the CPU, mujoco-warp on CUDA; mujoco_warp on the CPU "
+                         "runs the batched solver there (single-threaded, slow)")  # fmt: skip
     ap.add_argument("--status-check-frames", type=int, default=None,
                     help="frames between skill status reads (default: 1 on the CPU, 10 on CUDA)")  # fmt: skip
     args = ap.parse_args()
@@ -76,12 +80,14 @@ def main() -> None:
                        sim_worlds=sim, modes=(args.mode,), rollouts=span, batch=worlds)  # fmt: skip
         return res[args.mode].logs, time.perf_counter() - t0
 
-    whole = ArmWorlds(scenario.edges_m, n, device=args.device, config=config)
+    whole = ArmWorlds(scenario.edges_m, n, device=args.device, config=config, solver=args.solver)
     first, t_first = run(n, (0, n), whole)
     again, t_again = run(n, (0, n), whole)
-    part = ArmWorlds(scenario.edges_m, half, device=args.device, config=config)
+    part = ArmWorlds(scenario.edges_m, half, device=args.device, config=config, solver=args.solver)
     a, t_a = run(half, (0, half), part)
-    b, t_b = run(n - half, (half, n), part) if n - half == half else run(n - half, (half, n), None)
+    rest = part if n - half == half else ArmWorlds(scenario.edges_m, n - half, device=args.device,
+                                                   config=config, solver=args.solver)  # fmt: skip
+    b, t_b = run(n - half, (half, n), rest)
     refilled, t_refilled = run(half, (0, n), part)  # half the worlds, each taking the next rollout
     reference = rollouts(first)
 
@@ -96,7 +102,7 @@ def main() -> None:
     print(json.dumps({
         "machine": machine(args.device), "device": args.device, "worlds": n, "goal": args.goal,
         "mode": args.mode, "perturb": args.perturb, "dt_ms": args.dt_ms,
-        "status_check_frames": config.status_check_frames,
+        "solver": whole.solver_name, "status_check_frames": config.status_check_frames,
         "first": {"success_rate": sum(g.success for g in first) / n, "wall_s": round(t_first, 1)},
         "again": {**compare(again), "wall_s": round(t_again, 1)},
         "two_shards": {**compare(a + b), "wall_s": round(t_a + t_b, 1)},

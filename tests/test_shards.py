@@ -219,6 +219,33 @@ class RolloutWorlds:
                            np.isfinite(self.pos).all(axis=(1, 2)))  # fmt: skip
 
 
+class GridRolloutWorlds(RolloutWorlds):
+    """`RolloutWorlds` that, like `ArmWorlds` on CUDA, read the skill status only every
+    `period` steps of the grid `start_status_grid` starts (and at the end of a call)."""
+
+    def __init__(self, scenario, world_count, durations, period):
+        super().__init__(scenario, world_count, durations)
+        self.status_period_steps, self.origin = period, 0
+
+    def start_status_grid(self):
+        self.origin = self.step_count
+        return self.status_period_steps
+
+    def run(self, max_steps, until="all"):
+        running = self.remaining > 0
+        for step in range(max_steps):
+            self.step_count += 1
+            self.remaining[running] -= 1
+            for w in np.flatnonzero(running & (self.remaining == 0)):
+                self.apply(w, *self.current[w])
+            read = (self.step_count - self.origin) % self.status_period_steps == 0 or step == max_steps - 1
+            still = self.remaining[running] > 0
+            if until != "steps" and read and (not still.any() or (until == "any" and not still.all())):
+                break
+        status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
+        return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
+
+
 class RolloutPerturber:
     """Faults of each rollout, as `Perturber` draws them, by the rollout and its own counts:
     `knocks[(r, k)]` takes blue off red after rollout r's k-th action (the next action's
@@ -267,12 +294,16 @@ def setup():
     return scenario, schemas, planner, PredicateEvaluator(scenario.edges_m)
 
 
-def rollouts(setup, slots, first, count):
+def rollouts(setup, slots, first, count, period=None):
     """(rollout, outcome, replans, actions, world-steps, events, its commands' steps since its
-    start) of rollouts first..first+count-1 run on `slots` worlds, refilled."""
+    start) of rollouts first..first+count-1 run on `slots` worlds, refilled; with `period`,
+    worlds that read the skill status every `period` steps."""
     scenario, schemas, planner, evaluator = setup
     durations = [100, 300, 170, 230, 90, 410]
-    worlds = RolloutWorlds(scenario, slots, durations)
+    if period is None:
+        worlds = RolloutWorlds(scenario, slots, durations)
+    else:
+        worlds = GridRolloutWorlds(scenario, slots, durations, period)
     # Rollout 0 loses blue while rollout 1 is mid-action; rollout 3 starts on a dead end.
     perturber = RolloutPerturber(worlds, knocks={(0, 2), (2, 2), (4, 2)}, glitches={3: 4, 5: 2})
     pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], count, 0)
@@ -303,6 +334,22 @@ def test_a_rollouts_events_and_steps_do_not_depend_on_the_worlds_beside_it(setup
     for slots in (1, 2, 3, 6):
         assert rollouts(setup, slots, 0, 6) == alone, f"{slots} worlds"
     assert rollouts(setup, 2, 0, 3) + rollouts(setup, 1, 3, 3) == alone  # two shards
+
+
+def test_with_the_status_read_every_few_steps_a_rollout_still_does_not_depend_on_its_neighbours(setup):
+    """On CUDA the skill status is read every 10 frames. Before, those reads were counted from
+    the start of each simulate call, which other worlds' events set: a world learnt of its
+    action's end at a point of its own timeline that depended on the batch (with 16 rollouts
+    of goal1 on MuJoCo C, 12 of 16 equal in two shards and 8 refilled). Now every call starts
+    and ends on one grid counted from the run's start, so each command falls on that grid of
+    its own rollout's time."""
+    alone = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40)]
+    assert [r[1] for r in alone] == ["success"] * 6
+    assert all(t % 40 == 0 for r in alone for t in r[6])  # every command on the grid
+    assert alone[0][6][:3] == [0, 120, 240]  # 100-step actions, seen at the next read
+    for slots in (2, 3, 6):
+        assert rollouts(setup, slots, 0, 6, period=40) == alone, f"{slots} worlds"
+    assert rollouts(setup, 2, 0, 3, period=40) + rollouts(setup, 1, 3, 3, period=40) == alone
 
 
 # --- Newton: a sharded, interrupted and resumed run equals the reference -------------------

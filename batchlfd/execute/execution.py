@@ -108,6 +108,7 @@ class BatchExecutor:
         self._goal: frozenset[Atom] = frozenset()
         self._logs: list[WorldLog] = []
         self._s: Slots | None = None
+        self._status_period = 1  # physics steps between the worlds' skill status reads
 
     # -- one run --------------------------------------------------------------------------
 
@@ -131,9 +132,13 @@ class BatchExecutor:
         Every world keeps its own time: it is observed and decided for only when its action
         ends, its action's step budget is spent, its wait on a dead end is due for another
         look (every `look_steps`), or at once when a failed precondition check or a new
-        rollout needs a decision. Nothing a world sees or does depends on the other worlds,
-        so a rollout's events are the same whichever world runs it and whoever runs beside
-        it (with physics that keeps the worlds apart, as MuJoCo C's one solver per world)."""
+        rollout needs a decision. Where the worlds read their skill status only every few
+        frames (CUDA), every simulate call starts and ends on that grid, counted from this
+        run's start, so a world learns of its own action's end at the same point of its own
+        timeline whatever the others do. Nothing a world sees or does depends on the other
+        worlds, so a rollout's events are the same whichever world runs it and whoever runs
+        beside it (with physics that keeps the worlds apart, as MuJoCo C's one solver per
+        world)."""
         w_count = self.worlds.world_count
         r_count = w_count if starts is None else len(starts[0])
         if r_count < w_count:
@@ -143,6 +148,10 @@ class BatchExecutor:
         first = int(first_rollout)
         self._goal = goal
         self._logs = [WorldLog(first + r, listener=self.on_event) for r in range(r_count)]
+        # Every simulate call starts and ends on the worlds' status-read grid (a fake
+        # world without one reads every step).
+        start_grid = getattr(self.worlds, "start_status_grid", None)
+        self._status_period = start_grid() if start_grid is not None else 1
         s = self._s = Slots(w_count, self.worlds.step_count)
         self.slot_rollout = s.rollout
         for w in range(w_count):
@@ -291,6 +300,8 @@ class BatchExecutor:
         if waiting.any():
             to_look = max(1, int((s.look_at[waiting] - self.worlds.step_count).min()))
             steps = to_look if steps is None else min(steps, to_look)
+        period = self._status_period
+        steps = -(-steps // period) * period  # to the next status read: see run()
         t0 = time.perf_counter()
         until = "any" if s.busy.any() else "steps"
         if self.recorder is not None:

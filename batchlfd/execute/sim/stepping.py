@@ -21,6 +21,25 @@ class FrameStepping:
     """Base class of `ArmWorlds` that runs its control frames, over the state, controller
     arrays and solvers `ArmWorlds.__init__` sets up (not usable alone)."""
 
+    _status_origin = 0  # the step count the status-read grid is counted from
+
+    @property
+    def status_period_steps(self) -> int:
+        """Physics steps between the skill status reads of `run` (`status_check_frames`
+        frames; on CUDA at least 10, since each read is a host sync)."""
+        check = self.config.status_check_frames
+        return (max(check, 10) if self.is_cuda else check) * self.config.substeps
+
+    def start_status_grid(self) -> int:
+        """From now on `run` reads the skill status only at step counts a whole number of
+        `status_period_steps` from the current one (and at the end of each call); returns
+        that period. An executor that starts every call on this grid, with a step count
+        that is a multiple of the period, sees each world's action end at the first grid
+        step after it, whatever the other worlds do: a rollout's timeline then does not
+        depend on its neighbours even when the status is read only every few frames."""
+        self._status_origin = self.step_count
+        return self.status_period_steps
+
     def run(
         self,
         max_steps: int,
@@ -32,27 +51,25 @@ class FrameStepping:
         is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
         has stopped (`until="any"`, for executors that start each world's next skill as
         soon as its last one ends), or for all of them (`until="steps"`); returns (W,)
-        int32 SkillStatus values. `on_frame` is called after each control frame whose
+        int32 SkillStatus values. The status is read on the grid of `start_status_grid`
+        and after the last frame. `on_frame` is called after each control frame whose
         number (step_count / substeps) is a multiple of `frame_every` (pose recording)."""
         if max_steps < 1:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
         if until not in ("all", "any", "steps"):
             raise SimError(f"until must be 'all', 'any' or 'steps', got {until!r}")
         self._push_to_solver()
-        frames = -(-max_steps // self.config.substeps)
-        check = self.config.status_check_frames
-        if self.is_cuda:
-            check = max(check, 10)
+        substeps = self.config.substeps
+        frames = -(-max_steps // substeps)
+        period = self.status_period_steps
         running = self.skill_status.numpy() == SkillStatus.RUNNING
         for f in range(frames):
             self._frame()
-            self.step_count += self.config.substeps
-            if (
-                on_frame is not None
-                and (self.step_count // self.config.substeps) % frame_every == 0
-            ):
+            self.step_count += substeps
+            if on_frame is not None and (self.step_count // substeps) % frame_every == 0:
                 on_frame()
-            if until != "steps" and ((f + 1) % check == 0 or f == frames - 1):
+            on_grid = (self.step_count - self._status_origin) % period == 0
+            if until != "steps" and (on_grid or f == frames - 1):
                 still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
                 if not still.any() or (until == "any" and not still.all()):
                     break
