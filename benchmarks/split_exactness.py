@@ -61,6 +61,9 @@ def main() -> None:
     ap.add_argument("--status-check-frames", type=int, default=None,
                     help="frames between skill status reads (default: 1 on the CPU, 10 on CUDA)")  # fmt: skip
     args = ap.parse_args()
+    from batchlfd.streams import native_prints_to_stderr
+
+    native_prints_to_stderr()  # mujoco-warp's device printf stays out of the JSON on stdout
 
     scenario = load_scenario("thesis")
     demos = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
