@@ -58,6 +58,7 @@ def main() -> None:
     ap.add_argument("--solver", default="auto", choices=("auto", "mujoco_cpu", "mujoco_warp"),
                     help="auto: MuJoCo C on the CPU, mujoco-warp on CUDA; mujoco_warp on the CPU "
                          "runs the batched solver there (single-threaded, slow)")  # fmt: skip
+    ap.add_argument("--deterministic", action="store_true", help="mujoco-warp's deterministic mode")
     ap.add_argument("--status-check-frames", type=int, default=None,
                     help="frames between skill status reads (default: 1 on the CPU, 10 on CUDA)")  # fmt: skip
     args = ap.parse_args()
@@ -71,10 +72,11 @@ def main() -> None:
     planner = Planner(build_domain(schemas), scenario.cube_names, args.planner)
     spec = PerturbationSpec.parse(scenario.perturbation_presets.get(args.perturb, args.perturb))
     config = SimConfig.with_step(args.dt_ms / 1e3)
-    if args.status_check_frames is not None:
-        from dataclasses import replace
+    from dataclasses import replace
 
+    if args.status_check_frames is not None:
         config = replace(config, status_check_frames=args.status_check_frames)
+    config = replace(config, deterministic=args.deterministic)
     n, half = args.worlds, args.worlds // 2
 
     def run(worlds: int, span: tuple[int, int], sim) -> tuple[list, float]:
@@ -105,7 +107,8 @@ def main() -> None:
     print(json.dumps({
         "machine": machine(args.device), "device": args.device, "worlds": n, "goal": args.goal,
         "mode": args.mode, "perturb": args.perturb, "dt_ms": args.dt_ms,
-        "solver": whole.solver_name, "status_check_frames": config.status_check_frames,
+        "solver": whole.solver_name, "deterministic": config.deterministic,
+        "status_check_frames": config.status_check_frames,
         "first": {"success_rate": sum(g.success for g in first) / n, "wall_s": round(t_first, 1)},
         "again": {**compare(again), "wall_s": round(t_again, 1)},
         "two_shards": {**compare(a + b), "wall_s": round(t_a + t_b, 1)},

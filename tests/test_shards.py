@@ -139,6 +139,18 @@ def test_resume_refuses_a_directory_of_other_parameters_with_one_line(tmp_path):
     assert not list(tmp_path.glob("*.shard.json"))
 
 
+def test_mujoco_warps_deterministic_mode_is_a_run_parameter_only_when_on():
+    from batchlfd.execute.shards import parameters_digest, run_parameters
+
+    scenario = load_scenario("thesis")
+    common = {"scenario": scenario, "domain_digest": "d", "planner": "pyperplan", "perturbations": {},
+              "seed": 0, "worlds": 4, "max_replans": 5, "start_jitter_m": 0.0, "dt_ms": 4.0,
+              "solver": "mujoco_warp"}  # fmt: skip
+    plain, det = run_parameters(**common), run_parameters(**common, deterministic=True)
+    assert "deterministic" not in plain and det == {**plain, "deterministic": True}
+    assert parameters_digest(plain) != parameters_digest(det)  # a resume across the two is refused
+
+
 def test_the_cli_refuses_to_resume_another_runs_directory_with_one_line(tmp_path, capsys):
     ShardStore(tmp_path, {"seed": 1}).open(resume=False, shard_rollouts=2, explicit=False)
     code = main(["stats", "--goal", "goal1", "--worlds", "2", "--planner", "pyperplan",

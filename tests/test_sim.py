@@ -4,6 +4,7 @@ Physics runs on the CPU (MuJoCo C, one solver per world) with 1-2 worlds and 4 c
 """
 
 import mujoco
+import mujoco_warp as mjw
 import numpy as np
 import pytest
 
@@ -204,6 +205,23 @@ def test_a_square_tower_stands_on_mujoco_warp():
                        config=SimConfig.with_step(0.004))  # fmt: skip
     assert not worlds.config.box_box_ccd
     lowest = aligned_tower_lowest_top_z_m(worlds, frames=100)
+    assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
+
+
+@pytest.mark.slow
+def test_a_square_tower_stands_in_mujoco_warps_deterministic_mode():
+    """`SimConfig.deterministic` turns on mujoco-warp's deterministic mode (contacts sorted,
+    canonical constraint rows, order-invariant reductions); the contacts are all still there:
+    the tower stands as it does without it."""
+    from batchlfd.execute.sim.worlds import SimConfig
+
+    plain = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
+                      config=SimConfig.with_step(0.004))  # fmt: skip
+    assert int(plain.solver.mjw_model.opt.deterministic) == 0
+    worlds = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", solver="mujoco_warp",
+                       config=SimConfig.with_step(0.004, deterministic=True))  # fmt: skip
+    assert int(worlds.solver.mjw_model.opt.deterministic) == int(mjw.DeterminismType.ALL)
+    lowest = aligned_tower_lowest_top_z_m(worlds, frames=50)
     assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
 
 

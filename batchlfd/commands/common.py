@@ -44,11 +44,11 @@ def checked_device(name: str) -> str:
         raise UsageError(f"--device: {exc}") from None
 
 
-def sim_config(dt_ms: float):
+def sim_config(dt_ms: float, **changes):
     from batchlfd.execute.sim.worlds import SimConfig, SimError
 
     try:
-        return SimConfig.with_step(dt_ms / 1e3)
+        return SimConfig.with_step(dt_ms / 1e3, **changes)
     except SimError as exc:
         raise UsageError(f"--dt-ms: {exc}") from None
 

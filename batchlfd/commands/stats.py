@@ -44,7 +44,7 @@ def cmd_stats(args) -> int:
 
     _check_counts(args)
     results_path, shard_dir = _stats_outputs(args.out) if args.out else (None, None)
-    config = sim_config(args.dt_ms)
+    config = sim_config(args.dt_ms, deterministic=args.deterministic)
     replay = _replay_settings(args, config, results_path)
     if args.goal_from and args.resume:
         raise UsageError("--resume takes a scenario goal (--goal), not --goal-from")
@@ -222,6 +222,7 @@ def _open_batch(args, scenario, goals, spec, planner, device, kind, actors, resu
         perturbations=spec.as_dict(), seed=args.seed, worlds=args.worlds,
         max_replans=args.max_replans, start_jitter_m=args.start_jitter_m, dt_ms=args.dt_ms,
         solver="mujoco_warp" if kind == "cuda" else "mujoco_cpu",
+        deterministic=args.deterministic and kind == "cuda",
     )  # fmt: skip
     store = None
     if shard_dir is not None:
@@ -239,6 +240,8 @@ def _open_batch(args, scenario, goals, spec, planner, device, kind, actors, resu
                         **({"dir": str(shard_dir)} if shard_dir is not None else {})}}  # fmt: skip
     if actors is not None:
         extra["ray"] = {"address": args.ray or "local", "actors": actors, "device": kind}
+    if params.get("deterministic"):
+        extra["deterministic"] = True
     shown_device = device if actors is None else f"ray:{kind}"
     return _Batch(
         args, scenario, goals, plan, slots, results, store, results_path, shown_device, extra
@@ -390,6 +393,11 @@ def add_parsers(sub) -> None:
         type=positive_float,
         default=2.0,
         help="physics step (ms); must divide the 20 ms control frame",
+    )
+    s.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="on CUDA, mujoco-warp's deterministic mode: the same results from run to run",
     )
     s.add_argument(
         "--start-jitter-m",

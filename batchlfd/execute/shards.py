@@ -96,15 +96,19 @@ def scenario_digest(scenario) -> str:
 
 def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations: dict, seed: int,
                    worlds: int, max_replans: int, start_jitter_m: float, dt_ms: float,
-                   solver: str) -> dict:  # fmt: skip
+                   solver: str, deterministic: bool = False) -> dict:  # fmt: skip
     """The parameters that decide a run's results (as JSON values). How the run is split
-    (batch, shards, actors, devices of one kind) does not change them, so it is not here."""
+    (batch, shards, actors, devices of one kind) does not change them, so it is not here.
+    `deterministic` (mujoco-warp's deterministic mode) is named only when on, so that the
+    directories of runs without it keep their digest."""
     params = {
         "scenario": scenario.name, "scenario_digest": scenario_digest(scenario),
         "domain_digest": domain_digest, "planner": planner, "perturbations": perturbations,
         "seed": seed, "worlds": worlds, "max_replans": max_replans,
         "start_jitter_m": start_jitter_m, "dt_ms": dt_ms, "solver": solver,
     }  # fmt: skip
+    if deterministic:
+        params["deterministic"] = True
     return json.loads(json.dumps(params))
 
 

@@ -66,6 +66,9 @@ def batched_solver(
     if not config.box_box_ccd:
         # Read by mujoco-warp's collision driver at each call (so also at graph capture).
         solver.mjw_model.opt.disableflags |= int(mjw.DisableBit.NATIVECCD)
+    if config.deterministic:
+        # Read when each step picks its kernels (so also at graph capture).
+        solver.mjw_model.opt.deterministic = int(mjw.DeterminismType.ALL)
     return solver
 
 
