@@ -93,3 +93,32 @@ def test_ray_finishes_a_single_process_run_through_a_killed_actor_with_its_resul
     assert len(workers) == 4
     assert workers["goal1.open-loop.0000000-0000002.shard.json"].split(":")[1] == str(os.getpid())
     assert all(w.split(":")[1] != str(os.getpid()) for n, w in workers.items() if "0000002-0000004" in n or "error" in n)
+
+
+def test_an_actor_given_a_gpu_warp_cannot_see_says_so_at_its_first_task(monkeypatch):
+    """A node whose GPU Ray counts but whose driver Warp cannot load: the actor is not killed
+    by its constructor (Ray would retry it and print each retry's traceback); its first task
+    fails with one line naming the host."""
+    import warp as wp
+
+    from batchlfd.errors import DeviceError
+    from batchlfd.execute.sim.worlds import SimConfig
+    from batchlfd.scenario import load_scenario
+
+    monkeypatch.setattr(wp, "is_cuda_available", lambda: False)
+    monkeypatch.setenv("CUDA_VISIBLE_DEVICES", "3")
+    setup = ray_stats.WorkerSetup(
+        scenario=load_scenario("thesis"), schemas=(), planner="pyperplan", planner_timeout_s=10.0,
+        planner_workers=0, spec=None, seed=0, max_replans=5, jitter_m=0.0, config=SimConfig(),
+        slots=1, device="cuda", worlds=1,
+    )  # fmt: skip
+    worker = ray_stats.RolloutWorker(setup, 0)
+    try:
+        with pytest.raises(DeviceError) as err:
+            worker.warm_up()
+        assert "\n" not in str(err.value) and "(CUDA_VISIBLE_DEVICES=3), but Warp finds no CUDA device" in str(err.value)
+        with pytest.raises(DeviceError):
+            worker.run_shard(None)
+        assert worker.where().endswith(":cuda")
+    finally:
+        worker.planner.close()

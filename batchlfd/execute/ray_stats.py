@@ -50,6 +50,29 @@ def ray_messages_to_stderr():
     return contextlib.redirect_stdout(sys.stderr)
 
 
+def _driver_messages_to_stderr(on: bool) -> None:
+    """Ray's driver prints its messages (task retries, worker errors) from a thread of its own,
+    through `ray._private.worker.print_to_stdstream`, to `sys.stdout`, at any time until
+    shutdown. While `on`, they go to stderr, so stdout carries only the command's output, and
+    those about the actors this process killed at its end are left out."""
+    try:
+        from ray._private import worker
+    except ImportError:  # another Ray layout: its messages stay where Ray puts them
+        return
+    plain = getattr(worker.print_to_stdstream, "plain", worker.print_to_stdstream)
+    if not on:
+        worker.print_to_stdstream = plain
+        return
+
+    def to_stderr(data, ignore_prefix):
+        lines = [line for line in data.get("lines", []) if "killed by `ray.kill`" not in str(line)]
+        if lines:
+            plain({**data, "lines": lines, "is_err": True}, ignore_prefix)
+
+    to_stderr.plain = plain
+    worker.print_to_stdstream = to_stderr
+
+
 class Cluster:
     """A connection to a Ray cluster for a `with` block: the one this process already has,
     the cluster at `address`, or a local Ray instance started here (and shut down at the end),
@@ -74,11 +97,13 @@ class Cluster:
                 first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
                 raise UsageError(f"--ray: cannot start or join {where} ({first})") from None
             self.started = True
+        _driver_messages_to_stderr(True)
         return self
 
     def __exit__(self, *exc) -> None:
         if self.started:
             self.ray.shutdown()
+        _driver_messages_to_stderr(False)
 
     def resources(self) -> tuple[int, int]:
         """(GPUs, CPUs) of the whole cluster."""
@@ -209,8 +234,27 @@ class RolloutWorker:
         if cache is not None:
             self.planner.cache.shared = SharedCacheClient(cache)
         self.planner.start_workers(setup.slots)
+        # An actor that cannot simulate says so at its first task, as that task's error (a
+        # failing constructor would kill the actor, and Ray would retry it and print each
+        # retry's traceback).
+        self.unusable = ""
+        if setup.device.startswith("cuda") and not wp.is_cuda_available():
+            import os
+            import socket
+
+            visible = os.environ.get("CUDA_VISIBLE_DEVICES", "unset")
+            self.unusable = (f"Ray gave an actor on {socket.gethostname()} a GPU (CUDA_VISIBLE_DEVICES="
+                             f"{visible}), but Warp finds no CUDA device there; check its driver")  # fmt: skip
+            self.sim, self.name = None, worker_name(setup.device)
+            return
         self.sim = ArmWorlds(setup.scenario.edges_m, setup.slots, device=setup.device, config=setup.config)
         self.name = worker_name(self.sim.device)
+
+    def _check_usable(self) -> None:
+        if self.unusable:
+            from batchlfd.errors import DeviceError
+
+            raise DeviceError(self.unusable)
 
     def where(self) -> str:
         return self.name
@@ -224,6 +268,7 @@ class RolloutWorker:
         """Compile the kernels (and capture the graph) before anything is timed; seconds."""
         from batchlfd.execute.stats import warm_up
 
+        self._check_usable()
         t0 = time.perf_counter()
         warm_up(self.sim, self.setup.scenario, monitor=True)
         return time.perf_counter() - t0
@@ -231,6 +276,7 @@ class RolloutWorker:
     def run_shard(self, shard: Shard) -> ShardResult:
         from batchlfd.execute import stats
 
+        self._check_usable()
         s = self.setup
         last = [0.0]
 
