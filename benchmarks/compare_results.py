@@ -24,12 +24,16 @@ def rollout(world: dict) -> tuple:
 
 
 def compare(a: dict, b: dict) -> dict:
+    runs = [{(g, m) for g, modes in f["goals"].items() for m in modes} for f in (a, b)]
+    if runs[0] != runs[1]:
+        only = sorted(runs[0] ^ runs[1])
+        raise ValueError(f"the files hold different goals and modes ({' '.join(map(' '.join, only))} in one only)")
+    if not runs[0]:
+        raise ValueError("no goal in either file")
     report = {}
     for goal, modes in a["goals"].items():
         for mode, ra in modes.items():
-            rb = b["goals"].get(goal, {}).get(mode)
-            if rb is None:
-                raise ValueError(f"{goal} {mode}: not in the second file")
+            rb = b["goals"][goal][mode]
             wa = {w["world"]: w for w in ra["per_world"]}
             wb = {w["world"]: w for w in rb["per_world"]}
             if wa.keys() != wb.keys():

@@ -448,3 +448,8 @@ def test_compare_results_finds_a_changed_event_and_refuses_summarised_worlds(tmp
     assert got["first_differing"] == [world["world"]] and got["statistics_equal"]["world_steps"] is False
     assert compare([str(a), str(c)]) == 2
     assert "--events all" in capsys.readouterr().err
+    fewer = copy.deepcopy(reference)
+    del fewer["goals"]["goal1"]["open-loop"]
+    c.write_text(json.dumps(fewer))
+    assert compare([str(c), str(a)]) == 2
+    assert "goal1 open-loop in one only" in capsys.readouterr().err

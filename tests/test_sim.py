@@ -225,6 +225,35 @@ def test_a_square_tower_stands_in_mujoco_warps_deterministic_mode():
     assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
 
 
+def test_with_the_status_read_every_few_frames_an_action_end_is_seen_at_the_next_grid_step():
+    """`run` reads the skill status on the grid `start_status_grid` starts, not counted from
+    the start of each call: a PICK that ends E steps after the grid's origin (status read
+    every frame) is seen, with reads every 3 frames, at the first multiple of the period at
+    or after E, though the call that sees it started a frame off the grid."""
+    from dataclasses import replace
+
+    from batchlfd.execute.sim.worlds import SimConfig
+
+    def pick_seen_at(check_frames: int) -> tuple[int, int]:
+        config = replace(SimConfig.with_step(0.004), status_check_frames=check_frames)
+        w = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", config=config)
+        pos, quat = scene(1)
+        w.reset(pos, quat)
+        w.run(2 * config.substeps, until="steps")  # two frames before the grid starts
+        period, origin = w.start_status_grid(), w.step_count
+        assert period == check_frames * config.substeps
+        w.command(np.array([SkillKind.PICK]), np.array([RED]), np.array([-1]), np.zeros((1, 2)))
+        w.run(config.substeps, until="steps")  # one frame: the next call starts off the grid
+        status = w.run(400 * config.substeps, until="any")
+        assert status[0] == SkillStatus.DONE
+        return w.step_count - origin, period
+
+    ended, _ = pick_seen_at(1)
+    seen, period = pick_seen_at(3)
+    assert ended % period != 0, "pick a PICK that does not end on the grid"
+    assert seen == -(-ended // period) * period, (ended, seen, period)
+
+
 def test_friction_cones_can_be_chosen_on_either_solver_path():
     from batchlfd.execute.sim.worlds import SimConfig
 

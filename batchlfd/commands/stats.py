@@ -397,7 +397,8 @@ def add_parsers(sub) -> None:
     s.add_argument(
         "--deterministic",
         action="store_true",
-        help="on CUDA, mujoco-warp's deterministic mode: the same results from run to run",
+        help="on CUDA, mujoco-warp's deterministic mode (in mujoco-warp 4.0: order-invariant "
+        "float reductions only), for runs meant to repeat exactly",
     )
     s.add_argument(
         "--start-jitter-m",

@@ -101,9 +101,14 @@ class Cluster:
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.started:
-            self.ray.shutdown()
-        _driver_messages_to_stderr(False)
+        try:
+            if self.started:
+                self.ray.shutdown()
+        finally:
+            # A connection this process had before keeps the messages on stderr: late ones
+            # about the actors killed at the end still come.
+            if self.started:
+                _driver_messages_to_stderr(False)
 
     def resources(self) -> tuple[int, int]:
         """(GPUs, CPUs) of the whole cluster."""

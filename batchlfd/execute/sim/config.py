@@ -85,9 +85,10 @@ class SimConfig:
     # analytic box-box one that MuJoCo C uses. Off: with CCD, a cube resting squarely on an
     # equal cube sinks into it and the two can swap places (mujoco-warp 4.0, both devices).
     box_box_ccd: bool = False
-    # mujoco-warp only: its deterministic mode (contacts sorted after the narrow phase,
-    # constraint rows in a canonical order, order-invariant float reductions), so that a
-    # GPU gives the same result from run to run. MuJoCo C is deterministic already.
+    # mujoco-warp only: its deterministic mode (DeterminismType.ALL). In mujoco-warp 4.0 that
+    # makes its floating-point atomic reductions order-invariant; the contact and constraint
+    # row sorting it also names are not implemented there yet, so whether a GPU then gives
+    # the same result from run to run is for a measurement to say. MuJoCo C is deterministic.
     deterministic: bool = False
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
