@@ -14,6 +14,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
+from textual.widget import Widget
 from textual.widgets import Footer, Input, Select, SelectionList, Static
 
 from batchlfd.execute.batch import BatchError, BatchParameters, check_parameters
@@ -21,6 +22,12 @@ from batchlfd.plan.solve import PLANNERS
 from batchlfd.scene import Scenario
 
 RATES = "rates"  # the perturbation choice that takes the rates field
+
+
+def form_row(label: str, field: Widget, extra_class: str = "") -> Horizontal:
+    """One labelled field of the form."""
+    classes = f"form-row {extra_class}".strip()
+    return Horizontal(Static(label, classes="form-label"), field, classes=classes)
 
 
 @dataclass(frozen=True)
@@ -58,49 +65,33 @@ class BatchFormScreen(ModalScreen[BatchRequest | None]):
         presets = list(self.scenario.perturbation_presets)
         with Vertical(id="batch-box"):
             yield Static(f"new batch on {self.scenario.name}", classes="heading", markup=False)
-            with Horizontal(classes="form-row -goals"):
-                yield Static("goals", classes="form-label")
-                yield SelectionList(
-                    *[(Text(g), g, g == self.first_goal) for g in self.scenario.goals],
-                    id="batch-goals", compact=True,
-                )  # fmt: skip
-            with Horizontal(classes="form-row"):
-                yield Static("worlds", classes="form-label")
-                yield Input("2", id="batch-worlds", type="integer", compact=True)
-            with Horizontal(classes="form-row"):
-                yield Static("perturbations", classes="form-label")
-                yield Select(
-                    [(Text(p), p) for p in presets] + [(Text("rates below"), RATES)],
-                    value="default" if "default" in presets else RATES, allow_blank=False,
-                    id="batch-preset", compact=True,
-                )  # fmt: skip
-            with Horizontal(classes="form-row"):
-                yield Static("rates", classes="form-label")
-                yield Input(
-                    placeholder="name=rate[:magnitude],... e.g. drop=0.05,displace=0.1:0.08",
-                    id="batch-rates", compact=True,
-                )  # fmt: skip
-            with Horizontal(classes="form-row"):
-                yield Static("seed", classes="form-label")
-                yield Input("0", id="batch-seed", type="integer", compact=True)
-            with Horizontal(classes="form-row"):
-                yield Static("device", classes="form-label")
-                yield Select(
-                    [(d, d) for d in self.devices], value=self.devices[0], allow_blank=False,
-                    id="batch-device", compact=True,
-                )  # fmt: skip
-            with Horizontal(classes="form-row"):
-                yield Static("planner", classes="form-label")
-                yield Select(
-                    [(p, p) for p in PLANNERS], value=self.planner, allow_blank=False,
-                    id="batch-planner", compact=True,
-                )  # fmt: skip
-            with Horizontal(classes="form-row"):
-                yield Static("save to", classes="form-label")
-                yield Input(
-                    placeholder="results JSON (empty: show, do not save)", id="batch-save",
-                    compact=True,
-                )  # fmt: skip
+            yield form_row("goals", SelectionList(
+                *[(Text(g), g, g == self.first_goal) for g in self.scenario.goals],
+                id="batch-goals", compact=True,
+            ), "-goals")  # fmt: skip
+            yield form_row("worlds", Input("2", id="batch-worlds", type="integer", compact=True))
+            yield form_row("perturbations", Select(
+                [(Text(p), p) for p in presets] + [(Text("rates below"), RATES)],
+                value="default" if "default" in presets else RATES, allow_blank=False,
+                id="batch-preset", compact=True,
+            ))  # fmt: skip
+            yield form_row("rates", Input(
+                placeholder="name=rate[:magnitude],... e.g. drop=0.05,displace=0.1:0.08",
+                id="batch-rates", compact=True,
+            ))  # fmt: skip
+            yield form_row("seed", Input("0", id="batch-seed", type="integer", compact=True))
+            yield form_row("device", Select(
+                [(d, d) for d in self.devices], value=self.devices[0], allow_blank=False,
+                id="batch-device", compact=True,
+            ))  # fmt: skip
+            yield form_row("planner", Select(
+                [(p, p) for p in PLANNERS], value=self.planner, allow_blank=False,
+                id="batch-planner", compact=True,
+            ))  # fmt: skip
+            yield form_row("save to", Input(
+                placeholder="results JSON (empty: show, do not save)", id="batch-save",
+                compact=True,
+            ))  # fmt: skip
             yield Static("", id="batch-error")
             yield Static(
                 "tab: next field  space: choose goal  enter/ctrl+r: run  esc: cancel",
