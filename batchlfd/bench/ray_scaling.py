@@ -41,7 +41,7 @@ def ray_scaling(
     config = SimConfig.with_step(dt_s)
     rows = Rows() if rows is None else rows
     per_actor = worlds_per_actor * rollouts_per_world
-    with ray_stats.Cluster(address) as cluster, ray_stats.ray_messages_to_stderr():
+    with ray_stats.Cluster(address) as cluster:
         gpus, cpus = cluster.resources()
         kind = "cuda" if gpus else "cpu"
         have = gpus or cpus

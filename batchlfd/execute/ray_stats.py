@@ -40,16 +40,6 @@ def import_ray():
     return ray
 
 
-def ray_messages_to_stderr():
-    """A `with` block in which Ray's messages to the driver go to stderr: Ray prints them
-    (e.g. "Task ... failed. There are 3 retries remaining") to `sys.stdout` from a thread of
-    its own, and stdout carries only the command's output."""
-    import contextlib
-    import sys
-
-    return contextlib.redirect_stdout(sys.stderr)
-
-
 def _driver_messages_to_stderr(on: bool) -> None:
     """Ray's driver prints its messages (task retries, worker errors) from a thread of its own,
     through `ray._private.worker.print_to_stdstream`, to `sys.stdout`, at any time until
@@ -352,23 +342,22 @@ def run_on_ray(
     names, (cache, board) = start_helpers()
     workers = start_actors(setup, actors, kind, names)
     try:
-        with ray_messages_to_stderr():
-            pool = ActorPool(workers)
-            for shard in shards:
-                pool.submit(lambda actor, s: actor.run_shard.remote(s), shard)
-            while pool.has_next():
-                try:
-                    done = pool.get_next_unordered(timeout=poll_s)
-                except TimeoutError:
-                    if progress is not None:
-                        progress.update(ray.get(board.snapshot.remote()))
-                    continue
-                except RayError as exc:
-                    raise shard_error(exc) from None
-                on_done(done)
+        pool = ActorPool(workers)
+        for shard in shards:
+            pool.submit(lambda actor, s: actor.run_shard.remote(s), shard)
+        while pool.has_next():
+            try:
+                done = pool.get_next_unordered(timeout=poll_s)
+            except TimeoutError:
                 if progress is not None:
-                    progress.finished(done)
-            return ray.get(cache.stats.remote())
+                    progress.update(ray.get(board.snapshot.remote()))
+                continue
+            except RayError as exc:
+                raise shard_error(exc) from None
+            on_done(done)
+            if progress is not None:
+                progress.finished(done)
+        return ray.get(cache.stats.remote())
     finally:
         for w in [*workers, cache, board]:
             ray.kill(w)
