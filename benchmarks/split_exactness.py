@@ -108,7 +108,7 @@ def main() -> None:
         "machine": machine(args.device), "device": args.device, "worlds": n, "goal": args.goal,
         "mode": args.mode, "perturb": args.perturb, "dt_ms": args.dt_ms,
         "solver": whole.solver_name, "deterministic": config.deterministic,
-        "status_check_frames": config.status_check_frames,
+        "status_read_frames": config.status_read_frames(whole.is_cuda),
         "first": {"success_rate": sum(g.success for g in first) / n, "wall_s": round(t_first, 1)},
         "again": {**compare(again), "wall_s": round(t_again, 1)},
         "two_shards": {**compare(a + b), "wall_s": round(t_a + t_b, 1)},

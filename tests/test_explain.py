@@ -257,6 +257,24 @@ def test_the_recorder_keeps_failed_rollouts_up_to_its_limit():
     assert kept.cube_pos_m[-1, 0, 2] == pytest.approx(0.99)
 
 
+def test_a_replay_samples_its_own_rollout_time_whenever_its_world_began_it():
+    # Frames of 10 steps, every third one kept: world 1 begins its rollout two frames after
+    # world 0 (as a refilled world does), and still keeps frames 3, 6, 9, ... of its own.
+    rec = PoseRecorder(2, 1, 0.002, every_frames=3, choice=ReplayChoice("all"), frame_steps=10)
+    rec.start(np.array([0]), np.array([0]), 0)
+    rec.start(np.array([1]), np.array([1]), 20)
+    for step in range(10, 400, 10):
+        active = np.array([True, step > 20])
+        if len(rec.due(active, step)):
+            rec.frame(obs(2, 1, step / 1000), active, step)
+    rec.stop(0, WorldLog(0, outcome="physics"))
+    rec.stop(1, WorldLog(1, outcome="physics"))
+    a, b = rec.kept
+    assert a.t_s.tolist() == pytest.approx([0.06 * k for k in range(1, 14)])
+    assert b.t_s.tolist() == pytest.approx([0.06 * k for k in range(1, 13)])
+    assert b.cube_pos_m[0, 0, 2] == pytest.approx(0.05)  # step 50: 30 steps into its rollout
+
+
 def test_named_rollouts_are_kept_whatever_their_outcome():
     choice = ReplayChoice.parse("3,7")
     assert choice.wants(WorldLog(3, outcome="success"), kept=99)

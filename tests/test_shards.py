@@ -151,6 +151,22 @@ def test_mujoco_warps_deterministic_mode_is_a_run_parameter_only_when_on():
     assert parameters_digest(plain) != parameters_digest(det)  # a resume across the two is refused
 
 
+def test_the_status_read_period_is_a_run_parameter_above_one_frame():
+    # On CUDA the skill status is read every 10 frames, and an action's end is seen at the
+    # first read after it: a directory written with another period must not be resumed.
+    from batchlfd.execute.shards import run_parameters
+    from batchlfd.execute.sim.config import SimConfig
+
+    config = SimConfig()
+    assert (config.status_read_frames(cuda=False), config.status_read_frames(cuda=True)) == (1, 10)
+    common = {"scenario": load_scenario("thesis"), "domain_digest": "d", "planner": "pyperplan",
+              "perturbations": {}, "seed": 0, "worlds": 4, "max_replans": 5,
+              "start_jitter_m": 0.0, "dt_ms": 4.0, "solver": "mujoco_warp"}  # fmt: skip
+    assert "status_read_frames" not in run_parameters(**common, status_read_frames=1)
+    cuda = run_parameters(**common, status_read_frames=config.status_read_frames(cuda=True))
+    assert cuda == {**run_parameters(**common), "status_read_frames": 10}
+
+
 def test_the_cli_refuses_to_resume_another_runs_directory_with_one_line(tmp_path, capsys):
     ShardStore(tmp_path, {"seed": 1}).open(resume=False, shard_rollouts=2, explicit=False)
     code = main(["stats", "--goal", "goal1", "--worlds", "2", "--planner", "pyperplan",

@@ -67,7 +67,7 @@ def cmd_stats(args) -> int:
                           device if actors is None else "ray", len(goals))  # fmt: skip
         schemas, domain = load_schemas(args, scenario)
         planner = Planner(domain, scenario.cube_names, args.planner)
-        batch = _open_batch(args, scenario, goals, spec, planner, device, kind, actors,
+        batch = _open_batch(args, scenario, goals, spec, planner, device, config, kind, actors,
                             results_path, shard_dir)  # fmt: skip
         batch.replay = replay
         try:
@@ -211,8 +211,8 @@ class _Batch:
                       path=self.results_path, slots=self.slots, extra=self.extra)  # fmt: skip
 
 
-def _open_batch(args, scenario, goals, spec, planner, device, kind, actors, results_path,
-                shard_dir) -> _Batch:  # fmt: skip
+def _open_batch(args, scenario, goals, spec, planner, device, config, kind, actors,
+                results_path, shard_dir) -> _Batch:  # fmt: skip
     """The run's shards, with those --resume finds in the shard directory already done."""
     from batchlfd.execute import shards as sh
 
@@ -223,6 +223,7 @@ def _open_batch(args, scenario, goals, spec, planner, device, kind, actors, resu
         max_replans=args.max_replans, start_jitter_m=args.start_jitter_m, dt_ms=args.dt_ms,
         solver="mujoco_warp" if kind == "cuda" else "mujoco_cpu",
         deterministic=args.deterministic and kind == "cuda",
+        status_read_frames=config.status_read_frames(kind == "cuda"),
     )  # fmt: skip
     store = None
     if shard_dir is not None:

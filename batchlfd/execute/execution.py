@@ -305,8 +305,7 @@ class BatchExecutor:
         t0 = time.perf_counter()
         until = "any" if s.busy.any() else "steps"
         if self.recorder is not None:
-            status = self.worlds.run(steps, until=until, on_frame=self._record_frame,
-                                     frame_every=self.recorder.every_frames)  # fmt: skip
+            status = self.worlds.run(steps, until=until, on_frame=self._record_frame)
         else:
             status = self.worlds.run(steps, until=until)
         self.timing["simulate"] += time.perf_counter() - t0
@@ -317,7 +316,10 @@ class BatchExecutor:
         return status
 
     def _record_frame(self) -> None:
-        self.recorder.frame(self.worlds.observe(), self._s.active, self.worlds.step_count)
+        # Each rollout keeps every `every_frames`-th frame of its own; observe only if one is due.
+        active, now = self._s.active, self.worlds.step_count
+        if len(self.recorder.due(active, now)):
+            self.recorder.frame(self.worlds.observe(), active, now)
 
     # -- Fig. 3: check effects ------------------------------------------------------------
 

@@ -1,7 +1,8 @@
 """What did the arm do? Pose replays of chosen rollouts, recorded while a batch runs.
 
 A :class:`PoseRecorder` keeps, for every world, the cube and gripper poses of its current
-rollout at every `every_frames` control frames (20 ms each by default). When a rollout stops
+rollout at every `every_frames` control frames (20 ms each by default), counted from that
+rollout's start, so that a replay's sample times do not depend on when its world began it. When a rollout stops
 its poses are kept if it is one the run was asked for (failed ones by default, up to a
 limit) and dropped otherwise, so memory holds one rollout per world at a time.
 
@@ -85,12 +86,16 @@ class PoseRecorder:
         dt_s: float,
         every_frames: int,
         choice: ReplayChoice,
+        frame_steps: int = 1,
     ) -> None:
-        if every_frames < 1:
-            raise ValueError(f"every_frames must be at least 1, got {every_frames}")
+        if every_frames < 1 or frame_steps < 1:
+            raise ValueError(
+                f"every_frames and frame_steps must be at least 1, got {every_frames}, {frame_steps}"
+            )
         self.world_count, self.cube_count = world_count, cube_count
         self.dt_s = dt_s
         self.every_frames = every_frames
+        self.every_steps = every_frames * frame_steps  # physics steps between kept frames
         self.choice = choice
         self.kept: list[Replay] = []
         self._rollout = np.full(world_count, -1, np.int64)
@@ -130,9 +135,14 @@ class PoseRecorder:
         self._born[worlds] = step_count
         self._count[worlds] = 0
 
+    def due(self, active: np.ndarray, step_count: int) -> np.ndarray:
+        """The active worlds (indices) whose rollout keeps the frame at `step_count`: a
+        whole number of `every_frames` frames from its start."""
+        return np.flatnonzero(active & ((step_count - self._born) % self.every_steps == 0))
+
     def frame(self, obs, active: np.ndarray, step_count: int) -> None:
-        """One frame of every active world (`obs`, a true observation)."""
-        rows = np.flatnonzero(active)
+        """One frame of the active worlds due at `step_count` (`obs`, a true observation)."""
+        rows = self.due(active, step_count)
         if not len(rows):
             return
         if self._count[rows].max() >= self._cap:

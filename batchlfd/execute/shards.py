@@ -96,11 +96,13 @@ def scenario_digest(scenario) -> str:
 
 def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations: dict, seed: int,
                    worlds: int, max_replans: int, start_jitter_m: float, dt_ms: float,
-                   solver: str, deterministic: bool = False) -> dict:  # fmt: skip
+                   solver: str, deterministic: bool = False,
+                   status_read_frames: int = 1) -> dict:  # fmt: skip
     """The parameters that decide a run's results (as JSON values). How the run is split
     (batch, shards, actors, devices of one kind) does not change them, so it is not here.
-    `deterministic` (mujoco-warp's deterministic mode) is named only when on, so that the
-    directories of runs without it keep their digest."""
+    `deterministic` (mujoco-warp's deterministic mode) is named only when on, and
+    `status_read_frames` (frames between skill status reads, 10 on CUDA) only when above
+    1, so that the directories of runs without them keep their digest."""
     params = {
         "scenario": scenario.name, "scenario_digest": scenario_digest(scenario),
         "domain_digest": domain_digest, "planner": planner, "perturbations": perturbations,
@@ -109,6 +111,8 @@ def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations:
     }  # fmt: skip
     if deterministic:
         params["deterministic"] = True
+    if status_read_frames > 1:
+        params["status_read_frames"] = status_read_frames
     return json.loads(json.dumps(params))
 
 

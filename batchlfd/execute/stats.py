@@ -246,7 +246,7 @@ def run_goal(
         recorder = None
         if replay is not None:
             recorder = PoseRecorder(sim.world_count, sim.cube_count, sim.config.dt_s,
-                                    replay_every, replay)  # fmt: skip
+                                    replay_every, replay, frame_steps=sim.config.substeps)  # fmt: skip
         ex = BatchExecutor(
             sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
             steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),

@@ -114,6 +114,12 @@ class SimConfig:
     def frame_dt_s(self) -> float:
         return self.dt_s * self.substeps
 
+    def status_read_frames(self, cuda: bool) -> int:
+        """Control frames between the skill status reads of a run (on CUDA at least 10,
+        since each read is a host sync). An action's end is seen at the first read after
+        it, so this decides a rollout's timeline."""
+        return max(self.status_check_frames, 10) if cuda else self.status_check_frames
+
     @classmethod
     def with_step(cls, dt_s: float, **changes) -> "SimConfig":
         """The default config with physics step `dt_s`, keeping its control frame (the

@@ -27,8 +27,7 @@ class FrameStepping:
     def status_period_steps(self) -> int:
         """Physics steps between the skill status reads of `run` (`status_check_frames`
         frames; on CUDA at least 10, since each read is a host sync)."""
-        check = self.config.status_check_frames
-        return (max(check, 10) if self.is_cuda else check) * self.config.substeps
+        return self.config.status_read_frames(self.is_cuda) * self.config.substeps
 
     def start_status_grid(self) -> int:
         """From now on `run` reads the skill status only at step counts a whole number of
@@ -45,15 +44,14 @@ class FrameStepping:
         max_steps: int,
         until: str = "all",
         on_frame: Callable[[], None] | None = None,
-        frame_every: int = 1,
     ) -> np.ndarray:
         """Step physics for at most `max_steps` physics steps (whole frames), until no world
         is RUNNING (`until="all"`) or until at least one of the worlds RUNNING at the call
         has stopped (`until="any"`, for executors that start each world's next skill as
         soon as its last one ends), or for all of them (`until="steps"`); returns (W,)
         int32 SkillStatus values. The status is read on the grid of `start_status_grid`
-        and after the last frame. `on_frame` is called after each control frame whose
-        number (step_count / substeps) is a multiple of `frame_every` (pose recording)."""
+        and after the last frame. `on_frame` is called after each control frame (pose
+        recording)."""
         if max_steps < 1:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
         if until not in ("all", "any", "steps"):
@@ -66,7 +64,7 @@ class FrameStepping:
         for f in range(frames):
             self._frame()
             self.step_count += substeps
-            if on_frame is not None and (self.step_count // substeps) % frame_every == 0:
+            if on_frame is not None:
                 on_frame()
             on_grid = (self.step_count - self._status_origin) % period == 0
             if until != "steps" and (on_grid or f == frames - 1):
