@@ -276,6 +276,14 @@ def test_numbers_that_do_not_fit(capsys):
         assert code == 2 and message in err and len(err.strip().splitlines()) == 1, (argv, err)
 
 
+def test_deterministic_on_the_cpu_says_it_has_no_effect(capsys):
+    # Stopped by the memory check right after the note: the note comes before any work.
+    code, err = run(capsys, ["stats", "--goal", "goal1", "--worlds", str(10**12), "--deterministic"])
+    assert code == 2 and err.splitlines()[0] == (
+        "batchlfd stats: --deterministic has no effect on the CPU (MuJoCo C repeats exactly already)"
+    )
+
+
 def test_actions_files_and_domains_outside_the_vocabulary(tmp_path, capsys, learned):
     actions = json.loads((learned / "actions.json").read_text())
     cases = {

@@ -63,6 +63,9 @@ def cmd_stats(args) -> int:
             cluster = stack.enter_context(ray_stats.Cluster(args.ray or None))
             kind, actors = ray_stats.actor_plan(cluster, args.device, args.ray_actors)
             device = "cuda:0" if kind == "cuda" else "cpu"  # each actor's own
+        if args.deterministic and kind != "cuda":
+            print("batchlfd stats: --deterministic has no effect on the CPU (MuJoCo C repeats "
+                  "exactly already)", file=sys.stderr)  # fmt: skip
         _check_batch_size(args.worlds, min(args.batch or args.worlds, args.worlds),
                           device if actors is None else "ray", len(goals))  # fmt: skip
         schemas, domain = load_schemas(args, scenario)
