@@ -100,6 +100,23 @@ def test_already_satisfied_and_cache(schemas, scenario):
     assert planner.cache.hits == 1 and planner.calls == 1
 
 
+def test_worker_children_import_from_the_working_directory_only_when_pythonpath_names_it(
+    tmp_path, monkeypatch
+):
+    # A project run from its own tree (PYTHONPATH=. on a machine without an install) must
+    # reach its children; a stray package in some other working directory must not.
+    import sys
+
+    from batchlfd.plan.workers import child_path
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [str(tmp_path), "", *sys.path])
+    monkeypatch.delenv("PYTHONPATH", raising=False)
+    assert str(tmp_path) not in child_path() and "" not in child_path()
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    assert child_path()[0] == str(tmp_path) and "" not in child_path()
+
+
 def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenario):
     domain = build_domain(schemas)
     goal = scenario_goal(scenario, "goal3")

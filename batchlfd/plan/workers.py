@@ -35,9 +35,12 @@ from batchlfd.errors import PlanningError
 
 def child_path() -> list[str]:
     """The caller's import path for its children, less the working directory (and the
-    empty entry that stands for it): children import only what the caller installed."""
+    empty entry that stands for it) unless the caller's PYTHONPATH names it: children
+    import only what the caller installed or asked for."""
     cwd = os.path.realpath(os.getcwd())
-    return [p for p in sys.path if p and os.path.isabs(p) and os.path.realpath(p) != cwd]
+    asked = {os.path.realpath(p) for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p}
+    return [p for p in sys.path
+            if p and os.path.isabs(p) and (os.path.realpath(p) != cwd or cwd in asked)]  # fmt: skip
 
 
 class PlanWorkers:
