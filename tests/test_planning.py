@@ -149,6 +149,29 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     two.close()
 
 
+def test_a_worker_that_dies_at_start_is_reported_with_the_last_line_it_printed(
+    schemas, scenario, tmp_path, monkeypatch
+):
+    import sys
+
+    from batchlfd.plan.workers import PlanWorkers
+
+    broken = tmp_path / "python"
+    broken.write_text("#!/bin/sh\necho 'Traceback (most recent call last):' >&2\n"
+                      "echo \"ModuleNotFoundError: No module named 'batchlfd'\" >&2\nexit 1\n")  # fmt: skip
+    broken.chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(broken))
+    pool = PlanWorkers(2, domain_text(build_domain(schemas)), scenario.cube_names, "pyperplan", 10.0)
+    init = robot_init_state(scenario)
+    with pytest.raises(PlanningError) as err:
+        pool.solve([init, init - {sorted(init)[0]}], scenario_goal(scenario, "goal1"))
+    assert str(err.value) == (
+        "a pyperplan worker process died (exit code 1): "
+        "ModuleNotFoundError: No module named 'batchlfd'"
+    )
+    assert len(pool) == 0
+
+
 def test_a_large_batch_starts_its_workers_before_the_first_round(schemas, scenario):
     """`start_workers` starts every worker at once for a batch of PRESTART_WORLDS or more
     (the first rounds then find them ready), none for a smaller one; the prestarted pool

@@ -10,8 +10,10 @@ whichever child is free.
 Children are plain subprocesses, not `multiprocessing` ones: a forked child would inherit the
 caller's CUDA context and threads, and a spawned one re-imports the caller's main script,
 which breaks every script without a ``__main__`` guard. Requests and answers are pickles over
-a pipe of each child's own (its stdout goes to stderr, so what a planner prints cannot mix
-with answers). Each child leads a process group of its own, so Ctrl-C at the terminal reaches
+a pipe of each child's own. What a child prints (its stdout and stderr, a planner's messages
+included) goes to a temporary file of its own, so that it neither mixes with the answers nor
+breaks the caller's progress display; a child that dies is reported with the last line it
+printed (an import error, a traceback's last line). Each child leads a process group of its own, so Ctrl-C at the terminal reaches
 the caller only, which ends its children by closing their pipes. A child still planning at
 close gets SIGTERM and ends its planner's processes (ENHSP's Java, Fast Downward: unified-planning
 starts each in a session of its own) before it exits; that needs /proc (Linux), elsewhere the
@@ -24,6 +26,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, wait
@@ -52,6 +55,7 @@ class PlanWorkers:
         self.planner = planner
         self._setup = (domain_pddl, tuple(cube_names), planner, timeout_s)
         self._children: list[tuple[subprocess.Popen, Connection, Connection]] = []
+        self._output: dict[int, object] = {}  # child pid -> the file it prints to
 
     def __len__(self) -> int:
         return len(self._children)
@@ -62,6 +66,7 @@ class PlanWorkers:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(child_path()))
         while len(self._children) < min(n, self.count):
             fds = []
+            output = tempfile.TemporaryFile()  # noqa: SIM115  (closed by close())
             try:
                 req_r, req_w = os.pipe()
                 fds += [req_r, req_w]
@@ -73,16 +78,19 @@ class PlanWorkers:
                     [sys.executable, "-P", "-m", "batchlfd.plan.workers", str(req_r), str(ans_w)],
                     pass_fds=(req_r, ans_w),
                     stdin=subprocess.DEVNULL,
+                    stderr=output,
                     env=env,
                     process_group=0,
                 )
             except OSError as exc:
                 for fd in fds:
                     os.close(fd)
+                output.close()
                 self.close()
                 raise PlanningError(f"cannot start a {self.planner} worker process ({exc})") from None
             os.close(req_r)
             os.close(ans_w)
+            self._output[child.pid] = output
             send, recv = Connection(req_w, readable=False), Connection(ans_r, writable=False)
             self._children.append((child, send, recv))
             self._send(send, self._setup)
@@ -99,8 +107,22 @@ class PlanWorkers:
             code = child.wait(timeout=1)
         except subprocess.TimeoutExpired:
             code = None
+        last = self._last_line(child)
         self.close()
-        raise PlanningError(f"a {self.planner} worker process died (exit code {code})")
+        said = f": {last}" if last else ""
+        raise PlanningError(f"a {self.planner} worker process died (exit code {code}){said}")
+
+    def _last_line(self, child: subprocess.Popen) -> str:
+        """The last line `child` printed (from the last 4 KiB of its output), or ''."""
+        output = self._output.get(child.pid)
+        if output is None:
+            return ""
+        try:
+            output.seek(max(0, os.fstat(output.fileno()).st_size - 4096))
+            lines = output.read().decode("utf-8", "replace").splitlines()
+        except OSError:
+            return ""
+        return next((line.strip() for line in reversed(lines) if line.strip()), "")
 
     def solve(self, inits: Sequence, goal: frozenset) -> list:
         """The outcome of each initial state, in order; the children plan in parallel."""
@@ -161,6 +183,9 @@ class PlanWorkers:
                 child.kill()
                 child.wait()
         self._children = []
+        for output in self._output.values():
+            output.close()
+        self._output = {}
 
 
 def _end_planners(signum, frame) -> None:
