@@ -3,6 +3,8 @@ match in outcome, and in outcome, replans, actions, physics steps and events (an
 `cached` flag left out: whether a state was planned already depends on what ran before it),
 and whether the merged statistics (rates, Wilson interval, replans, failures, causes,
 world-steps) are equal. Both files must keep every world's events (`stats --events all`).
+For the first 10 rollouts that differ it shows where they part: both outcomes, and the first
+event that differs in each file (or the count that differs when the events are equal).
 
     python benchmarks/compare_results.py single.json ray.json
 
@@ -23,6 +25,23 @@ def rollout(world: dict) -> tuple:
     return (world["outcome"], world["replans"], world["actions"], world["steps"], events)
 
 
+def parting(x: tuple, y: tuple) -> dict:
+    """Where two rollouts (as `rollout` gives them) part: their outcomes, and the index and
+    the two versions of their first differing event, or the first differing count."""
+    out = {"outcome": [x[0], y[0]]}
+    ex, ey = x[4], y[4]
+    k = next((i for i, (e, f) in enumerate(zip(ex, ey, strict=False)) if e != f), min(len(ex), len(ey)))
+    if k < max(len(ex), len(ey)):
+        out["event"] = k
+        out["events"] = [ex[k] if k < len(ex) else None, ey[k] if k < len(ey) else None]
+        return out
+    for i, field in enumerate(("replans", "actions", "steps"), start=1):
+        if x[i] != y[i]:
+            out[field] = [x[i], y[i]]
+            break
+    return out
+
+
 def compare(a: dict, b: dict) -> dict:
     runs = [{(g, m) for g, modes in f["goals"].items() for m in modes} for f in (a, b)]
     if runs[0] != runs[1]:
@@ -41,12 +60,13 @@ def compare(a: dict, b: dict) -> dict:
             if any("events" not in w for w in (*wa.values(), *wb.values())):
                 raise ValueError(f"{goal} {mode}: a world without its events (run stats with --events all)")
             pairs = [(rollout(wa[n]), rollout(wb[n])) for n in sorted(wa)]
-            differ = [n for n, (x, y) in zip(sorted(wa), pairs, strict=True) if x != y]
+            differ = [(n, x, y) for n, (x, y) in zip(sorted(wa), pairs, strict=True) if x != y]
             report[f"{goal} {mode}"] = {
                 "rollouts": len(pairs),
                 "same_outcome": sum(x[0] == y[0] for x, y in pairs),
                 "same_everything": len(pairs) - len(differ),
-                "first_differing": differ[:10],
+                "first_differing": [n for n, _, _ in differ[:10]],
+                "parting": {str(n): parting(x, y) for n, x, y in differ[:10]},
                 "statistics_equal": {k: ra.get(k) == rb.get(k) for k in STATISTICS},
                 "success_rate": [ra["success_rate"], rb["success_rate"]],
             }

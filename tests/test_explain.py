@@ -242,7 +242,8 @@ def obs(w, n, z):
 
 
 def test_the_recorder_keeps_failed_rollouts_up_to_its_limit():
-    rec = PoseRecorder(2, 3, 0.002, every_frames=5, choice=ReplayChoice("failed", limit=1))
+    rec = PoseRecorder(2, 3, 0.002, every_frames=5, choice=ReplayChoice("failed", limit=1),
+                       frame_steps=1)
     rec.start(np.array([0, 1]), np.array([10, 11]), 1000)
     for k in range(1, 100):  # past the first buffer size (64 frames)
         rec.frame(obs(2, 3, 0.01 * k), np.array([True, True]), 1000 + 50 * k)
@@ -300,7 +301,7 @@ def test_a_replay_is_a_recording_with_its_events(tmp_path):
 
 def test_pose_buffers_beyond_the_memory_bound_are_refused_in_one_line():
     with pytest.raises(BatchLfdError, match="replay recording: 4000000 worlds need more than"):
-        PoseRecorder(4_000_000, 8, 0.002, every_frames=1, choice=ReplayChoice())
+        PoseRecorder(4_000_000, 8, 0.002, every_frames=1, choice=ReplayChoice(), frame_steps=1)
 
 
 # --- the command line ---------------------------------------------------------------------

@@ -140,7 +140,7 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     # A worker that dies is a PlanningError, not a hang.
     two._pool._children[0][0].kill()
     two._pool._children[1][0].kill()
-    with pytest.raises(PlanningError, match="worker process died"):
+    with pytest.raises(PlanningError, match=r"worker process died \(killed by signal 9\)$"):
         two.plan_many([init - {a} for a in atoms[4:7]], goal)
     # ... and the next round starts new workers.
     again = [init - {a} for a in atoms[4:7]]

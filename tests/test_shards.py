@@ -462,6 +462,11 @@ def test_compare_results_finds_a_changed_event_and_refuses_summarised_worlds(tmp
     got = json.loads(capsys.readouterr().out)["goals"]["goal1 error-handling"]
     assert (got["rollouts"], got["same_outcome"], got["same_everything"]) == (4, 4, 3)
     assert got["first_differing"] == [world["world"]] and got["statistics_equal"]["world_steps"] is False
+    parting = got["parting"][str(world["world"])]
+    last = len(world["events"]) - 1
+    assert parting["event"] == last and parting["outcome"] == [world["outcome"]] * 2
+    before = reference["goals"]["goal1"]["error-handling"]["per_world"][1]["events"][-1]
+    assert parting["events"] == [before, world["events"][-1]]
     assert compare([str(a), str(c)]) == 2
     assert "--events all" in capsys.readouterr().err
     fewer = copy.deepcopy(reference)

@@ -402,8 +402,8 @@ def add_parsers(sub) -> None:
         "--deterministic",
         action="store_true",
         help="on CUDA, mujoco-warp's deterministic mode (in mujoco-warp 4.0: order-invariant "
-        "float reductions only; on an H200 a few rollouts in 256 still differed between "
-        "processes, and it was 4.7x slower: docs/ray.md)",
+        "float reductions only; on an H200 one rollout in 256 still differed between two "
+        "processes, and it was 3.2-4.7x slower: docs/ray.md)",
     )
     s.add_argument(
         "--start-jitter-m",

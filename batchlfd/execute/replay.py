@@ -77,7 +77,10 @@ class Replay:
 
 
 class PoseRecorder:
-    """Pose buffers of the rollouts `world_count` worlds run, frame by frame (see module)."""
+    """Pose buffers of the rollouts `world_count` worlds run, frame by frame (see module);
+    `frame_steps` is the physics steps of a control frame. Worlds that began their rollouts
+    on different frames fall due on different frames, so with `every_frames` above 1 and
+    refills the executor may observe on more frames than one in `every_frames`."""
 
     def __init__(
         self,
@@ -86,7 +89,8 @@ class PoseRecorder:
         dt_s: float,
         every_frames: int,
         choice: ReplayChoice,
-        frame_steps: int = 1,
+        *,
+        frame_steps: int,
     ) -> None:
         if every_frames < 1 or frame_steps < 1:
             raise ValueError(

@@ -65,9 +65,9 @@ class PlanWorkers:
         imports its planner and reads the domain while the caller goes on."""
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(child_path()))
         while len(self._children) < min(n, self.count):
-            fds = []
-            output = tempfile.TemporaryFile()  # noqa: SIM115  (closed by close())
+            fds, output = [], None
             try:
+                output = tempfile.TemporaryFile()  # noqa: SIM115  (closed by close())
                 req_r, req_w = os.pipe()
                 fds += [req_r, req_w]
                 ans_r, ans_w = os.pipe()
@@ -78,6 +78,7 @@ class PlanWorkers:
                     [sys.executable, "-P", "-m", "batchlfd.plan.workers", str(req_r), str(ans_w)],
                     pass_fds=(req_r, ans_w),
                     stdin=subprocess.DEVNULL,
+                    stdout=output,
                     stderr=output,
                     env=env,
                     process_group=0,
@@ -85,7 +86,8 @@ class PlanWorkers:
             except OSError as exc:
                 for fd in fds:
                     os.close(fd)
-                output.close()
+                if output is not None:
+                    output.close()
                 self.close()
                 raise PlanningError(f"cannot start a {self.planner} worker process ({exc})") from None
             os.close(req_r)
@@ -107,10 +109,11 @@ class PlanWorkers:
             code = child.wait(timeout=1)
         except subprocess.TimeoutExpired:
             code = None
-        last = self._last_line(child)
+        last = self._last_line(child) if code is not None and code > 0 else ""
         self.close()
+        how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit code {code}"
         said = f": {last}" if last else ""
-        raise PlanningError(f"a {self.planner} worker process died (exit code {code}){said}")
+        raise PlanningError(f"a {self.planner} worker process died ({how}){said}")
 
     def _last_line(self, child: subprocess.Popen) -> str:
         """The last line `child` printed (from the last 4 KiB of its output), or ''."""
@@ -204,7 +207,6 @@ def _end_planners(signum, frame) -> None:
 
 
 def _serve(req_fd: int, ans_fd: int) -> None:
-    os.dup2(2, 1)  # what a planner prints goes to stderr, not into the answers
     signal.signal(signal.SIGTERM, _end_planners)
     recv, send = Connection(req_fd, writable=False), Connection(ans_fd, readable=False)
     try:
