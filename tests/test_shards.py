@@ -408,6 +408,9 @@ def test_a_sharded_refilled_interrupted_and_resumed_run_equals_the_unsharded_one
     assert shards == ["goal1.error-handling.0000000-0000002.shard.json",
                       "goal1.open-loop.0000000-0000002.shard.json",
                       "goal1.open-loop.0000002-0000004.shard.json"]  # fmt: skip
+    # A CPU run's parameters name neither of the CUDA-only ones, so its digest is as before.
+    params = json.loads((out.with_suffix(".shards") / "run.json").read_text())["parameters"]
+    assert params["solver"] == "mujoco_cpu" and not {"status_read_frames", "deterministic"} & set(params)
     assert json.loads(out.read_text())["interrupted"] is True if out.exists() else True
     monkeypatch.setattr(stats, "run_goal", real)
     capsys.readouterr()
