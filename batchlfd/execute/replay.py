@@ -2,9 +2,10 @@
 
 A :class:`PoseRecorder` keeps, for every world, the cube and gripper poses of its current
 rollout at every `every_frames` control frames (20 ms each by default), counted from that
-rollout's start, so that a replay's sample times do not depend on when its world began it. When a rollout stops
-its poses are kept if it is one the run was asked for (failed ones by default, up to a
-limit) and dropped otherwise, so memory holds one rollout per world at a time.
+rollout's start, so that a replay's sample times do not depend on when its world began it.
+When a rollout stops its poses are kept if it is one the run was asked for (failed ones by
+default, up to a limit) and dropped otherwise, so memory holds one rollout per world at a
+time.
 
 A kept replay is written as a recording in our own format (``batchlfd.demo.recording``,
 side ``robot``, the simulation's frame), with the rollout's goal, mode, outcome and events in

@@ -13,8 +13,9 @@ which breaks every script without a ``__main__`` guard. Requests and answers are
 a pipe of each child's own. What a child prints (its stdout and stderr, a planner's messages
 included) goes to a temporary file of its own, so that it neither mixes with the answers nor
 breaks the caller's progress display; a child that dies is reported with the last line it
-printed (an import error, a traceback's last line). Each child leads a process group of its own, so Ctrl-C at the terminal reaches
-the caller only, which ends its children by closing their pipes. A child still planning at
+printed (an import error, a traceback's last line). Each child leads a process group of its
+own, so Ctrl-C at the terminal reaches the caller only, which ends its children by closing
+their pipes. A child still planning at
 close gets SIGTERM and ends its planner's processes (ENHSP's Java, Fast Downward: unified-planning
 starts each in a session of its own) before it exits; that needs /proc (Linux), elsewhere the
 planner process runs on to its own end.
