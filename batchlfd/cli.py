@@ -13,7 +13,7 @@ import sys
 import warnings
 
 from batchlfd import streams
-from batchlfd.commands import bench, ingest, learn_plan, run, stats, synth, tui
+from batchlfd.commands import bench, ingest, learn_plan, refine, run, stats, synth, tui
 from batchlfd.errors import BatchLfdError, UsageError
 
 
@@ -30,7 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = _Parser(prog="batchlfd", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for commands in (synth, learn_plan, run, stats, tui, bench):
+    for commands in (synth, learn_plan, refine, run, stats, tui, bench):
         commands.add_parsers(sub)
     add_chart_parser(sub)
     ingest.add_parsers(sub)

@@ -107,3 +107,40 @@ class Thresholds:
 
 
 DEFAULT_THRESHOLDS = Thresholds()
+
+
+@dataclass(frozen=True)
+class PracticeSettings:
+    """How the robot's own trials in the batch simulator (``batchlfd refine``) become evidence.
+
+    min_successes: a literal or an action variant that only practice shows enters the domain
+        with at least this many physically successful trials showing it, and practice drops a
+        demonstrated literal only when this many successful trials went without it. Eight
+        successes in eight trials put the 95% Wilson interval of the skill's success rate in
+        that situation above 0.67; four of four (above 0.51) would admit a skill that works
+        about as often as it fails.
+    trials: worlds each situation is practised in at once (``refine --worlds``): enough for
+        ``min_successes`` even when a few trials fail.
+    rounds: practice rounds: a round practises every situation still open, learns, and plans
+        again; a second round starts from the scenes the first one reached.
+    jitter_m: each trial's cubes start up to this far (per axis) from the situation's scene,
+        so the trials are not one trial repeated; cubes placed against each other stay within
+        the contact tolerance (4 mm).
+    moved_m: a trial fails physically when a cube the skill did not move ends farther than
+        this from where it was (knocked, dragged), or the skill does not end done, or the
+        moved cube does not end where the skill puts it.
+    """
+
+    min_successes: int = 8
+    trials: int = 10
+    rounds: int = 3
+    jitter_m: float = 0.001
+    moved_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("min_successes", "trials", "rounds"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"practice setting {name} must be 0 or more")
+
+
+DEFAULT_PRACTICE = PracticeSettings()

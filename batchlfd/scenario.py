@@ -8,18 +8,21 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from batchlfd.errors import ScenarioError
 from batchlfd.scene import (
+    BESIDE_SIDES,
     SIDES,
     TABLE,
     Arrangement,
     Cube,
     Placement,
     Pose,
+    Request,
     Robot,
     Scenario,
     SideFrame,
@@ -31,8 +34,12 @@ from batchlfd.values import finite as _finite
 from batchlfd.values import shown as _shown
 
 DEFAULT_SCENARIO = "thesis"
-# Cubes resting side by side closer than this (between faces) count as two cubes in one place.
+# Cubes resting side by side closer than this (between faces) count as two cubes in one place,
+# unless one is placed against the other (``beside``).
 MIN_GAP_M = 0.005
+# Between the touching faces of a cube placed beside another: inside 0-1 mm, so the cubes touch
+# by the predicates (contact within 4 mm) without starting the simulation interpenetrating.
+BESIDE_GAP_M = 0.0005
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
@@ -137,7 +144,7 @@ class TomlReader:
 
 
 TOP_KEYS = ("scenario", "table", "robot", "sides", "cubes", "robot_start", "human_start", "goals",
-            "perturbations")  # fmt: skip
+            "perturbations", "starts", "requests")  # fmt: skip
 
 
 def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str = "") -> Scenario:
@@ -168,6 +175,13 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     }
     presets_t = r.table(data, "perturbations", "perturbations", required=False)
     presets = {k: r.string(presets_t, k, f"perturbations.{k}") for k in presets_t}
+    starts_t = r.table(data, "starts", "starts", required=False)
+    starts = {}
+    for start in starts_t:
+        tbl = r.table(starts_t, start, f"starts.{start}")
+        arrangement(tbl, f"starts.{start}", "human")  # a start serves both sides
+        starts[start] = arrangement(tbl, f"starts.{start}", "robot")
+    requests = _parse_requests(r, data, goals, starts)
 
     return Scenario(
         name=name,
@@ -181,7 +195,32 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
         perturbation_presets=presets,
         description=r.string(meta, "description", "scenario.description", default=""),
         source=source,
+        starts=starts,
+        requests=requests,
     )
+
+
+def _parse_requests(r: TomlReader, data: dict, goals: dict, starts: dict) -> dict[str, Request]:
+    """``[requests.GOAL]``: ``start`` (a ``[starts]`` name), ``show``, and optionally
+    ``situation`` and ``seen``; the goal of that name must exist."""
+    req_t = r.table(data, "requests", "requests", required=False)
+    out = {}
+    for goal in req_t:
+        key = f"requests.{goal}"
+        t = r.table(req_t, goal, key)
+        r.only(t, ("start", "show", "situation", "seen"), key)
+        if goal not in goals:
+            raise r.fail(key, f"no goal {goal!r} to go with it (known: {', '.join(goals)})")
+        start = r.string(t, "start", f"{key}.start")
+        if start not in starts:
+            known = ", ".join(starts) or "none"
+            raise r.fail(f"{key}.start", f"unknown start {start!r} (known: {known})")
+        seen = r.number(t, "seen", f"{key}.seen", default=0.0)
+        if seen < 0 or seen != int(seen):
+            raise r.fail(f"{key}.seen", f"expected a whole number of rollouts, got {seen:g}")
+        out[goal] = Request(goal, start, r.string(t, "show", f"{key}.show"),
+                            r.string(t, "situation", f"{key}.situation", default=""), int(seen))  # fmt: skip
+    return out
 
 
 def _parse_table(r: TomlReader, data: dict) -> Table:
@@ -267,7 +306,8 @@ def _parse_cubes(r: TomlReader, data: dict) -> tuple[Cube, ...]:
 def parse_arrangement(
     data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: TomlReader
 ) -> Arrangement:
-    """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"}}`` to poses."""
+    """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"} | {on = "table",
+    beside = "other", side = "+y"}}`` to poses."""
     placements = _parse_placements(data, key, cube_edges, r)
     # Two cubes on one cube, or a cycle of supports, is impossible.
     holders: dict[str, str] = {}
@@ -288,7 +328,8 @@ def parse_arrangement(
 def _parse_placements(
     data: dict, key: str, cube_edges: dict[str, float], r: TomlReader
 ) -> dict[str, Placement]:
-    """Each cube's placement as written, every cube placed once."""
+    """Each cube's placement as written, every cube placed once; a cube ``beside`` another
+    gets its xy and yaw from that one (:func:`_resolve_beside`)."""
     known = ", ".join(cube_edges)
     placements: dict[str, Placement] = {}
     for cname, spec in data.items():
@@ -302,9 +343,13 @@ def _parse_placements(
             raise r.fail(f"{ck}.on", f"unknown cube {on!r} (known: {TABLE}, {known})")
         if on == cname:
             raise r.fail(f"{ck}.on", "a cube cannot rest on itself")
-        extra = set(spec) - {"on", "xy_m", "yaw_deg"}
+        extra = set(spec) - {"on", "xy_m", "yaw_deg", "beside", "side"}
         if extra:
-            raise r.fail(f"{ck}.{sorted(extra)[0]}", "unknown key (expected on, xy_m, yaw_deg)")
+            raise r.fail(f"{ck}.{sorted(extra)[0]}",
+                         "unknown key (expected on, xy_m, yaw_deg, or beside and side)")  # fmt: skip
+        if "beside" in spec or "side" in spec:
+            placements[cname] = _parse_beside(spec, ck, cname, on, cube_edges, r)
+            continue
         xy = None
         if on == TABLE:
             xy = r.vector(spec, "xy_m", f"{ck}.xy_m", 2)
@@ -316,7 +361,67 @@ def _parse_placements(
     missing = [c for c in cube_edges if c not in placements]
     if missing:
         raise r.fail(f"{key}.{missing[0]}", "missing: every cube must be placed")
+    _resolve_beside(placements, key, cube_edges, r)
     return placements
+
+
+def _parse_beside(
+    spec: dict, ck: str, cname: str, on: str, cube_edges: dict[str, float], r: TomlReader
+) -> Placement:
+    """``{on = "table", beside = "red", side = "+y"}`` as written (xy and yaw unresolved)."""
+    if on != TABLE:
+        raise r.fail(f"{ck}.beside", 'a cube placed beside another rests on the table (on = "table")')
+    for k in ("xy_m", "yaw_deg"):
+        if k in spec:
+            raise r.fail(f"{ck}.{k}", "a cube placed beside another takes its position and yaw from it")
+    for k in ("beside", "side"):
+        if k not in spec:
+            raise r.fail(f"{ck}.{k}", "missing: beside names a cube and side one of "
+                         f"{', '.join(BESIDE_SIDES)}")  # fmt: skip
+    other = r.string(spec, "beside", f"{ck}.beside")
+    if other not in cube_edges:
+        raise r.fail(f"{ck}.beside", f"unknown cube {other!r} (known: {', '.join(cube_edges)})")
+    if other == cname:
+        raise r.fail(f"{ck}.beside", "a cube cannot be placed beside itself")
+    side = r.string(spec, "side", f"{ck}.side")
+    if side not in BESIDE_SIDES:
+        raise r.fail(f"{ck}.side", f"{side!r} is not a side (expected {', '.join(BESIDE_SIDES)})")
+    return Placement(cname, TABLE, None, 0.0, beside=other, side=side)
+
+
+def _resolve_beside(
+    placements: dict[str, Placement], key: str, cube_edges: dict[str, float], r: TomlReader
+) -> None:
+    """Give each cube placed beside another its xy and yaw: faces touching and aligned,
+    ``BESIDE_GAP_M`` apart, in the direction of ``side`` in the side's frame. The cube it is
+    placed against must rest on the table with its faces along the frame's axes."""
+    done: set[str] = set()
+
+    def resolve(cname: str, chain: tuple[str, ...]) -> None:
+        p = placements[cname]
+        if p.beside is None or cname in done:
+            return
+        if cname in chain:
+            raise r.fail(f"{key}.{cname}.beside", f"placement cycle {' -> '.join((*chain, cname))}")
+        other = placements[p.beside]
+        if other.on != TABLE:
+            raise r.fail(f"{key}.{cname}.beside", f"{p.beside!r} rests on {other.on!r}: a cube "
+                         "is placed beside one that rests on the table")  # fmt: skip
+        resolve(p.beside, (*chain, cname))
+        other = placements[p.beside]
+        quarter = other.yaw_rad / (math.pi / 2)
+        if abs(quarter - round(quarter)) > 1e-6:
+            raise r.fail(f"{key}.{cname}.beside", f"{p.beside!r} is turned by "
+                         f"{math.degrees(other.yaw_rad):g} degrees: beside needs its faces "
+                         "along the frame's axes (a multiple of 90 degrees)")  # fmt: skip
+        dx, dy = BESIDE_SIDES[p.side]  # type: ignore[index]
+        dist = (cube_edges[cname] + cube_edges[p.beside]) / 2 + BESIDE_GAP_M
+        ox, oy = other.xy_m  # type: ignore[misc]
+        placements[cname] = replace(p, xy_m=(ox + dx * dist, oy + dy * dist), yaw_rad=other.yaw_rad)
+        done.add(cname)
+
+    for cname in list(placements):
+        resolve(cname, ())
 
 
 def _resolve_poses(
@@ -356,7 +461,9 @@ def _check_table_placements(
     side: SideFrame,
     r: TomlReader,
 ) -> None:
-    """Cubes on the table must lie in the side's area and must not overlap."""
+    """Cubes on the table must lie in the side's area and must not overlap: two cubes not
+    placed against each other stay far enough apart that neither could overlap the other
+    however it is turned."""
     on_table = [p for p in placements.values() if p.on == TABLE]
     xmin, xmax, ymin, ymax = side.area_m
     for p in on_table:
@@ -369,6 +476,8 @@ def _check_table_placements(
             )
     for i, a in enumerate(on_table):
         for b in on_table[i + 1 :]:
+            if a.beside == b.cube or b.beside == a.cube:
+                continue  # faces touching by construction, aligned: they cannot overlap
             reach = (cube_edges[a.cube] + cube_edges[b.cube]) / 2 * math.sqrt(2) + MIN_GAP_M
             dx = a.xy_m[0] - b.xy_m[0]  # type: ignore[index]
             dy = a.xy_m[1] - b.xy_m[1]  # type: ignore[index]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -91,14 +91,24 @@ class SideFrame:
         return quat_mul(yaw_quat(self.yaw_rad), np.asarray(side_quat_xyzw, dtype=np.float64))
 
 
+# Unit directions in a side's workspace frame of a cube placed against another.
+BESIDE_SIDES = {"+x": (1.0, 0.0), "-x": (-1.0, 0.0), "+y": (0.0, 1.0), "-y": (0.0, -1.0)}
+
+
 @dataclass(frozen=True)
 class Placement:
-    """Where an arrangement puts one cube: on the table at ``xy_m`` or on another cube."""
+    """Where an arrangement puts one cube: on the table at ``xy_m`` or on another cube.
+
+    A cube on the table may be placed against another one instead (``beside`` names that
+    cube, ``side`` one of ``BESIDE_SIDES``): faces touching and aligned; ``xy_m`` and
+    ``yaw_rad`` are then the resolved ones."""
 
     cube: str
     on: str
     xy_m: tuple[float, float] | None = None
     yaw_rad: float = 0.0
+    beside: str | None = None
+    side: str | None = None
 
 
 @dataclass(frozen=True)
@@ -154,8 +164,24 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Request:
+    """A demonstration the robot asks for (``batchlfd refine`` writes them): from the named
+    start, reach the goal of the same name; ``show`` says in a sentence what to show,
+    ``situation`` what the robot could not handle, ``seen`` how often it was met."""
+
+    goal: str
+    start: str
+    show: str
+    situation: str = ""
+    seen: int = 0
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A complete set-up: cubes, table, robot, the two sides, start arrangements and goals."""
+    """A complete set-up: cubes, table, robot, the two sides, start arrangements and goals.
+
+    ``starts`` are further named start arrangements (each valid on both sides); a goal with
+    a ``requests`` entry starts from that request's start (:meth:`for_goal`)."""
 
     name: str
     cubes: tuple[Cube, ...]
@@ -168,6 +194,17 @@ class Scenario:
     perturbation_presets: Mapping[str, str] = field(default_factory=dict)
     description: str = ""
     source: str = ""
+    starts: Mapping[str, Arrangement] = field(default_factory=dict)
+    requests: Mapping[str, Request] = field(default_factory=dict)
+
+    def for_goal(self, goal: str) -> Scenario:
+        """The scenario as goal `goal` is run from: both sides start from its request's
+        start when it has one, else as they are."""
+        req = self.requests.get(goal)
+        if req is None:
+            return self
+        start = self.starts[req.start]
+        return replace(self, robot_start=start, human_start=start)
 
     @property
     def cube_names(self) -> tuple[str, ...]:

@@ -36,6 +36,9 @@ class SkillParams:
     reach_m: float
     carry_x_m: float
     carry_y_m: float
+    pad_outer_m: float
+    pad_half_width_m: float
+    pad_tip_below_tcp_m: float
 
 
 @wp.func
@@ -123,6 +126,62 @@ def approach_hover_z(
             if wp.isfinite(p) and dx * dx + dy * dy < reach * reach:
                 z = wp.max(z, p[2])
     return z
+
+
+@wp.func
+def pads_blocked(
+    p: SkillParams,
+    body_q: wp.array[wp.transform],
+    first_cube: int,
+    cube_count: int,
+    cube_edge_m: wp.array[float],
+    a: int,
+    pos_a: wp.vec3,
+    yaw: float,
+) -> bool:
+    """Whether a finger pad of a grasp of cube `a` with hand yaw `yaw` [rad] would come down
+    on another cube: one whose side faces the pads' outer faces (the closing axis is
+    (cos yaw, sin yaw)) closer than they reach, within the pads' width, and whose top is
+    above the pad tips."""
+    u = wp.vec2(wp.cos(yaw), wp.sin(yaw))
+    v = wp.vec2(-u[1], u[0])
+    blocked = bool(False)
+    for c in range(cube_count):
+        if c != a:
+            q = wp.transform_get_translation(body_q[first_cube + c])
+            half_c = 0.5 * cube_edge_m[c]
+            d = wp.vec2(q[0] - pos_a[0], q[1] - pos_a[1])
+            along = wp.abs(wp.dot(d, u)) - half_c
+            across = wp.abs(wp.dot(d, v)) - half_c
+            high = q[2] + half_c > pos_a[2] - p.pad_tip_below_tcp_m
+            if wp.isfinite(q) and high and along < p.pad_outer_m and across < p.pad_half_width_m:
+                blocked = True
+    return blocked
+
+
+@wp.func
+def grasp_yaw(
+    p: SkillParams,
+    body_q: wp.array[wp.transform],
+    first_cube: int,
+    cube_count: int,
+    cube_edge_m: wp.array[float],
+    a: int,
+    pos_a: wp.vec3,
+    yaw_a: float,
+) -> float:
+    """The hand's yaw [rad] to take cube `a`: square to its faces, the nearest such to the
+    arm's azimuth, or a quarter turn from it when only that one brings the pads down beside
+    no other cube (a cube against another on its closing axis is taken across the free
+    faces)."""
+    azimuth = wp.atan2(pos_a[1], pos_a[0])
+    yaw = azimuth + wrap_quarter(yaw_a - azimuth)
+    turned = yaw + 0.5 * wp.pi
+    blocked = pads_blocked(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, yaw)
+    free = not pads_blocked(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, turned)
+    if blocked and free:
+        yaw = turned
+    return yaw
 
 
 @wp.func

@@ -31,11 +31,11 @@ from batchlfd.kernels.skill_phases import (
     approach_hover_z,
     descend_duration,
     eased,
+    grasp_yaw,
     hand_down,
     held_offset,
     place_pose,
     reachable,
-    wrap_quarter,
     yaw_of,
 )
 
@@ -163,12 +163,12 @@ def phase_target(
     target = start_pos
     target_rot = start_rot
     if phase == SkillPhase.APPROACH:
-        azimuth = wp.atan2(pos_a[1], pos_a[0])
         # Above the cube, and above every cube near it: Descend then goes straight down past
         # a tower beside it, where a straight line from the hand would sweep the tower's top.
         hover = approach_hover_z(body_q, first_cube, cube_count, cube_edge_m, a, pos_a)
         target = wp.vec3(pos_a[0], pos_a[1], hover + p.approach_height_m)
-        target_rot = hand_down(azimuth + wrap_quarter(yaw_a - azimuth))
+        yaw = grasp_yaw(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a)
+        target_rot = hand_down(yaw)
     elif phase == SkillPhase.DESCEND:
         target = pos_a + wp.vec3(0.0, 0.0, p.grasp_depth_m)
     elif phase == SkillPhase.LIFT:

@@ -107,7 +107,7 @@ def test_one_odd_episode_joins_its_action_with_a_warning_naming_it(analyses):
     assert [s.name for s in merged] == [s.name for s in clean]
     pick = next(s for s in merged if s.name == "pick")
     assert pick == replace(next(s for s in clean if s.name == "pick"), support=pick.support,
-                           sources=pick.sources)
+                           sources=pick.sources, literal_support=pick.literal_support)
     assert pick.support == next(s for s in clean if s.name == "pick").support + 1
     # ...and the warnings say which literal, how often, and name the odd episode.
     src = odd.sources[0]

@@ -24,8 +24,6 @@ from batchlfd.errors import BatchLfdError, UsageError
 def print_learning(learned, analyses) -> None:
     from rich.table import Table
 
-    from batchlfd.report import literal_compact
-
     for a in analyses:
         rec = a.recognition
         if not rec.episodes:
@@ -62,20 +60,32 @@ def print_learning(learned, analyses) -> None:
             console.print(
                 f"  programming time (first interaction to end of last skill): {pt:.1f} s"
             )
-    t = Table(title=f"learned actions ({learned.mode} mode)", title_justify="left", show_lines=True)
+    print_actions(learned.schemas, f"learned actions ({learned.mode} mode)")
+    for w in learned.warnings:
+        console.print(f"[yellow]warning: {escape(w)}[/]")
+
+
+def print_actions(schemas, title: str) -> None:
+    """The actions as a table; support by origin where practice contributed."""
+    from rich.table import Table
+
+    from batchlfd.report import literal_compact
+
+    t = Table(title=escape(title), title_justify="left", show_lines=True)
     for col in ("action", "parameters", "preconditions", "effects", "support"):
         t.add_column(col)
-    for sc in learned.schemas:
+    for sc in schemas:
+        by = sc.support_by_origin()
+        support = str(sc.support) if not by["practice"] else (
+            f"{sc.support}\n({by['demonstration']} shown,\n{by['practice']} practised)")
         t.add_row(
-            sc.name,
+            escape(sc.name),
             ", ".join(f"{p.lstrip('?')}: {ty}" for p, ty in sc.parameters),
             "\n".join(literal_compact(lit) for lit in sorted(sc.preconditions)),
             "\n".join(literal_compact(lit) for lit in sorted(sc.effects, key=lambda x: (x[2], x[0]))),
-            str(sc.support),
+            support,
         )
     console.print(t)
-    for w in learned.warnings:
-        console.print(f"[yellow]warning: {escape(w)}[/]")
 
 
 def recognition_report(a) -> dict:
@@ -151,7 +161,7 @@ def cmd_plan(args) -> int:
     domain = read_domain(args.domain)
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goal = _scenario_goal(scenario, args.goal, scenario_goal)
-    init = robot_init_state(scenario)
+    init = robot_init_state(scenario.for_goal(args.goal))
     name = problem_name(domain)
     problem = build_problem(domain, scenario.cube_names, init, goal, name=name)
     problem_path = out_dir / "problem.pddl"
@@ -221,9 +231,9 @@ def cmd_pipeline(args) -> int:
     console.print(escape(f"wrote {domain_path}"))
     domain = build_domain(learned.schemas)
     planner = Planner(domain, scenario.cube_names, args.planner, args.timeout)
-    init = robot_init_state(scenario)
     console.rule("planning the goals from the robot-side scene")
     for goal in scenario.goals:
+        init = robot_init_state(scenario.for_goal(goal))
         outcome = planner.plan(init, scenario_goal(scenario, goal))
         print_plan(outcome, goal)
     return 0

@@ -114,6 +114,7 @@ def synthesise_steps(
     if not noise_mm >= 0 or not math.isfinite(noise_mm):
         raise ValueError(f"noise_mm must be non-negative, got {noise_mm}")
     rng = np.random.default_rng(seed)
+    scenario = scenario.for_goal(goal)  # a request is performed from its own scene
     goal_arr = scenario.goals[goal]
     moves = plan_moves(scenario, scenario.human_start, goal_arr, rng)
     sim = _Performer(scenario, goal_arr, rate_hz, rng)

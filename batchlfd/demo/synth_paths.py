@@ -105,7 +105,8 @@ def careful_s(a, b, half_m: float) -> float:
 
 def avoid_xy(rec: Recorder, a, b, obstacles: list[np.ndarray]) -> np.ndarray:
     """A control point (same height) keeping the carried cube AVOID_XY_M from every
-    obstacle in xy: straight if possible, else bent round the nearest one."""
+    obstacle in xy that it neither starts nor ends beside: straight if possible, else bent
+    round the nearest one."""
     s = np.linspace(0.0, 1.0, 121)
 
     def clearance(c) -> float:
@@ -114,6 +115,10 @@ def avoid_xy(rec: Recorder, a, b, obstacles: list[np.ndarray]) -> np.ndarray:
             return math.inf
         return min(float(np.min(np.hypot(*(path - o[:2]).T))) for o in obstacles)
 
+    # A tower the carry starts or ends beside (a cube taken from against another) cannot be
+    # gone round; the cruise height passes over it.
+    obstacles = [o for o in obstacles
+                 if min(np.hypot(*(o[:2] - a[:2])), np.hypot(*(o[:2] - b[:2]))) >= AVOID_XY_M]  # fmt: skip
     c = (a + b) / 2.0
     if clearance(c) >= AVOID_XY_M:
         return c

@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,7 +41,39 @@ from batchlfd.plan.planner import Planner
 from batchlfd.plan.solve import PlanStep
 from batchlfd.symbols import Atom, State, atom_text, dead_end_situations
 
-__all__ = ["OUTCOMES", "BatchExecutor", "Observer", "View", "WorldLog", "merge_views"]
+__all__ = ["OUTCOMES", "BatchExecutor", "Observer", "Transition", "View", "WorldLog",
+           "merge_views"]  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Poses:
+    """One world's true poses: cube_pos_m (n, 3), cube_quat_xyzw (n, 4), held (cube index or
+    -1), hand_pos_m (3,)."""
+
+    cube_pos_m: np.ndarray
+    cube_quat_xyzw: np.ndarray
+    held: int
+    hand_pos_m: np.ndarray
+
+
+def _poses(obs, w: int) -> Poses:
+    return Poses(obs.cube_pos_m[w].copy(), obs.cube_quat_xyzw[w].copy(), int(obs.held[w]),
+                 obs.hand_pos_m[w].copy())  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One executed action of one rollout: the observed states before (at its command) and
+    after (when it ended), the true poses then, and how the skill ended (``done``,
+    ``failed``, ``running`` when its budget ran out)."""
+
+    rollout: int
+    step: PlanStep
+    before: State
+    after: State
+    poses_before: Poses
+    poses_after: Poses
+    status: str
 
 
 class BatchExecutor:
@@ -61,6 +94,7 @@ class BatchExecutor:
         settle_steps: int = 0,
         on_event: Callable[[int, dict], None] | None = None,
         recorder=None,
+        on_transition: Callable[[Transition], None] | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -84,6 +118,9 @@ class BatchExecutor:
         self.on_event = on_event  # called with (world, event) as each event happens
         # A `batchlfd.execute.replay.PoseRecorder`: poses of chosen rollouts, frame by frame.
         self.recorder = recorder
+        # Called with each action's Transition as the action ends (practice learns from them).
+        self.on_transition = on_transition
+        self._before: dict[int, tuple] = {}  # world -> (state, poses) at its last command
         self.perturbation_log = None
         if perturber is not None:
             self.perturbation_log = PerturbationLog(
@@ -333,6 +370,8 @@ class BatchExecutor:
         for w in ended:
             step = s.plans[w][s.step[w]]
             log = self._log(w)
+            if self.on_transition is not None:
+                self._transition(int(w), step, view, int(status[w]))
             for event in s.armed[w]:  # where the perturbed action left its cube
                 event["to"] = xyz(view.true.cube_pos_m[w, self.index[event["cube"]]])
             s.armed[w] = []
@@ -474,6 +513,16 @@ class BatchExecutor:
                 s.place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
             s.busy[w] = True
             s.started[w] = self.worlds.step_count
+            if self.on_transition is not None:
+                self._before[int(w)] = (view.states[w], _poses(view.true, int(w)))
+
+    def _transition(self, w: int, step: PlanStep, view: View, status: int) -> None:
+        state, poses = self._before.pop(w)
+        self.on_transition(Transition(
+            rollout=int(self._s.rollout[w]), step=step, before=state, after=view.states[w],
+            poses_before=poses, poses_after=_poses(view.true, w),
+            status=self.status_name[status],
+        ))  # fmt: skip
 
     def _explain_stops(self, stopped, view: View) -> None:
         """The stop event of each world that stopped here gets the true final state against

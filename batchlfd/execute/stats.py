@@ -224,6 +224,7 @@ def run_goal(
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.plan.problem import scenario_goal
 
+    scenario = scenario.for_goal(goal)  # a requested demonstration's goal starts from its scene
     first, stop = (0, worlds) if rollouts is None else (int(rollouts[0]), int(rollouts[1]))
     if not 0 <= first < stop <= worlds:
         raise ValueError(f"rollouts {first}..{stop - 1} are not within the run's {worlds}")

@@ -25,7 +25,7 @@ from unified_planning.shortcuts import (
 
 from batchlfd.errors import DomainError
 from batchlfd.files import atomic_write_text, read_json_file
-from batchlfd.learn.learning import ActionSchema, SourceEpisode
+from batchlfd.learn.schema import ORIGINS, ActionSchema, LiteralSupport, SourceEpisode
 from batchlfd.scene import GRIPPER, TABLE
 from batchlfd.symbols import PREDICATES
 
@@ -109,16 +109,28 @@ def write_domain(schemas, out_dir: str | Path, name: str = "batchlfd") -> tuple[
 
 
 def schema_to_json(s: ActionSchema) -> dict:
-    def lits(ls):
-        return [{"predicate": p, "args": list(a), "value": v} for p, a, v in sorted(ls)]
+    """An action as ``actions.json`` holds it; each literal with the episodes that showed it,
+    by origin (``"support": {"demonstration": 7, "practice": 0}``) where that is known."""
+    known = {(ls.kind, ls.literal): ls for ls in s.literal_support}
+
+    def lits(ls, kind):
+        out = []
+        for p, a, v in sorted(ls):
+            entry = {"predicate": p, "args": list(a), "value": v}
+            sup = known.get((kind, (p, a, v)))
+            if sup is not None:
+                entry["support"] = {"demonstration": sup.demonstration, "practice": sup.practice}
+            out.append(entry)
+        return out
 
     return {
         "name": s.name,
         "skill": s.skill,
         "parameters": [{"name": p, "type": t} for p, t in s.parameters],
-        "preconditions": lits(s.preconditions),
-        "effects": lits(s.effects),
+        "preconditions": lits(s.preconditions, "precondition"),
+        "effects": lits(s.effects, "effect"),
         "support": s.support,
+        "support_by_origin": s.support_by_origin(),
         "episodes": [
             {
                 "demo": e.demo,
@@ -127,6 +139,7 @@ def schema_to_json(s: ActionSchema) -> dict:
                 "start_frame": e.start_frame,
                 "end_frame": e.end_frame,
                 "objects": list(e.objects),
+                "origin": e.origin,
             }
             for e in s.sources
         ],
@@ -164,20 +177,29 @@ def check_schema(s: ActionSchema) -> None:
 
 
 def schema_from_json(d: dict) -> ActionSchema:
-    def lits(ls):
+    support: list[LiteralSupport] = []
+
+    def lits(ls, kind):
         out = set()
         for x in ls:
             if not isinstance(x["value"], bool) or not isinstance(x["args"], list):
                 raise TypeError(f"literal {x!r}: args must be a list, value true or false")
-            out.add((str(x["predicate"]), tuple(str(a) for a in x["args"]), x["value"]))
+            lit = (str(x["predicate"]), tuple(str(a) for a in x["args"]), x["value"])
+            out.add(lit)
+            if "support" in x:
+                by = x["support"]
+                counts = [by.get(o, 0) for o in ORIGINS]
+                if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in counts):
+                    raise TypeError(f"literal {x!r}: support counts must be whole numbers")
+                support.append(LiteralSupport(kind, lit, *counts))
         return frozenset(out)
 
     return ActionSchema(
         name=d["name"],
         skill=d["skill"],
         parameters=tuple((p["name"], p["type"]) for p in d["parameters"]),
-        preconditions=lits(d["preconditions"]),
-        effects=lits(d["effects"]),
+        preconditions=lits(d["preconditions"], "precondition"),
+        effects=lits(d["effects"], "effect"),
         support=int(d["support"]),
         sources=tuple(
             SourceEpisode(
@@ -187,10 +209,18 @@ def schema_from_json(d: dict) -> ActionSchema:
                 e["start_frame"],
                 e["end_frame"],
                 tuple(e["objects"]),
+                _origin(e.get("origin", "demonstration")),
             )
             for e in d["episodes"]
         ),
+        literal_support=tuple(support),
     )
+
+
+def _origin(value) -> str:
+    if value not in ORIGINS:
+        raise ValueError(f"episode origin {value!r} is not one of {', '.join(ORIGINS)}")
+    return value
 
 
 def load_actions(path: str | Path) -> list[ActionSchema]:

@@ -11,24 +11,25 @@ For each recognised episode:
    cube in hand and cube under the hand. The gripper, the actor of every skill, is always
    active. In the default mode the supporting surface the moved cube leaves or lands on is
    active too (the table for Pick and Release): this closes Table 2's hole, where nothing
-   says a picked cube rests on the table. ``mode="thesis"`` keeps Table 2 literally.
+   says a picked cube rests on the table. So are the cubes the moved cube stops or starts
+   touching (a cube taken from beside another): what a skill does to a contact is then an
+   effect, not a side effect. ``mode="thesis"`` keeps Table 2 literally.
 4. Preconditions: the initial values of every atom whose arguments are all active objects
    (negative ones kept). Since a postcondition's negated new value is its initial value, the
    thesis's "negate and add" step is included. Effects are kept only where all arguments are
    active; a change to any other object is reported as a side effect.
 
-Lifting maps active cubes to parameters ``?x`` (moved cube) and ``?y`` (the other), keeps the
-``table`` and ``gripper`` as constants; schemas of one skill with the same effects merge
-(preconditions that held every time), identical schemas are deduplicated up to renaming,
-and each schema keeps its support count and source episodes.
+Lifting maps active cubes to parameters ``?x`` (moved cube), ``?y`` (the other of Table 2)
+and the contacts, and keeps the ``table`` and ``gripper`` as constants; the lifted episodes
+merge into actions by support (:mod:`batchlfd.learn.merge`). The same Algorithm 1 learns
+from the robot's own trials in simulation (:mod:`batchlfd.learn.practice`).
 """
 
 from __future__ import annotations
 
 import itertools
 import logging
-import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,10 +37,18 @@ import numpy as np
 from batchlfd.config import DEFAULT_THRESHOLDS, Thresholds
 from batchlfd.demo.recognition import Episode, Skill
 from batchlfd.demo.recording import Demonstration
+from batchlfd.learn.merge import QUORUM, VARIANT_MIN, VARIANT_SHARE, merge
+from batchlfd.learn.schema import PARAMS, ActionSchema, Literal, SourceEpisode
 from batchlfd.scene import GRIPPER, TABLE
 from batchlfd.symbols import PREDICATES, Atom, PredicateTables
 
 log = logging.getLogger(__name__)
+
+__all__ = [
+    "MODES", "PARAMS", "QUORUM", "VARIANT_MIN", "VARIANT_SHARE", "ActionSchema", "GroundAction",
+    "LearnedDomain", "Literal", "SourceEpisode", "algorithm1", "learn", "learn_episode", "lift",
+    "merge",
+]  # fmt: skip
 
 MODES = ("default", "thesis")
 CONSTANTS = (TABLE, GRIPPER)
@@ -50,14 +59,12 @@ ACTIVE_ROLES = {
     Skill.STACK: ("in_hand", "under_hand"),
     Skill.UNSTACK: ("in_hand", "under_hand"),
 }
-PARAMS = ("?x", "?y")
-
-Literal = tuple[str, tuple[str, ...], bool]  # (predicate, args, value)
 
 
 @dataclass(frozen=True)
 class GroundAction:
-    """Algorithm 1's result for one episode, over concrete objects."""
+    """Algorithm 1's result for one episode, over concrete objects. ``active`` are the active
+    cubes in parameter order: Table 2's roles, then the contacts (default mode)."""
 
     episode: Episode
     active: tuple[str, ...]
@@ -65,46 +72,6 @@ class GroundAction:
     preconditions: frozenset[Literal]
     effects: frozenset[Literal]
     side_effects: frozenset[Literal]
-
-
-@dataclass(frozen=True)
-class SourceEpisode:
-    demo: str
-    index: int
-    skill: str
-    start_frame: int
-    end_frame: int
-    objects: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class ActionSchema:
-    """A lifted action: typed parameters, literals over parameters and constants."""
-
-    name: str
-    skill: str
-    parameters: tuple[tuple[str, str], ...]
-    preconditions: frozenset[Literal]
-    effects: frozenset[Literal]
-    support: int
-    sources: tuple[SourceEpisode, ...]
-
-    def canonical(self) -> tuple:
-        """A key equal for schemas identical up to parameter renaming."""
-        best = None
-        names = [p for p, _ in self.parameters]
-        for perm in itertools.permutations(range(len(names))):
-            ren = {names[i]: PARAMS[k] for k, i in enumerate(perm)}
-            types = tuple(self.parameters[i][1] for i in perm)
-
-            def r(lits: Iterable[Literal], ren=ren) -> tuple:
-                return tuple(
-                    sorted((p, tuple(ren.get(a, a) for a in args), v) for p, args, v in lits)
-                )
-
-            key = (types, r(self.preconditions), r(self.effects))
-            best = key if best is None or key < best else best
-        return best  # type: ignore[return-value]
 
 
 def atom_value(tables: PredicateTables, names: Sequence[str], atom: Atom, f: int) -> bool:
@@ -142,9 +109,9 @@ def learn_episode(
     mode: str = "default",
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
 ) -> GroundAction:
-    """Algorithm 1 for one episode."""
-    if mode not in MODES:
-        raise ValueError(f"unknown learning mode {mode!r} (expected one of {', '.join(MODES)})")
+    """Algorithm 1 for one demonstrated episode: each interacting cube's initial state at
+    the frame it first came close to the hand, the final state at the episode's last frame."""
+    check_mode(mode)
     names = demo.cube_names
     s, e = episode.start_frame, episode.end_frame
     dist = np.linalg.norm(demo.cube_pos_m[s : e + 1] - demo.hand_pos_m[s : e + 1, None, :], axis=2)
@@ -153,42 +120,80 @@ def learn_episode(
     for i, n in enumerate(names):
         if close[:, i].any():
             first[n] = s + int(np.argmax(close[:, i]))
-    active_cubes = tuple(o for _, o in episode.objects)
-    for c in active_cubes:  # an active cube interacts even if tracking lost it near the hand
+    for _, c in episode.objects:  # an active cube interacts even if tracking lost it near the hand
         first.setdefault(c, s)
     interacting = tuple(n for n in names if n in first)
-    active = set(active_cubes) | {GRIPPER}
+
+    def before(atom: Atom) -> bool:
+        cube_args = [a for a in atom[1] if a not in CONSTANTS]
+        return atom_value(tables, names, atom, min((first[a] for a in cube_args), default=s))
+
+    return algorithm1(episode, interacting, before,
+                      lambda atom: atom_value(tables, names, atom, e), mode)  # fmt: skip
+
+
+def check_mode(mode: str) -> None:
+    if mode not in MODES:
+        raise ValueError(f"unknown learning mode {mode!r} (expected one of {', '.join(MODES)})")
+
+
+def algorithm1(
+    episode: Episode,
+    interacting: Sequence[str],
+    before: Callable[[Atom], bool],
+    after: Callable[[Atom], bool],
+    mode: str = "default",
+) -> GroundAction:
+    """Algorithm 1 from the interacting cubes and each atom's value before and after the
+    skill: effects are the atoms that changed, preconditions the initial values of the atoms
+    over active objects; a change to an atom over other objects is a side effect.
+
+    Active objects: Table 2's roles and the gripper; in the default mode also the surface the
+    moved cube leaves or lands on, and the cubes it stops or starts touching (its contacts,
+    in name order, up to ``len(PARAMS)`` active cubes in all)."""
+    roles = tuple(o for _, o in episode.objects)
+    atoms = atoms_over(interacting)
+    value0 = {a: bool(before(a)) for a in atoms}
+    value1 = {a: bool(after(a)) for a in atoms}
+    active_cubes = roles
+    active = set(roles) | {GRIPPER}
     if mode == "default":
         active.add(episode.support)
-
+        moved = episode.moved
+        contacts = sorted(
+            c for c in interacting
+            if c not in roles and any(value0[t] != value1[t] for t in (
+                ("is_in_touch", (moved, c)), ("is_in_touch", (c, moved))))
+        )  # fmt: skip
+        active_cubes = (*roles, *contacts[: len(PARAMS) - len(roles)])
+        active.update(active_cubes)
     pre: set[Literal] = set()
     eff: set[Literal] = set()
     side: set[Literal] = set()
-    for atom in atoms_over(interacting):
+    for atom in atoms:
         pred, args = atom
-        cube_args = [a for a in args if a not in CONSTANTS]
-        f0 = min((first[a] for a in cube_args), default=s)
-        v0 = atom_value(tables, names, atom, f0)
-        v1 = atom_value(tables, names, atom, e)
+        v0, v1 = value0[atom], value1[atom]
         all_active = all(a in active for a in args)
         if all_active:
             pre.add((pred, args, v0))
         if v0 != v1:
             (eff if all_active else side).add((pred, args, v1))
     return GroundAction(
-        episode, active_cubes, interacting, frozenset(pre), frozenset(eff), frozenset(side)
+        episode, active_cubes, tuple(interacting), frozenset(pre), frozenset(eff), frozenset(side)
     )
 
 
-def lift(action: GroundAction) -> ActionSchema:
-    """Active cubes -> parameters ?x, ?y (by role); the table and gripper stay constants."""
+def lift(action: GroundAction, origin: str = "demonstration") -> ActionSchema:
+    """Active cubes -> parameters ?x, ?y, ?z (by role, then contacts); the table and gripper
+    stay constants."""
     ren = dict(zip(action.active, PARAMS, strict=False))
 
     def r(lits: Iterable[Literal]) -> frozenset[Literal]:
         return frozenset((p, tuple(ren.get(a, a) for a in args), v) for p, args, v in lits)
 
     ep = action.episode
-    source = SourceEpisode(ep.demo, ep.index, ep.name, ep.start_frame, ep.end_frame, action.active)
+    source = SourceEpisode(ep.demo, ep.index, ep.name, ep.start_frame, ep.end_frame,
+                           action.active, origin)  # fmt: skip
     return ActionSchema(
         name=ep.name,
         skill=ep.name,
@@ -198,124 +203,6 @@ def lift(action: GroundAction) -> ActionSchema:
         support=1,
         sources=(source,),
     )
-
-
-QUORUM = 0.5
-VARIANT_SHARE = 0.25
-VARIANT_MIN = 2
-
-
-def merge(
-    schemas: Sequence[ActionSchema], quorum: float = QUORUM
-) -> tuple[list[ActionSchema], list[str]]:
-    """Merge the lifted episodes of each skill into actions. Returns (schemas, warnings).
-
-    Rule (support per literal): a skill's episodes are grouped by their effects (up to
-    parameter renaming). The largest group is the skill's action. Another group becomes an
-    action of its own (``pick_2``) only when the demonstrations really differ: its effects are
-    seen in at least ``VARIANT_MIN`` episodes and ``VARIANT_SHARE`` of the skill's episodes;
-    a smaller group is noise and joins the largest. Within an action, a precondition or effect
-    literal is kept when it holds in more than ``quorum`` of the action's episodes (with one
-    or two episodes: in all of them). Every literal that holds in some but not all of an
-    action's episodes gives a warning naming the episodes that disagree, whether it was kept
-    or dropped. So one episode whose literals noise has changed neither splits an action nor
-    weakens it, and eight noisy demonstrations still learn the four blocksworld actions.
-    """
-    warnings: list[str] = []
-    by_skill: dict[str, dict[tuple, list[ActionSchema]]] = {}
-    for sc in schemas:
-        eff_key = ActionSchema(
-            sc.name, sc.skill, sc.parameters, frozenset(), sc.effects, 1, ()
-        ).canonical()
-        by_skill.setdefault(sc.skill, {}).setdefault(eff_key, []).append(sc)
-    out: list[ActionSchema] = []
-    for skill in sorted(by_skill, key=lambda s: ["pick", "release", "stack", "unstack"].index(s)):
-        groups = sorted(by_skill[skill].values(), key=lambda g: -len(g))
-        total = sum(len(g) for g in groups)
-        real = [g for g in groups[1:] if len(g) >= max(VARIANT_MIN, VARIANT_SHARE * total)]
-        noise = [sc for g in groups[1:] if not any(g is r for r in real) for sc in g]
-        actions = [groups[0] + noise, *real]
-        if real:
-            warnings.append(
-                f"{skill}: demonstrations disagree on the effects ({len(actions)} variants, "
-                f"support {', '.join(str(len(g)) for g in actions)}); kept as separate actions"
-            )
-        for k, group in enumerate(actions):
-            name = skill if k == 0 else f"{skill}_{k + 1}"
-            pre = _by_quorum(name, "precondition", group, lambda sc: sc.preconditions, quorum,
-                             warnings)  # fmt: skip
-            eff = _by_quorum(name, "effect", group, lambda sc: sc.effects, quorum, warnings)
-            out.append(
-                ActionSchema(
-                    name=name,
-                    skill=skill,
-                    parameters=group[0].parameters,
-                    preconditions=pre,
-                    effects=eff,
-                    support=sum(g.support for g in group),
-                    sources=tuple(src for g in group for src in g.sources),
-                )
-            )
-    # Identical up to renaming (e.g. two names for one behaviour): keep one.
-    seen: dict[tuple, int] = {}
-    unique: list[ActionSchema] = []
-    for sc in out:
-        key = sc.canonical()
-        if key in seen:
-            i = seen[key]
-            old = unique[i]
-            unique[i] = ActionSchema(
-                old.name,
-                old.skill,
-                old.parameters,
-                old.preconditions,
-                old.effects,
-                old.support + sc.support,
-                old.sources + sc.sources,
-            )
-            warnings.append(f"{sc.name} is identical to {old.name} up to renaming; merged")
-        else:
-            seen[key] = len(unique)
-            unique.append(sc)
-    return unique, warnings
-
-
-def _by_quorum(
-    name: str,
-    kind: str,
-    group: Sequence[ActionSchema],
-    literals,
-    quorum: float,
-    warnings: list[str],
-) -> frozenset[Literal]:
-    """The literals that hold in more than ``quorum`` of ``group`` (all of them with one or
-    two schemas); a warning for each literal some but not all of the group have."""
-    count: dict[Literal, list[ActionSchema]] = {}
-    for sc in group:
-        for lit in literals(sc):
-            count.setdefault(lit, []).append(sc)
-    n = len(group)
-    need = n if n <= 2 else math.floor(quorum * n) + 1
-    kept = frozenset(lit for lit, having in count.items() if len(having) >= need)
-    for lit, having in sorted(count.items()):
-        if len(having) == n:
-            continue
-        pred, args, value = lit
-        text = f"{'' if value else 'not '}{pred}({', '.join(args)})"
-        if lit in kept:
-            odd = [sc for sc in group if not any(sc is h for h in having)]
-            verdict = f"kept, holds in {len(having)} of {n} episodes; not in"
-        else:
-            odd = having
-            verdict = f"dropped, holds in {len(having)} of {n} episodes:"
-        warnings.append(f"{name}: {kind} {text} {verdict} {_episodes(odd)}")
-    return kept
-
-
-def _episodes(schemas: Sequence[ActionSchema], limit: int = 6) -> str:
-    names = [f"{src.demo} episode {src.index}" for sc in schemas for src in sc.sources]
-    more = f" and {len(names) - limit} more" if len(names) > limit else ""
-    return ", ".join(names[:limit]) + more
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ PALM_THICKNESS_M = 0.030
 FINGER_LENGTH_M = 0.045
 FINGER_TRAVEL_M = 0.045
 PAD_HALF_WIDTH_M = 0.02  # a finger pad's half extent across the closing direction (tool y)
+PAD_HALF_THICKNESS_M = 0.008  # ... and along it (tool x)
 TCP_BELOW_PALM_M = 0.032
 TCP_FROM_WRIST_M = WRIST_TO_FLANGE_M + PALM_THICKNESS_M + TCP_BELOW_PALM_M
 
@@ -246,7 +247,7 @@ def _add_fingers(
         pad = builder.add_shape_box(
             finger,
             xform=wp.transform(wp.vec3(side * 0.008, 0.0, 0.5 * FINGER_LENGTH_M), ident),
-            hx=0.008,
+            hx=PAD_HALF_THICKNESS_M,
             hy=PAD_HALF_WIDTH_M,
             hz=0.5 * FINGER_LENGTH_M,
             cfg=pad_cfg,

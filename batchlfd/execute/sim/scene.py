@@ -72,6 +72,11 @@ def skill_params(config: SimConfig) -> skills.SkillParams:
     p.tcp_from_wrist_m = arm.TCP_FROM_WRIST_M
     p.reach_m = arm.UPPER_ARM_M + arm.FOREARM_M - config.reach_margin_m
     p.carry_x_m, p.carry_y_m = (float(v) for v in config.carry_xy_m)
+    # The finger pads' extent around the TCP, for choosing a grasp whose pads come down
+    # beside no other cube (`grasp_yaw`).
+    p.pad_outer_m = float(config.finger_open_m) + arm.PAD_HALF_THICKNESS_M
+    p.pad_half_width_m = arm.PAD_HALF_WIDTH_M
+    p.pad_tip_below_tcp_m = arm.FINGER_LENGTH_M - arm.TCP_BELOW_PALM_M
     return p
 
 

@@ -1,0 +1,156 @@
+"""The robot's own trials: relaxed plans executed from dead-end scenes, in many worlds at once.
+
+Each scene (a dead end, set up in simulation) is tried in ``trials`` worlds, its cubes
+jittered per world by up to ``PracticeSettings.jitter_m``. Every world plans with the
+relaxed actions (:func:`batchlfd.learn.practice.relaxed`) towards the goal the robot was
+after and runs the Fig. 3 loop (no perturbations: the trials are of the skills themselves);
+every action it executes becomes a :class:`~batchlfd.learn.practice.Trial` with the observed
+states before and after and its physical verdict. Scenes of one goal run as one batch, a
+world that stops taking the next trial.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from batchlfd.config import DEFAULT_PRACTICE, PracticeSettings
+from batchlfd.learn.practice import Trial, physical_failure, relaxed
+from batchlfd.learn.schema import ActionSchema
+from batchlfd.symbols import Atom
+
+# A practice plan is short (a dead end a few moves from the goal): more actions than this, or
+# more replans, and the trial run stops (its transitions so far still count).
+PRACTICE_MAX_ACTIONS = 16
+PRACTICE_MAX_REPLANS = 3
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A dead end set up in simulation: its name, the goal the robot was after, the cubes'
+    poses in the robot's workspace frame, (n, 3) [m] and (n, 4) (x, y, z, w)."""
+
+    name: str
+    goal: frozenset[Atom]
+    cube_pos_m: np.ndarray
+    cube_quat_xyzw: np.ndarray
+
+
+def practise(
+    scenes: Sequence[Scene],
+    schemas: Sequence[ActionSchema],
+    cube_names: Sequence[str],
+    edges_m: np.ndarray,
+    base_m=(0.0, 0.0, 0.0),
+    device: str = "cpu",
+    seed: int = 0,
+    settings: PracticeSettings = DEFAULT_PRACTICE,
+    planner: str = "pyperplan",
+    max_worlds: int | None = None,
+    dt_ms: float = 4.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Trial]:
+    """Try every scene ``settings.trials`` times with the relaxed actions (a goal with fewer
+    trials than the worlds simulated at once gets a few more); returns the trials in scene
+    order. `max_worlds` caps the worlds simulated at once (default: the trials of the goal
+    with the most scenes)."""
+    loose = relaxed(schemas)
+    skill_of = {s.name: s.skill for s in loose}
+    index = {c: i for i, c in enumerate(cube_names)}
+    edges = np.asarray(edges_m, dtype=np.float64)
+    out: dict[int, list[Trial]] = {k: [] for k in range(len(scenes))}
+
+    def record(k: int, t) -> None:
+        skill = skill_of[t.step.action]
+        moved = index[t.step.args[0]]
+        onto = index[t.step.args[1]] if skill == "stack" else -1
+        failure = physical_failure(
+            skill, moved, onto, t.status, t.poses_before.cube_pos_m, t.poses_after.cube_pos_m,
+            t.poses_after.held, edges, settings.moved_m,
+        )  # fmt: skip
+        out[k].append(Trial(scenes[k].name, len(out[k]), skill, tuple(t.step.args), t.before,
+                            t.after, failure))  # fmt: skip
+
+    _run(scenes, loose, cube_names, edges, base_m, device, seed, settings.trials, planner,
+         max_worlds, dt_ms, progress, settings.jitter_m, record)  # fmt: skip
+    return [t for k in range(len(scenes)) for t in out[k]]
+
+
+def run_scenes(
+    scenes: Sequence[Scene],
+    schemas: Sequence[ActionSchema],
+    cube_names: Sequence[str],
+    edges_m: np.ndarray,
+    base_m=(0.0, 0.0, 0.0),
+    device: str = "cpu",
+    seed: int = 0,
+    worlds: int = 2,
+    planner: str = "pyperplan",
+    dt_ms: float = 4.0,
+    progress: Callable[[int, int], None] | None = None,
+    jitter_m: float = DEFAULT_PRACTICE.jitter_m,
+) -> dict[str, list[bool]]:
+    """Execute each scene's goal with `schemas` as they are (no relaxation, no
+    perturbations, error handling on) in `worlds` worlds; whether each run reached it, by
+    scene name."""
+    return _run(scenes, schemas, cube_names, np.asarray(edges_m, dtype=np.float64), base_m,
+                device, seed, worlds, planner, None, dt_ms, progress, jitter_m, None)  # fmt: skip
+
+
+def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, planner,
+         max_worlds, dt_ms, progress, jitter_m, record) -> dict[str, list[bool]]:  # fmt: skip
+    """Each scene in `per_scene` worlds or more, scenes of one goal in one batch; `record(k,
+    transition)` hears of every executed action of scene k. Returns the runs' successes."""
+    from batchlfd.execute.execution import BatchExecutor
+    from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+    from batchlfd.execute.stats import ACTION_BUDGET_S, SETTLE_S, rollout_uniform
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.planner import Planner
+
+    reached: dict[str, list[bool]] = {sc.name: [] for sc in scenes}
+    if not scenes or per_scene < 1:
+        return reached
+    by_goal: dict[frozenset, list[int]] = {}
+    for k, sc in enumerate(scenes):
+        by_goal.setdefault(sc.goal, []).append(k)
+    largest = max(len(v) for v in by_goal.values()) * per_scene
+    slots = min(largest, max_worlds or largest)
+    config = SimConfig.with_step(dt_ms / 1e3)
+    sim = ArmWorlds(edges, slots, device=device, config=config)
+    evaluator = PredicateEvaluator(edges, base_m, device=device)
+    # Every world of the simulation runs a trial: a goal with fewer trials than worlds gets a
+    # few more of its scenes'.
+    total = sum(max(len(ks) * per_scene, slots) for ks in by_goal.values())
+    done_before = 0
+    plan = Planner(build_domain(list(schemas)), cube_names, planner)
+    try:
+        for goal, ks in by_goal.items():
+            count = max(len(ks) * per_scene, slots)
+            scene_of = np.array(ks)[np.arange(count) // per_scene % len(ks)]
+            pos = np.stack([scenes[k].cube_pos_m for k in scene_of]).astype(np.float64)
+            quat = np.stack([scenes[k].cube_quat_xyzw for k in scene_of]).astype(np.float64)
+            u = rollout_uniform(seed, np.arange(done_before, done_before + count), 2 * len(edges))
+            pos[:, :, :2] += (2.0 * u.reshape(count, len(edges), 2) - 1.0) * jitter_m
+            sim.reset(pos[:slots], quat[:slots])
+            on_transition = None
+            if record is not None:
+                on_transition = lambda t, scene_of=scene_of: record(int(scene_of[t.rollout]), t)  # noqa: E731
+            ex = BatchExecutor(
+                sim, plan, schemas, evaluator, None, error_handling=True,
+                max_replans=PRACTICE_MAX_REPLANS, max_actions=PRACTICE_MAX_ACTIONS,
+                steps_per_action=round(ACTION_BUDGET_S / config.dt_s),
+                settle_steps=round(SETTLE_S / config.dt_s), on_transition=on_transition,
+            )  # fmt: skip
+            report = None
+            if progress is not None:
+                report = lambda d, _t, base=done_before: progress(base + d, total)  # noqa: E731
+            logs = ex.run(goal, progress=report, starts=(pos, quat) if count > slots else None)
+            for r, log in enumerate(logs):
+                reached[scenes[int(scene_of[r])].name].append(bool(log.success))
+            done_before += count
+    finally:
+        plan.close()
+    return reached

@@ -1,0 +1,215 @@
+"""No dead ends: the robot practises where it got stuck, and asks for what it cannot learn.
+
+:func:`refine` is the library call behind ``batchlfd refine``:
+
+1. Situations (:mod:`batchlfd.plan.situations`): the unsolvable stops of a results file and
+   the scenario's goals that do not plan from their start, each checked to be a dead end for
+   the given actions.
+2. Practice (:mod:`batchlfd.execute.practice`): every situation that can be set up is tried
+   in ``PracticeSettings.trials`` worlds at once, the robot executing relaxed plans
+   (:func:`batchlfd.learn.practice.relaxed`); each executed action is a trial.
+3. Learning: the physically successful trials are episodes of the robot's own, learned with
+   Algorithm 1 and merged by support with the demonstrated actions
+   (:mod:`batchlfd.learn.merge`: a practised literal or variant needs
+   ``PracticeSettings.min_successes`` trials).
+4. What closed: each situation is planned again with the refined actions, and a plan is
+   executed from its scene (no perturbations) in a few worlds. What practice could not close
+   becomes a request for a demonstration (:mod:`batchlfd.plan.requests`).
+5. Soundness: the refined actions must still behave like the four-operator blocksworld
+   (:func:`batchlfd.learn.soundness.check_bisimulation`); otherwise nothing is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from batchlfd.config import DEFAULT_PRACTICE, PracticeSettings
+from batchlfd.errors import BatchLfdError
+from batchlfd.learn.merge import merge
+from batchlfd.learn.practice import Trial, practice_episodes
+from batchlfd.learn.schema import ActionSchema
+from batchlfd.plan.situations import Situation, from_results, from_scenario
+from batchlfd.scene import Scenario
+
+# Cube counts of the soundness check of a refined domain, and random states per count.
+SOUNDNESS_CUBES = (3, 4, 6)
+SOUNDNESS_SAMPLES = 40
+# Worlds that execute a closing plan from its situation's scene (no perturbations).
+VERIFY_WORLDS = 2
+
+
+class RefineError(BatchLfdError):
+    """Refinement cannot go on (names the cause)."""
+
+
+@dataclass(frozen=True)
+class Closure:
+    """What became of one situation: ``status`` ``closed`` (a plan exists now; ``plan``, the
+    actions practice added or widened that it uses in ``by``, and ``reached`` of ``runs``
+    executions from the scene reached the goal), ``open`` (still no plan) or ``not set up``
+    (no scene to practise in); ``trials`` and ``successes`` of practice there."""
+
+    situation: Situation
+    status: str
+    plan: tuple[str, ...] = ()
+    by: tuple[str, ...] = ()
+    trials: int = 0
+    successes: int = 0
+    reached: int = 0
+    runs: int = 0
+    why: str = ""
+
+    def to_json(self) -> dict:
+        s = self.situation
+        return {
+            "situation": s.name, "goal": s.goal_name, "seen": s.seen, "where": s.where,
+            "kinds": list(s.kinds), "texts": list(s.texts), "status": self.status,
+            "plan": list(self.plan), "by": list(self.by), "trials": self.trials,
+            "successes": self.successes, "reached": self.reached, "runs": self.runs,
+            "why": self.why, "state": sorted(f"{p}({', '.join(a)})" for p, a in s.state),
+        }  # fmt: skip
+
+
+@dataclass
+class RefineResult:
+    schemas: list[ActionSchema]
+    closures: list[Closure]
+    trials: list[Trial]
+    warnings: list[str] = field(default_factory=list)
+    already_planning: list[Situation] = field(default_factory=list)
+
+    @property
+    def open(self) -> list[Closure]:
+        return [c for c in self.closures if c.status != "closed"]
+
+
+def refine(
+    schemas: Sequence[ActionSchema],
+    scenario: Scenario,
+    results: dict | None = None,
+    device: str = "cpu",
+    seed: int = 0,
+    settings: PracticeSettings = DEFAULT_PRACTICE,
+    planner: str = "pyperplan",
+    mode: str = "default",
+    dt_ms: float = 4.0,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> RefineResult:
+    """Practise every dead end of `results` and of `scenario`, learn, and say what closed
+    (module docstring). ``progress(stage, done, total)`` hears of the practice trials."""
+    from batchlfd.execute.practice import Scene, practise
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.planner import Planner
+
+    names = scenario.cube_names
+    base = Planner(build_domain(list(schemas)), names, planner)
+    situations, already = _situations(scenario, results, base)
+    practised = [s for s in situations if s.arrangement is not None]
+    scenes = [Scene(s.name, s.goal, s.arrangement.positions(names), s.arrangement.quats(names))
+              for s in practised]  # fmt: skip
+    report = (lambda d, t: progress("practice", d, t)) if progress else None
+    trials = practise(scenes, schemas, names, scenario.edges_m, scenario.robot.base_m, device,
+                      seed, settings, planner, dt_ms=dt_ms, progress=report)  # fmt: skip
+    refined, warnings = merge([*schemas, *practice_episodes(trials, names, mode)], practice=settings)
+    _check_sound(refined)
+    closures = _closures(situations, refined, trials, schemas, names, planner)
+    closures = _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
+    return RefineResult(refined, closures, trials, warnings, already)
+
+
+def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], list[Situation]]:
+    """The dead ends for the base actions (results first, most often seen first, then the
+    scenario's), and the results' stops that plan with them (another domain's dead ends)."""
+    from batchlfd.pipeline import robot_init_state
+    from batchlfd.plan.problem import scenario_goal
+
+    goals = {g: scenario_goal(scenario, g) for g in scenario.goals}
+    starts = {g: robot_init_state(scenario.for_goal(g)) for g in scenario.goals}
+    found = from_results(results, scenario, goals.__getitem__, starts.__getitem__) if results else []
+    found += from_scenario(scenario, lambda st, g: base.plan(st, g).status == "unsolvable",
+                           goals.__getitem__, starts.__getitem__)  # fmt: skip
+    seen: set = set()
+    dead, already = [], []
+    for s in found:
+        key = (s.goal_name, s.state)
+        if key in seen:
+            continue
+        seen.add(key)
+        out = base.plan(s.state, s.goal)
+        if out.status == "unsolvable":
+            dead.append(s)
+        elif out.status in ("solved", "already-satisfied"):
+            already.append(s)
+        else:
+            raise RefineError(f"planning situation {s.name} ({s.where}): {out.status}: {out.reason}")
+    return dead, already
+
+
+def _check_sound(schemas: Sequence[ActionSchema]) -> None:
+    from batchlfd.learn.soundness import check_bisimulation
+
+    for n in SOUNDNESS_CUBES:
+        problems = check_bisimulation(schemas, [f"c{i}" for i in range(n)], SOUNDNESS_SAMPLES, seed=n)
+        if problems:
+            raise RefineError(f"the refined actions are not sound on {n} cubes: "
+                              f"{problems[0].problem} (in {problems[0].state})")  # fmt: skip
+
+
+def _closures(situations, refined, trials, base, names, planner) -> list[Closure]:
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.planner import Planner
+
+    before = {s.name: s.canonical() for s in base}
+    changed = {s.name for s in refined if before.get(s.name) != s.canonical()}
+    p = Planner(build_domain(refined), names, planner)
+    out = []
+    for s in situations:
+        mine = [t for t in trials if t.situation == s.name]
+        counts = {"trials": len(mine), "successes": sum(t.ok for t in mine)}
+        if s.arrangement is None and not mine:
+            why = ("a cube is in the hand or rests on nothing: no arrangement shows this state "
+                   "(a results file with --replay keeps the scene)")
+        else:
+            why = ""
+        res = p.plan(s.state, s.goal)
+        if res.status == "solved":
+            steps = tuple(st.text() for st in res.plan)
+            by = tuple(sorted({st.action for st in res.plan if st.action in changed}))
+            out.append(Closure(s, "closed", steps, by, **counts))
+        elif s.arrangement is None:
+            out.append(Closure(s, "not set up", why=why, **counts))
+        elif not mine:
+            out.append(Closure(s, "open", why="not practised", **counts))
+        else:
+            fails = sorted({t.failure for t in mine if t.failure})
+            why = "practice found no way to the goal" + (
+                f" (failed trials: {'; '.join(fails[:3])})" if fails else "")
+            out.append(Closure(s, "open", why=why, **counts))
+    return out
+
+
+def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress) -> list[Closure]:
+    """Execute each closing plan from its scene in ``VERIFY_WORLDS`` worlds (no
+    perturbations, error handling on): how often the refined actions reach the goal."""
+    from dataclasses import replace
+
+    from batchlfd.execute.practice import Scene, run_scenes
+
+    todo = [c for c in closures if c.status == "closed" and c.situation.arrangement is not None]
+    if not todo:
+        return closures
+    names = scenario.cube_names
+    scenes = [Scene(c.situation.name, c.situation.goal, c.situation.arrangement.positions(names),
+                    c.situation.arrangement.quats(names)) for c in todo]  # fmt: skip
+    report = (lambda d, t: progress("verify", d, t)) if progress else None
+    reached = run_scenes(scenes, refined, names, scenario.edges_m, scenario.robot.base_m, device,
+                         seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report)  # fmt: skip
+    by_name = {c.situation.name: c for c in todo}
+    out = []
+    for c in closures:
+        if c.situation.name in by_name:
+            got = reached[c.situation.name]
+            c = replace(c, reached=sum(got), runs=len(got))
+        out.append(c)
+    return out

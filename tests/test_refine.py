@@ -1,0 +1,320 @@
+"""No dead ends: scenes that touch, practice in simulation, the refined domain, requests."""
+
+import re
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from batchlfd.config import PracticeSettings
+from batchlfd.errors import ScenarioError
+from batchlfd.learn.learning import merge
+from batchlfd.learn.practice import Trial, physical_failure, practice_episodes, relaxed
+from batchlfd.learn.schema import ActionSchema, SourceEpisode
+from batchlfd.pipeline import learn_from_files, robot_init_state
+from batchlfd.plan.problem import scenario_goal
+from batchlfd.plan.situations import parse_atom, realise, towers_of
+from batchlfd.scenario import load_scenario, scenario_path
+from batchlfd.symbols import dead_end_situations
+
+THESIS = scenario_path("thesis").read_text()
+DEMOS = sorted(Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-goal*.jsonl"))
+GREEN_AT = 'green = { on = "table", xy_m = [0.50, 0.05] }'
+BESIDE = 'green = { on = "table", beside = "red", side = "+y" }'
+
+
+def scenario_file(tmp_path, text=THESIS, goals=("goal1", "goal2", "goal3"), name="s.toml"):
+    """The thesis scenario with `text`'s changes, keeping only `goals`."""
+    parts = re.split(r"(?=^\[)", text, flags=re.M)
+    kept = [p for p in parts if not p.startswith("[goals.") or p.split("]")[0][7:] in goals]
+    path = tmp_path / name
+    path.write_text("".join(kept))
+    return path
+
+
+@pytest.fixture(scope="module")
+def schemas():
+    return learn_from_files(DEMOS)[0].schemas
+
+
+# --- scenes that touch -------------------------------------------------------------------
+
+
+def test_a_cube_beside_another_touches_it_face_to_face(tmp_path):
+    s = load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, BESIDE)))
+    red, green = (np.array(s.robot_start.poses[c].position_m) for c in ("red", "green"))
+    gap = green[1] - red[1] - 0.05
+    assert 0.0 <= gap <= 0.001 and green[0] == red[0] and green[2] == red[2]
+    state = robot_init_state(s)
+    assert ("is_in_touch", ("green", "red")) in state
+    assert ("is_above", ("green", "red")) not in state
+    assert ("side by side", "red touches green side by side") in dead_end_situations(state, s.cube_names)
+    placement = next(p for p in s.robot_start.placements if p.cube == "green")
+    assert (placement.beside, placement.side) == ("red", "+y")
+
+
+@pytest.mark.parametrize(
+    ("new", "message"),
+    [
+        ('green = { on = "table", beside = "blue", side = "+y" }', r"robot_start\.green\.beside: 'blue' rests on 'red'"),
+        ('green = { on = "table", beside = "red", side = "up" }', r"robot_start\.green\.side: 'up' is not a side"),
+        ('green = { on = "table", beside = "green", side = "+x" }', r"robot_start\.green\.beside: .*beside itself"),
+        ('green = { on = "table", beside = "red", side = "+x", xy_m = [0.5, 0.05] }', r"robot_start\.green\.xy_m: .*takes its position"),
+        ('green = { on = "table", beside = "red" }', r"robot_start\.green\.side: missing"),
+        ('green = { on = "red", beside = "red", side = "+x" }', r"robot_start\.green\.beside: .*rests on the table"),
+        ('green = { on = "table", beside = "purple", side = "+x" }', r"robot_start\.green\.beside: unknown cube 'purple'"),
+    ],
+)
+def test_bad_beside_placements_give_one_line_errors(tmp_path, new, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, new)))
+    assert "\n" not in str(info.value)
+
+
+def test_two_cubes_beside_one_on_the_same_side_overlap_and_are_refused(tmp_path):
+    text = THESIS.replace(GREEN_AT, BESIDE).replace(
+        'yellow = { on = "table", xy_m = [0.40, 0.25] }\n\n[human_start]',
+        'yellow = { on = "table", beside = "red", side = "+y" }\n\n[human_start]')
+    with pytest.raises(ScenarioError, match=r"robot_start\.(green|yellow)\.xy_m: .*two cubes in one place"):
+        load_scenario(scenario_file(tmp_path, text))
+
+
+def test_a_cube_beside_a_turned_cube_is_refused(tmp_path):
+    text = THESIS.replace('red = { on = "table", xy_m = [0.45, -0.20] }',
+                          'red = { on = "table", xy_m = [0.45, -0.20], yaw_deg = 30 }').replace(GREEN_AT, BESIDE)
+    with pytest.raises(ScenarioError, match=r"green\.beside: 'red' is turned by 30 degrees"):
+        load_scenario(scenario_file(tmp_path, text))
+
+
+# --- situations and their scenes -----------------------------------------------------------
+
+
+def test_an_observed_state_is_realised_as_a_scene_that_shows_it(tmp_path):
+    s = load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, BESIDE)))
+    state = robot_init_state(s)
+    arr = realise(state, s)
+    assert arr is not None
+    from batchlfd.plan.problem import arrangement_state
+
+    assert arrangement_state(s, arr, "robot") == state
+    # A cube resting on nothing (here: in the air) has no scene.
+    floating = frozenset(a for a in state if a != ("is_on_table", ("yellow", "table")))
+    assert towers_of(floating, s.cube_names) is None and realise(floating, s) is None
+
+
+def test_atoms_are_read_back_from_their_text():
+    assert parse_atom("is_above(blue, red)") == ("is_above", ("blue", "red"))
+    assert parse_atom("is_gripper_empty(gripper)") == ("is_gripper_empty", ("gripper",))
+    with pytest.raises(ValueError, match="not an atom"):
+        parse_atom("is_above blue")
+
+
+# --- learning from practice ----------------------------------------------------------------
+
+
+def test_relaxed_actions_drop_only_negative_relations_between_two_cubes(schemas):
+    for before, after in zip(schemas, relaxed(schemas), strict=True):
+        dropped = before.preconditions - after.preconditions
+        assert all(p in ("is_in_touch", "is_above") and not v for p, _a, v in dropped)
+        assert after.effects == before.effects
+    stack = next(s for s in relaxed(schemas) if s.name == "stack")
+    assert ("is_grasped", ("?x",), True) in stack.preconditions
+    assert ("is_in_touch", ("?x", "?y"), False) not in stack.preconditions
+
+
+def _pick_beside_trial(k: int, ok: bool = True) -> Trial:
+    """pick(green) where green touched red side by side, as practice observed it."""
+    common = {("is_reachable", (c,)) for c in ("green", "red")} | {("is_interactable", ("red",))}
+    common |= {("is_on_table", ("red", "table"))}
+    before = frozenset(common | {("is_on_table", ("green", "table")), ("is_interactable", ("green",)),
+                                 ("is_gripper_empty", ("gripper",)), ("is_in_touch", ("green", "red")),
+                                 ("is_in_touch", ("red", "green"))})  # fmt: skip
+    after = frozenset(common | {("is_grasped", ("green",)), ("is_interactable", ("green",))})
+    return Trial("dead-end-1", k, "pick", ("green",), before, after,
+                 None if ok else "cube 1 moved 30 mm")  # fmt: skip
+
+
+def test_a_practised_variant_enters_only_with_enough_successful_trials(schemas):
+    need = PracticeSettings().min_successes
+    names = ("red", "green")
+    few = practice_episodes([_pick_beside_trial(k) for k in range(need - 1)], names)
+    merged, warnings = merge([*schemas, *few])
+    assert sorted(s.name for s in merged) == sorted(s.name for s in schemas)
+    assert any(f"had {need - 1} successful trials, fewer than the {need}" in w for w in warnings)
+    enough = practice_episodes([_pick_beside_trial(k) for k in range(need)], names)
+    merged, _ = merge([*schemas, *enough])
+    variant = next(s for s in merged if s.name == "pick_2")
+    assert [t for _p, t in variant.parameters] == ["cube", "cube"]
+    assert ("is_in_touch", ("?x", "?y"), False) in variant.effects  # the contact ends
+    assert ("is_in_touch", ("?x", "?y"), True) in variant.preconditions
+    assert variant.support_by_origin() == {"demonstration": 0, "practice": need}
+    assert all(ls.practice == need and ls.demonstration == 0 for ls in variant.literal_support)
+    pick = next(s for s in merged if s.name == "pick")
+    assert pick == next(s for s in schemas if s.name == "pick")  # the demonstrated one stays
+
+
+def test_a_trial_that_failed_physically_teaches_nothing(schemas):
+    need = PracticeSettings().min_successes
+    failed = [_pick_beside_trial(k, ok=False) for k in range(3 * need)]
+    assert practice_episodes(failed, ("red", "green")) == []
+
+
+def test_practice_widens_a_demonstrated_action_only_with_enough_trials(schemas):
+    """Trials of the demonstrated pick in states without one of its preconditions drop it
+    only when min_successes of them went without it."""
+    need = PracticeSettings().min_successes
+    pick = next(s for s in schemas if s.name == "pick")
+    lit = ("is_reachable", ("?x",), True)
+
+    def trial_like(k):
+        return ActionSchema("pick", "pick", pick.parameters, pick.preconditions - {lit},
+                            pick.effects, 1, (SourceEpisode("practice:s", k, "pick", 0, 0, ("c",), "practice"),))  # fmt: skip
+
+    kept, _ = merge([*schemas, *(trial_like(k) for k in range(need - 1))])
+    assert lit in next(s for s in kept if s.name == "pick").preconditions
+    dropped, warnings = merge([*schemas, *(trial_like(k) for k in range(need))])
+    assert lit not in next(s for s in dropped if s.name == "pick").preconditions
+    assert any("is_reachable(?x) dropped" in w for w in warnings)
+
+
+def test_one_demonstration_that_acts_on_another_cube_is_a_variant_of_its_own(schemas):
+    """A person shown once taking a cube from beside another: a variant with the contact as
+    a parameter, not noise of the pick."""
+    g = practice_episodes([_pick_beside_trial(0)], ("red", "green"))[0]
+    src = SourceEpisode("request", 3, "pick", 10, 90, ("green", "red"), "demonstration")
+    shown = ActionSchema(g.name, g.skill, g.parameters, g.preconditions, g.effects, 1, (src,))
+    merged, _ = merge([*schemas, shown])
+    assert any(s.name == "pick_2" and len(s.parameters) == 2 for s in merged)
+
+
+def test_physical_verdicts_come_from_geometry():
+    edges = np.full(2, 0.05)
+    before = np.array([[0.4, 0.0, 0.025], [0.4, 0.05, 0.025]])
+    held = before.copy()
+    held[0] = (0.17, 0.0, 0.2)
+    assert physical_failure("pick", 0, -1, "done", before, held, 0, edges, 0.01) is None
+    assert "not in the gripper" in physical_failure("pick", 0, -1, "done", before, held, -1, edges, 0.01)
+    assert "ended failed" in physical_failure("pick", 0, -1, "failed", before, held, 0, edges, 0.01)
+    knocked = held.copy()
+    knocked[1] += (0.03, 0.0, 0.0)
+    assert "cube 1 moved 30 mm" in physical_failure("pick", 0, -1, "done", before, knocked, 0, edges, 0.01)
+    stacked = before.copy()
+    stacked[0] = (0.4, 0.05, 0.075)
+    assert physical_failure("stack", 0, 1, "done", before, stacked, -1, edges, 0.01) is None
+    off = stacked.copy()
+    off[0] = (0.4, 0.09, 0.025)
+    assert "did not come to rest on the one below" in physical_failure(
+        "stack", 0, 1, "done", before, off, -1, edges, 0.01)
+
+
+# --- the whole loop on the CPU -------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def beside_goal1(tmp_path_factory):
+    path = scenario_file(tmp_path_factory.mktemp("beside"), THESIS.replace(GREEN_AT, BESIDE), ("goal1",))
+    return load_scenario(path)
+
+
+@pytest.fixture(scope="module")
+def refined(schemas, beside_goal1):
+    from batchlfd.refine import refine
+
+    return refine(schemas, beside_goal1, settings=PracticeSettings())
+
+
+@pytest.mark.slow
+def test_the_side_by_side_start_of_goal1_is_a_dead_end_until_practice_closes_it(
+    schemas, beside_goal1, refined
+):
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.solve import solve
+
+    init, goal = robot_init_state(beside_goal1), scenario_goal(beside_goal1, "goal1")
+    names = beside_goal1.cube_names
+    assert solve(build_domain(schemas), names, init, goal, planner="pyperplan").status == "unsolvable"
+    (closure,) = refined.closures
+    assert closure.status == "closed", closure.why
+    assert closure.successes >= PracticeSettings().min_successes
+    assert closure.reached == closure.runs > 0  # the refined plan, executed from the scene
+    out = solve(build_domain(refined.schemas), names, init, goal, planner="pyperplan")
+    assert out.status == "solved"
+    assert any(step.action not in {s.name for s in schemas} for step in out.plan)
+    practised = [s for s in refined.schemas if s.support_by_origin()["practice"]]
+    assert practised and all(ls.practice or ls.demonstration for s in practised for ls in s.literal_support)
+
+
+@pytest.mark.slow
+def test_the_refined_domain_is_still_blocksworld(refined):
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.learn.soundness import atoms_of, check_bisimulation, random_state, successors
+    from batchlfd.plan.solve import solve
+
+    for n in (3, 5, 8):
+        cubes = [f"c{i}" for i in range(n)]
+        assert check_bisimulation(refined.schemas, cubes, samples=30, seed=n) == []
+    domain = build_domain(refined.schemas)
+    rng = np.random.default_rng(11)
+    for n in (3, 5, 7, 10):
+        cubes = [f"c{i}" for i in range(n)]
+        start, goal = random_state(rng, cubes, False), random_state(rng, cubes, False)
+        init, goal_atoms = atoms_of([start, goal], cubes)
+        goal_atoms = frozenset(a for a in goal_atoms if a[0] != "is_reachable")
+        out = solve(domain, cubes, init, goal_atoms, planner="fast-downward", timeout_s=120)
+        assert out.status in ("solved", "already-satisfied"), out.reason
+        state = start
+        for step in out.plan:
+            skill = next(s.skill for s in refined.schemas if s.name == step.action)
+            state = successors(state)[(skill, step.args[:1] if skill in ("pick", "release") else step.args[:2])]
+        assert state == goal
+
+
+@pytest.mark.slow
+def test_the_refined_domain_runs_and_reaches_the_goal_from_the_scene(tmp_path, beside_goal1, refined):
+    from batchlfd.cli import main
+    from batchlfd.learn.domain import write_domain
+
+    write_domain(refined.schemas, tmp_path)
+    code = main(["run", "--scenario", beside_goal1.source, "--goal", "goal1", "--domain",
+                 str(tmp_path / "actions.json"), "--perturb", "none", "--planner", "pyperplan"])  # fmt: skip
+    assert code == 0
+
+
+@pytest.mark.slow
+def test_without_practice_a_request_is_written_and_a_demonstration_of_it_closes_it(tmp_path, capsys):
+    from batchlfd.cli import main
+
+    scen = scenario_file(tmp_path, THESIS.replace(GREEN_AT, BESIDE), ("goal1",))
+    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
+    out = tmp_path / "refined"
+    assert main(["refine", "--domain", str(tmp_path / "base"), "--scenario", str(scen),
+                 "--worlds", "0", "-o", str(out)]) == 0  # fmt: skip
+    requests = load_scenario(out / "requests.toml")
+    assert list(requests.requests) == ["request-1"]
+    req = requests.requests["request-1"]
+    assert "green touches" in req.show or "red touches green" in req.show
+    assert requests.for_goal("request-1").robot_start.poses["green"] == load_scenario(scen).robot_start.poses["green"]
+    capsys.readouterr()
+    demo = tmp_path / "shown.jsonl"
+    assert main(["synth", str(out / "requests.toml"), "--goal", "request-1", "-o", str(demo)]) == 0
+    assert main(["learn", *map(str, DEMOS), str(demo), "-o", str(tmp_path / "taught")]) == 0
+    capsys.readouterr()
+    code = main(["plan", "--domain", str(tmp_path / "taught" / "domain.pddl"), "--scenario",
+                 str(out / "requests.toml"), "--goal", "request-1", "--planner", "pyperplan"])  # fmt: skip
+    assert code == 0, capsys.readouterr().out
+    # The same scene as a start of its own: the taught domain leaves no dead end there.
+    assert main(["refine", "--domain", str(tmp_path / "taught"), "--scenario", str(scen),
+                 "--worlds", "0", "-o", str(tmp_path / "again")]) == 0  # fmt: skip
+    assert not (tmp_path / "again" / "requests.toml").exists()
+
+
+def test_refine_needs_the_support_counts(tmp_path, capsys, schemas):
+    from batchlfd.cli import main
+    from batchlfd.learn.domain import write_domain
+
+    write_domain(schemas, tmp_path / "d")
+    (tmp_path / "d" / "actions.json").unlink()
+    code = main(["refine", "--domain", str(tmp_path / "d" / "domain.pddl"), "-o", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 1 and "needs the actions.json" in err and err.count("\n") == 1
