@@ -168,6 +168,47 @@ def test_failed_precondition_replans_from_the_observed_state(setup):
     assert replan["plan"][0] == "pick(green)"  # planned from where green really is
 
 
+class OneBadLook(KinematicWorlds):
+    """The observation right after action ``after`` shows the held cube on the table, as a
+    tracker glitch would; the next look is right again."""
+
+    def __init__(self, scenario, after: int):
+        super().__init__(scenario, 1)
+        self.after, self.bad_looks = after, 0
+
+    def observe(self):
+        obs = super().observe()
+        if self.actions[0] == self.after and self.bad_looks == 0 and self.held[0] >= 0:
+            self.bad_looks += 1
+            obs.cube_pos_m[0, self.held[0]] = [0.6, 0.3, 0.025]
+        return obs
+
+
+def test_a_check_failed_on_one_look_is_believed_only_on_a_second(setup):
+    """pick(green)'s postconditions fail on one glitched observation: the world looks again
+    and goes on, spending no replan; the check event says it took two looks and what the
+    first found. A real failure (green knocked off) still replans (the test above)."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = OneBadLook(scenario, after=1)  # goal3 starts with pick(green)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator).run(scenario_goal(scenario, "goal3"))
+    assert worlds.bad_looks == 1
+    assert logs[0].outcome == "success" and logs[0].replans == 0 and logs[0].actions == 6
+    (second,) = [e for e in logs[0].events if e["kind"] == "check" and e.get("looks") == 2]
+    assert second["ok"] and second["check"] == "post" and second["action"] == "pick(green)"
+    assert "is_on_table(green, table) expected false" in second["first_look_failed"]
+    # Believed at once, the same glitch costs a replan.
+    worlds = OneBadLook(scenario, after=1)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, confirm_checks=False).run(
+        scenario_goal(scenario, "goal3"))
+    assert logs[0].replans == 1
+
+
+def test_the_action_limit_leaves_room_for_the_replan_budget(setup):
+    scenario, schemas, planner, evaluator = setup
+    ex = BatchExecutor(KinematicWorlds(scenario, 1), planner, schemas, evaluator, max_replans=5)
+    assert ex.max_actions == 6 * 2 * 4  # six plans of at most two actions a cube
+
+
 def test_one_inconsistent_observation_is_looked_at_again(setup):
     scenario, schemas, planner, evaluator = setup
     worlds = KinematicWorlds(scenario, 1, glitches=1)

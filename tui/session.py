@@ -19,6 +19,7 @@ from unified_planning.shortcuts import Problem
 
 from batchlfd.demo.analysis import DemoAnalysis, analyse
 from batchlfd.demo.recording import load_demonstration
+from batchlfd.errors import ScenarioError
 from batchlfd.learn.domain import build_domain, domain_text, load_actions, read_domain
 from batchlfd.learn.learning import ActionSchema, LearnedDomain
 from batchlfd.pipeline import learn_from_analyses, robot_init_state
@@ -171,11 +172,19 @@ def load_session(
     demos: Sequence[str | Path] | None = None,
     domain: str | Path | None = None,
     planner: str = "pyperplan",
+    request: str | None = None,
 ) -> Session:
     """Analyse the demos (one kernel launch each), learn from them unless ``domain`` is given
     (a domain.pddl; the actions.json beside it supplies the schemas), and evaluate the robot
-    side's initial state and every goal."""
+    side's initial state and every goal. With ``request`` (a request of the scenario, as
+    ``refine`` writes them) both sides start from its scene: the Record screen records a
+    demonstration of it."""
     sc = load_scenario(scenario)
+    if request is not None:
+        if request not in sc.requests:
+            known = ", ".join(sc.requests) or "none"
+            raise ScenarioError(f"{sc.source or sc.name}: no request {request!r} (requests: {known})")
+        sc = sc.for_goal(request)
     paths = list(demos) if demos else shipped_demos()
     analyses = [analyse(load_demonstration(p)) for p in paths]
     learned = None

@@ -31,7 +31,7 @@ def cmd_tui(args) -> int:
     app = make_app(
         scenario=args.scenario, demos=demo_paths(args.demo or (), only=args.only),
         domain=args.domain, results=args.results, record_dir=record_dir, replay=args.replay,
-        planner_times=args.planner_times,
+        planner_times=args.planner_times, request=args.request,
     )  # fmt: skip
     app.run()
     return app.return_code or 0  # Textual sets 1 when the app ended on an error
@@ -48,6 +48,9 @@ def add_parsers(sub) -> None:
     s.add_argument("--replay", metavar="FILE", help="a pose replay (stats --replay) to play back")
     s.add_argument("--planner-times", metavar="FILE",
                    help="a bench planner --format json output: Fig. 7 on the Plan screen")  # fmt: skip
+    s.add_argument("--request", metavar="NAME",
+                   help="with --scenario DIR/requests.toml: start from this request's scene, "
+                   "so the Record screen records a demonstration of it")  # fmt: skip
     s.add_argument("--record-dir", metavar="DIR",
                    help="where the Record screen saves (default: recordings/, made at the first save)")  # fmt: skip
     s.set_defaults(func=cmd_tui)

@@ -4,8 +4,10 @@ Per world, with error handling: goal already achieved? -> plan (through the cach
 :class:`~batchlfd.plan.planner.Planner`) -> before each action check its preconditions on the
 observed state -> execute -> check its postconditions -> on a failed check re-observe, rebuild
 the problem from the observed state and replan; stop when the goal holds, when no plan
-exists, or when the replan budget is spent. Without error handling the first plan runs
-open-loop and success is judged at its end.
+exists, or when the replan budget is spent. A check that fails is believed only when a second
+look, a few frames later, fails too: one noisy observation or a cube still settling costs no
+replan. Without error handling the first plan runs open-loop and success is judged at its
+end.
 
 The loop of :meth:`BatchExecutor.run` reads like the figure: `_refill` (new rollouts into
 stopped worlds), `_observe`, `_check_effects` (the actions that just ended), `_decide`
@@ -33,7 +35,7 @@ import numpy as np
 
 from batchlfd.execute.monitor import Observer, View, check_result, merge_views
 from batchlfd.execute.perturbation_log import PerturbationLog, xyz
-from batchlfd.execute.slots import Slots, free_spot, release_spots
+from batchlfd.execute.slots import DOUBT_POST, DOUBT_PRE, Slots, free_spot, release_spots
 from batchlfd.execute.worldlog import OUTCOMES, WorldLog
 from batchlfd.learn.learning import ActionSchema
 from batchlfd.learn.symbolic import effects, preconditions
@@ -88,13 +90,14 @@ class BatchExecutor:
         perturber=None,
         error_handling: bool = True,
         max_replans: int = 5,
-        max_actions: int = 30,
+        max_actions: int | None = None,
         steps_per_action: int = 4000,
         unsolvable_confirmations: int = 2,
         settle_steps: int = 0,
         on_event: Callable[[int, dict], None] | None = None,
         recorder=None,
         on_transition: Callable[[Transition], None] | None = None,
+        confirm_checks: bool = True,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -107,7 +110,15 @@ class BatchExecutor:
         self.perturber = perturber
         self.error_handling = error_handling
         self.max_replans = max_replans
-        self.max_actions = max_actions
+        # The action limit stops a loop the replan budget cannot see (checks that pass while
+        # the goal never comes); it must not cut short a rollout within its budget: (budget +
+        # 1) plans of at most two actions per cube.
+        self.max_actions = (
+            (max_replans + 1) * 2 * len(planner.cube_names) if max_actions is None else max_actions
+        )
+        # A failed check is believed on a second look (`look_steps` later): one noisy
+        # observation, or a cube still settling, costs no replan.
+        self.confirm_checks = confirm_checks
         self.steps_per_action = steps_per_action
         # Consecutive observations with no plan before a world is declared unsolvable.
         self.unsolvable_confirmations = unsolvable_confirmations
@@ -279,10 +290,10 @@ class BatchExecutor:
         # A world that is neither acting nor stopped nor waiting on a dead end (its
         # precondition check failed) is decided for again now, from a new look.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
-        waiting = idle[s.unsolvable_since[idle] >= 0]
-        s.look_at[waiting] = self.worlds.step_count + self.look_steps
+        waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
+        s.look_at[idle[waits]] = self.worlds.step_count + self.look_steps
         s.due[:] = False
-        s.due[idle[s.unsolvable_since[idle] < 0]] = True
+        s.due[idle[~waits]] = True
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -298,8 +309,11 @@ class BatchExecutor:
             return view.states
         return self.observer.states(view.true, which)
 
-    def _check(self, log: WorldLog, which: str, step: PlanStep, state: State) -> bool:
-        """Check a step's pre- or postconditions on an observed state; log the result."""
+    def _check(self, w: int, which: str, step: PlanStep, state: State) -> bool | None:
+        """Check a step's pre- or postconditions on world `w`'s observed state. True or False:
+        the verdict, logged (a verdict on a second look says so, with what the first look
+        found); None: the check failed on a first look and the world looks again before it is
+        believed (`confirm_checks`)."""
         key = (which, step, state)
         result = self._checks.get(key)
         if result is None:
@@ -307,10 +321,19 @@ class BatchExecutor:
             lits = (preconditions if which == "pre" else effects)(schema, step.args)
             result = self._checks[key] = check_result(lits, state)
         ok, failures = result
+        s = self._s
+        if not ok and self.confirm_checks and s.doubt[w] == 0:
+            s.doubt[w] = DOUBT_PRE if which == "pre" else DOUBT_POST
+            s.first_look[w] = list(failures)
+            return None
+        again = {"looks": 2, "first_look_failed": s.first_look[w]} if s.doubt[w] else {}
+        s.doubt[w] = 0
+        log = self._log(w)
         if ok:
-            log.add("check", check=which, action=step.text(), ok=True)
+            log.add("check", check=which, action=step.text(), ok=True, **again)
         else:
-            log.add("check", check=which, action=step.text(), ok=False, failed=list(failures))
+            log.add("check", check=which, action=step.text(), ok=False, failed=list(failures),
+                    **again)  # fmt: skip
         return ok
 
     # -- Fig. 3: execute ------------------------------------------------------------------
@@ -378,9 +401,13 @@ class BatchExecutor:
             log.actions += 1
             log.add("action", action=step.text(), status=self.status_name[int(status[w])],
                     steps=int(now - s.started[w]))  # fmt: skip
-            if self.error_handling and not self._check(log, "post", step, view.states[w]):
-                s.need_plan[w] = True
-                continue
+            if self.error_handling:
+                ok = self._check(int(w), "post", step, view.states[w])
+                if ok is None:
+                    continue  # looked at again before it is believed
+                if not ok:
+                    s.need_plan[w] = True
+                    continue
             s.step[w] += 1
         s.busy[ended] = False
         self.timing["decide"] += time.perf_counter() - t0
@@ -403,6 +430,10 @@ class BatchExecutor:
             self._finish(int(w), "physics", reason="simulation state is not finite")
         idle = which[s.active[which] & ~s.busy[which]]
         self._log_observation_noise(idle, view)
+        # A postcondition check that failed on its first look is looked at again from the
+        # world's next look on; until then the world waits.
+        self._check_again(idle[(s.doubt[idle] == DOUBT_POST) & ~s.ended[idle]], view)
+        idle = idle[s.doubt[idle] != DOUBT_POST]
         self._check_goal(idle, view)
         self._replan(idle[s.active[idle] & s.need_plan[idle]], view)
         self._check_preconditions_and_command(
@@ -421,6 +452,16 @@ class BatchExecutor:
                 or s.step[w] >= len(s.plans[w])]  # fmt: skip
         if used:
             self.perturbation_log.observation_noise(used, view, self._true_states(view, used))
+
+    def _check_again(self, doubted, view: View) -> None:
+        """The second look at the postconditions of an action whose first check failed."""
+        s = self._s
+        for w in doubted:
+            ok = self._check(int(w), "post", s.plans[w][s.step[w]], view.states[w])
+            if ok:
+                s.step[w] += 1
+            else:
+                s.need_plan[w] = True
 
     def _check_goal(self, idle, view: View) -> None:
         """Goal check: every time with error handling; open-loop only before the first plan
@@ -503,9 +544,13 @@ class BatchExecutor:
                 continue
             step = s.plans[w][s.step[w]]
             schema = self.schemas[step.action]
-            if self.error_handling and not self._check(self._log(w), "pre", step, view.states[w]):
-                s.need_plan[w] = True
-                continue
+            if self.error_handling:
+                ok = self._check(int(w), "pre", step, view.states[w])
+                if ok is None:
+                    continue  # looked at again before it is believed
+                if not ok:
+                    s.need_plan[w] = True
+                    continue
             s.kind[w] = self.kind_of[step.action]
             s.cube_a[w] = self.index[step.args[0]]
             s.cube_b[w] = self.index[step.args[1]] if len(step.args) > 1 else -1

@@ -22,6 +22,10 @@ def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.
     return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
 
 
+DOUBT_PRE = 1
+DOUBT_POST = 2
+
+
 class Slots:
     """The executor's per-world state: (W,) arrays, one entry per world, a slot that runs
     one rollout after another (`rollout`: the index of its log)."""
@@ -38,6 +42,10 @@ class Slots:
         self.unsolvable_seen = np.zeros(w_count, int)
         self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
         self.look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
+        # A check that failed on one look and waits for a second before it is believed:
+        # DOUBT_PRE or DOUBT_POST (0: none), and what the first look found.
+        self.doubt = np.zeros(w_count, np.int8)
+        self.first_look: list[list[str]] = [[] for _ in range(w_count)]
         self.due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
         self.ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
         # The commands decided at this step, sent together before the next physics step.
@@ -54,6 +62,7 @@ class Slots:
         self.active[worlds], self.busy[worlds] = True, False
         self.need_plan[worlds], self.due[worlds] = True, True
         self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
+        self.doubt[worlds] = 0
         self.look_at[worlds], self.born[worlds] = -1, step_count
         for w in worlds:
             self.plans[w] = None

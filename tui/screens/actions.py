@@ -20,20 +20,37 @@ from batchlfd.tui.widgets.pddl import PddlView
 
 
 def schema_words(s: ActionSchema) -> Text:
+    """The action in words; where practice contributed, the support by origin, and for each
+    literal the demonstrated and practised episodes that showed it."""
     out = Text()
     out.append(f"{s.name}", "bold")
     out.append(f"({', '.join(f'{p[1:]}: {t}' for p, t in s.parameters)})  ")
-    out.append(f"support {s.support}\n", "cyan")
+    by = s.support_by_origin()
+    practised = by["practice"] > 0
+    support = f"support {s.support}"
+    if practised:
+        support += f" ({by['demonstration']} demonstrated, {by['practice']} practised)"
+    out.append(support + "\n", "cyan")
+    shown = {(ls.kind, ls.literal): ls for ls in s.literal_support}
+
+    def origin(kind: str, lit) -> str:
+        ls = shown.get((kind, lit))
+        if not practised or ls is None:
+            return ""
+        return f"  [{ls.demonstration} shown, {ls.practice} practised]"
+
     out.append("needs\n", "bold underline")
     for lit in sorted(s.preconditions):
-        out.append(f"  • {literal_words(lit)}\n", "" if lit[2] else "yellow")
+        out.append(f"  • {literal_words(lit)}", "" if lit[2] else "yellow")
+        out.append(origin("precondition", lit) + "\n", "dim")
     out.append("changes (+ becomes true, - becomes false)\n", "bold underline")
     for lit in sorted(s.effects, key=lambda lit: (lit[2], lit)):
         # A removed atom reads better as "- the gripper is empty" than as a negated phrase.
         out.append(
-            f"  {'+' if lit[2] else '-'} {literal_words((lit[0], lit[1], True))}\n",
+            f"  {'+' if lit[2] else '-'} {literal_words((lit[0], lit[1], True))}",
             "green" if lit[2] else "red",
         )
+        out.append(origin("effect", lit) + "\n", "dim")
     return out
 
 
@@ -104,11 +121,13 @@ class ActionsPane(Horizontal, can_focus=True):
         sources = self.query_one("#sources", OptionList)
         sources.clear_options()
         sources.add_options(
-            Option(
-                Text(f"{e.demo} #{e.index} {e.skill}({', '.join(e.objects)}) frames {e.start_frame}-{e.end_frame}")
-            )
+            Option(Text(
+                f"{e.demo} #{e.index} {e.skill}({', '.join(e.objects)}) "
+                + (f"frames {e.start_frame}-{e.end_frame}" if e.origin == "demonstration"
+                   else "a trial in simulation")
+            ))
             for e in s.sources
-        )
+        )  # fmt: skip
         if s.sources:
             sources.highlighted = 0
 
@@ -124,4 +143,7 @@ class ActionsPane(Horizontal, can_focus=True):
             self.query_one("#sources", OptionList).focus()
         elif self.current is not None:
             e = self.current.sources[event.option_index]
+            if e.origin != "demonstration":
+                self.notify("a practice trial in simulation: it has no recording to show")
+                return
             self.post_message(JumpToFrames(e.demo, e.start_frame))
