@@ -167,18 +167,13 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
     for s in situations:
         mine = [t for t in trials if t.situation == s.name]
         counts = {"trials": len(mine), "successes": sum(t.ok for t in mine)}
-        if s.arrangement is None and not mine:
-            why = ("a cube is in the hand or rests on nothing: no arrangement shows this state "
-                   "(a results file with --replay keeps the scene)")
-        else:
-            why = ""
         res = p.plan(s.state, s.goal)
         if res.status == "solved":
             steps = tuple(st.text() for st in res.plan)
             by = tuple(sorted({st.action for st in res.plan if st.action in changed}))
             out.append(Closure(s, "closed", steps, by, **counts))
         elif s.arrangement is None:
-            out.append(Closure(s, "not set up", why=why, **counts))
+            out.append(Closure(s, "not set up", why=unset_reason(s), **counts))
         elif not mine:
             out.append(Closure(s, "open", why="not practised", **counts))
         else:
@@ -187,6 +182,17 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
                 f" (failed trials: {'; '.join(fails[:3])})" if fails else "")
             out.append(Closure(s, "open", why=why, **counts))
     return out
+
+
+def unset_reason(s: Situation) -> str:
+    """Why no scene shows a situation."""
+    if any(a[0] == "is_grasped" for a in s.state):
+        return "a cube is in the gripper: no arrangement on the table shows it"
+    if "resting on nothing" in s.kinds:
+        return "a cube rests on nothing (tilted, in a pile): no arrangement shows it"
+    if "out of reach" in s.kinds:
+        return "a cube is out of the robot's reach: no arrangement in its area shows it"
+    return "no arrangement shows this state"
 
 
 def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress) -> list[Closure]:

@@ -58,6 +58,26 @@ def test_chart_writes_a_png(tmp_path, capsys):
     assert f"wrote {out}" in capsys.readouterr().out
 
 
+def test_two_results_files_are_drawn_side_by_side_by_domain(tmp_path):
+    from batchlfd.execute.charts import beside
+
+    path, data = results(tmp_path)
+    after = json.loads(json.dumps(data)) | {"domain": "refined"}
+    combined = beside([("before", data), ("after", after)])
+    rows = fig6_rows(combined)
+    assert [(r.goal, r.mode) for r in rows][:4] == [
+        ("goal1", "open-loop, before"), ("goal1", "open-loop, refined"),
+        ("goal1", "error-handling, before"), ("goal1", "error-handling, refined"),
+    ]  # fmt: skip
+    assert beside([("only", data)]) is data
+    pytest.importorskip("matplotlib")
+    other = tmp_path / "after.json"
+    other.write_text(json.dumps(after))
+    out = tmp_path / "fig6.png"
+    args = chart_args([str(path), str(other), "-o", str(out)])
+    assert args.func(args) == 0 and out.read_bytes()[:4] == b"\x89PNG"
+
+
 def test_chart_refuses_without_matplotlib_before_any_work(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib: ImportError
     out = tmp_path / "fig6.png"

@@ -140,6 +140,35 @@ def cache_effect(worlds: int = 10_000, planner: str = "pyperplan", seed: int = 0
             "planner": planner}
 
 
+def domain_times(domains: dict, planners=("enhsp", "fast-downward", "pyperplan"), runs: int = 5,
+                 timeout_s: float = 120.0) -> list[dict]:  # fmt: skip
+    """Planning time of the thesis goals from the robot's start with each domain (label ->
+    schemas), e.g. the demonstrated one against its refinement (Fig. 7: more actions, slower
+    planning)."""
+    from batchlfd.pipeline import robot_init_state
+    from batchlfd.plan.problem import scenario_goal
+    from batchlfd.scenario import load_scenario
+
+    scenario = load_scenario("thesis")
+    init = robot_init_state(scenario)
+    rows = []
+    for label, schemas in domains.items():
+        domain = build_domain(list(schemas))
+        for planner in planners:
+            for goal in scenario.goals:
+                times, out = [], None
+                for _ in range(runs):
+                    out = solve(domain, scenario.cube_names, init, scenario_goal(scenario, goal),
+                                planner=planner, timeout_s=timeout_s)  # fmt: skip
+                    times.append(out.time_s)
+                rows.append({"domain": label, "actions": len(schemas), "planner": planner,
+                             "goal": goal, "status": out.status, "plan_length": len(out.plan),
+                             "mean_s": statistics.mean(times),
+                             "std_s": statistics.stdev(times) if runs > 1 else 0.0})  # fmt: skip
+                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return rows
+
+
 def chart(rows: list[dict], path: str) -> None:
     import matplotlib
 

@@ -41,6 +41,16 @@ def cmd_bench(args) -> int:
         from batchlfd.bench import planner as bench_planner
 
         planners = tuple(args.planners)
+        if args.domain:
+            from batchlfd.commands.refine import actions_path
+            from batchlfd.learn.domain import load_actions
+
+            domains = {"demonstrated": bench_planner.learned_schemas()}
+            domains |= {d: load_actions(actions_path(d)) for d in args.domain}
+            result = {"machine": machine,
+                      "domains": bench_planner.domain_times(domains, planners, runs=args.runs)}  # fmt: skip
+            _print_bench(result, args, console)
+            return 0
         result = {
             "machine": machine,
             "fig7": bench_planner.fig7(planners, runs=args.runs),
@@ -182,6 +192,9 @@ def add_parsers(sub) -> None:
     )
     s.add_argument("--runs", type=positive_int, default=5, help="planner: runs per domain size")
     s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
+    s.add_argument("--domain", nargs="+", metavar="DIR",
+                   help="planner: instead of Fig. 7, the thesis goals' planning time with these "
+                   "domains (e.g. refine's output) beside the demonstrated one")  # fmt: skip
     s.add_argument("--minutes", type=positive_float, nargs="+", default=[1, 10, 60], help="learn")
     s.add_argument("--jitter-mm", type=nonneg_float, nargs="+", default=[0.0, 2.0, 4.0, 8.0, 12.0],
                    help="recognition: tracker jitter (std per axis, mm)")  # fmt: skip

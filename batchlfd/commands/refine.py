@@ -124,7 +124,8 @@ def _print_report(res, report: dict, before) -> None:
             closed += f"\nreached {c.reached}/{c.runs}"
         elif c.why:
             closed = c.why
-        t.add_row(escape(f"{s.name} ({s.goal_name})"), str(s.seen), escape("\n".join(s.texts) or "-"),
+        saw = "\n".join(s.texts[:2]) + (f"\n(+{len(s.texts) - 2} more)" if len(s.texts) > 2 else "")
+        t.add_row(escape(f"{s.name} ({s.goal_name})"), str(s.seen), escape(saw or "-"),
                   c.status, f"{c.successes}/{c.trials}", escape(closed))  # fmt: skip
     console.print(t)
     print_actions(res.schemas, f"refined actions ({len(before)} before, {len(res.schemas)} now)")

@@ -49,13 +49,31 @@ def fig6_rows(results: dict) -> list[RateRow]:
     (other modes after them). ``results`` is what ``load_results`` returned (rates checked)."""
     rows = []
     for goal, modes in results["goals"].items():
-        order = [m for m in MODE_ORDER if m in modes] + [m for m in modes if m not in MODE_ORDER]
+        rank = {m: MODE_ORDER.index(m.split(",")[0]) if m.split(",")[0] in MODE_ORDER else 9
+                for m in modes}  # fmt: skip
+        order = sorted(modes, key=lambda m: rank[m])
         for mode in order:
             m = modes[mode]
             worlds = m.get("worlds")
             rows.append(RateRow(goal, mode, float(m["success_rate"]), _interval(m),
                                 worlds if isinstance(worlds, int) else None))  # fmt: skip
     return rows
+
+
+def beside(files: list[tuple[str, dict]]) -> dict:
+    """Several results files as one for Fig. 6, each mode named after its file's domain
+    (``"error-handling, refined"``): the ``domain`` the file records, else the label given
+    with it (its file name). One file is returned as it is."""
+    if len(files) == 1:
+        return files[0][1]
+    goals: dict[str, dict] = {}
+    for label, data in files:
+        name = data.get("domain") if isinstance(data.get("domain"), str) else label
+        for goal, modes in data["goals"].items():
+            for mode, m in modes.items():
+                goals.setdefault(goal, {})[f"{mode}, {name}"] = m
+    first = files[0][1]
+    return {**{k: v for k, v in first.items() if k != "goals"}, "goals": goals}
 
 
 def run_details(results: dict) -> str:
@@ -84,7 +102,8 @@ def plot_fig6(results: dict, path: str | Path) -> None:
         lo = [100 * (r.rate - r.interval[0]) if r.interval else 0.0 for r in mine]
         hi = [100 * (r.interval[1] - r.rate) if r.interval else 0.0 for r in mine]
         ax.bar(x, rate, width * 0.95, yerr=[lo, hi], capsize=4, label=mode,
-               color=MODE_COLORS.get(mode), error_kw={"elinewidth": 1.2})  # fmt: skip
+               color=MODE_COLORS.get(mode) if len(modes) <= len(MODE_COLORS) else None,
+               error_kw={"elinewidth": 1.2})  # fmt: skip
         for xi, r in zip(x, mine, strict=True):
             if r.worlds is not None:
                 color = "white" if r.rate > 0.1 else "black"  # inside the bar, or above none
@@ -94,7 +113,7 @@ def plot_fig6(results: dict, path: str | Path) -> None:
     ax.set_yticks(range(0, 101, 20))
     ax.set_ylabel("success rate (%), Wilson 95% interval")
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(loc="upper center", ncol=len(modes), frameon=False)
+    ax.legend(loc="upper center", ncol=min(len(modes), 3), frameon=False, fontsize=8)
     details = run_details(results)
     ax.set_title("Success per goal, open-loop against error handling (thesis Fig. 6)"
                  + (f"\n{details}" if details else ""), fontsize=10)  # fmt: skip
@@ -117,15 +136,17 @@ def cmd_chart(args) -> int:
         out = check_output_file(args.out, "-o")
     except BatchLfdError as exc:
         raise UsageError(str(exc)) from None
-    plot_fig6(load_results(args.results), out)
+    plot_fig6(beside([(Path(r).stem, load_results(r)) for r in args.results]), out)
     print(f"wrote {out}")
     return 0
 
 
 def add_chart_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """``batchlfd chart RESULTS.json -o FIG6.png`` on the CLI's subparsers."""
-    s = sub.add_parser("chart", help="Fig. 6 (success per goal and mode) from a stats results file")
-    s.add_argument("results", metavar="RESULTS.json", help="a stats --out file")
+    s = sub.add_parser("chart", help="Fig. 6 (success per goal and mode) from stats results files")
+    s.add_argument("results", metavar="RESULTS.json", nargs="+",
+                   help="stats --out files; several are shown side by side, each by its domain "
+                   "(e.g. before and after refine)")  # fmt: skip
     s.add_argument("-o", "--out", required=True, metavar="FIG6.png", help="the PNG to write")
     s.set_defaults(func=cmd_chart)
     return s
