@@ -104,7 +104,10 @@ def refine(
 
     names = scenario.cube_names
     base = Planner(build_domain(list(schemas)), names, planner)
-    situations, already = _situations(scenario, results, base)
+    try:
+        situations, already = _situations(scenario, results, base)
+    finally:
+        base.close()
     practised = [s for s in situations if s.arrangement is not None]
     scenes = [Scene(s.name, s.goal, s.arrangement.positions(names), s.arrangement.quats(names))
               for s in practised]  # fmt: skip
@@ -130,13 +133,13 @@ def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], lis
     found += from_scenario(scenario, lambda st, g: base.plan(st, g).status == "unsolvable",
                            goals.__getitem__, starts.__getitem__)  # fmt: skip
     seen: set = set()
-    dead, already = [], []
+    unique = []
     for s in found:
-        key = (s.goal_name, s.state)
-        if key in seen:
-            continue
-        seen.add(key)
-        out = base.plan(s.state, s.goal)
+        if (s.goal_name, s.state) not in seen:
+            seen.add((s.goal_name, s.state))
+            unique.append(s)
+    dead, already = [], []
+    for s, out in zip(unique, plan_all(base, unique), strict=True):
         if out.status == "unsolvable":
             dead.append(s)
         elif out.status in ("solved", "already-satisfied"):
@@ -144,6 +147,19 @@ def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], lis
         else:
             raise RefineError(f"planning situation {s.name} ({s.where}): {out.status}: {out.reason}")
     return dead, already
+
+
+def plan_all(planner, situations: Sequence[Situation]) -> list:
+    """Each situation's plan, the situations of one goal planned at once in the planner's
+    worker processes."""
+    by_goal: dict[frozenset, list[int]] = {}
+    for k, s in enumerate(situations):
+        by_goal.setdefault(s.goal, []).append(k)
+    outs: list = [None] * len(situations)
+    for goal, ks in by_goal.items():
+        for k, out in zip(ks, planner.plan_many([situations[k].state for k in ks], goal), strict=True):
+            outs[k] = out
+    return outs
 
 
 def _check_sound(schemas: Sequence[ActionSchema]) -> None:
@@ -164,10 +180,13 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
     changed = {s.name for s in refined if before.get(s.name) != s.canonical()}
     p = Planner(build_domain(refined), names, planner)
     out = []
-    for s in situations:
+    try:
+        results = plan_all(p, situations)
+    finally:
+        p.close()
+    for s, res in zip(situations, results, strict=True):
         mine = [t for t in trials if t.situation == s.name]
         counts = {"trials": len(mine), "successes": sum(t.ok for t in mine)}
-        res = p.plan(s.state, s.goal)
         if res.status == "solved":
             steps = tuple(st.text() for st in res.plan)
             by = tuple(sorted({st.action for st in res.plan if st.action in changed}))
