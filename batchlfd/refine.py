@@ -115,7 +115,7 @@ def refine(
     trials = practise(scenes, schemas, names, scenario.edges_m, scenario.robot.base_m, device,
                       seed, settings, planner, dt_ms=dt_ms, progress=report)  # fmt: skip
     refined, warnings = merge([*schemas, *practice_episodes(trials, names, mode)], practice=settings)
-    _check_sound(refined)
+    refined = _sound(refined, schemas, warnings)
     closures = _closures(situations, refined, trials, schemas, names, planner)
     closures = _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     return RefineResult(refined, closures, trials, warnings, already)
@@ -162,14 +162,50 @@ def plan_all(planner, situations: Sequence[Situation]) -> list:
     return outs
 
 
-def _check_sound(schemas: Sequence[ActionSchema]) -> None:
-    from batchlfd.learn.soundness import check_bisimulation
+def _unsound(schemas: Sequence[ActionSchema]) -> tuple[str, set[str]] | None:
+    """The first way the actions differ from the four-operator blocksworld, and the names of
+    the actions involved (those of its skill and arity that apply there), or None."""
+    import itertools
+
+    from batchlfd.learn.soundness import atoms_of, check_bisimulation
+    from batchlfd.learn.symbolic import applicable
 
     for n in SOUNDNESS_CUBES:
-        problems = check_bisimulation(schemas, [f"c{i}" for i in range(n)], SOUNDNESS_SAMPLES, seed=n)
+        cubes = [f"c{i}" for i in range(n)]
+        problems = check_bisimulation(schemas, cubes, SOUNDNESS_SAMPLES, seed=n)
         if problems:
-            raise RefineError(f"the refined actions are not sound on {n} cubes: "
-                              f"{problems[0].problem} (in {problems[0].state})")  # fmt: skip
+            p = problems[0]
+            state = atoms_of([p.state], cubes)[0]
+            involved = {sc.name for sc in schemas
+                        if any(applicable(sc, args, state)
+                               for args in itertools.permutations(cubes, len(sc.parameters)))}  # fmt: skip
+            return f"on {n} cubes: {p.problem}", involved
+    return None
+
+
+def _sound(refined: list[ActionSchema], base: Sequence[ActionSchema], warnings: list[str]):
+    """The refined actions, less what practice added that the four-operator blocksworld
+    refutes: a practised variant that applies where blocksworld forbids its skill (or leads
+    elsewhere) is left out, a demonstrated action practice widened so goes back to what was
+    demonstrated; each with a warning. Raises RefineError if the demonstrated actions
+    themselves are not sound."""
+    before = {s.name: s for s in base}
+    out = list(refined)
+    while (found := _unsound(out)) is not None:
+        problem, involved = found
+        suspects = [s for s in out if s.name in involved and before.get(s.name) != s]
+        if not suspects:
+            raise RefineError(f"the demonstrated actions are not sound {problem}")
+        for s in suspects:
+            if s.name in before:
+                out[out.index(s)] = before[s.name]
+                warnings.append(f"{s.name}: practice's widening undone: the actions would not "
+                                f"be sound {problem}")  # fmt: skip
+            else:
+                out.remove(s)
+                warnings.append(f"{s.name} ({s.support_by_origin()['practice']} trials) left out: "
+                                f"the actions would not be sound {problem}")  # fmt: skip
+    return out
 
 
 def _closures(situations, refined, trials, base, names, planner) -> list[Closure]:

@@ -14,7 +14,8 @@ Phases per skill:
 A skill FAILS only when the controller gives up: a waypoint beyond the arm's reach with
 a top-down hand, a bad cube index, a non-finite state, or a phase that overruns its
 duration by `timeout_s` (e.g. IK cannot get there). Cubes slipping is not a failure.
-The hand always points down; its yaw follows the cube's yaw (mod 90 deg).
+The hand always points down; its yaw follows the cube's yaw (mod 90 deg), of two such yaws half
+a turn apart the one that keeps the flange joint unwound.
 
 Frames: world frame = robot workspace frame, z up, metres; quaternions (x, y, z, w).
 The controller settings (`SkillParams`), the hand and cube geometry and the waypoints that
@@ -33,6 +34,7 @@ from batchlfd.kernels.skill_phases import (
     eased,
     grasp_yaw,
     hand_down,
+    hand_yaw,
     held_offset,
     place_pose,
     reachable,
@@ -156,10 +158,13 @@ def phase_target(
     offset: wp.vec3,
     start_pos: wp.vec3,
     start_rot: wp.quat,
+    q1: float,
+    q6: float,
 ) -> tuple[wp.vec3, wp.quat]:
     """The TCP waypoint [m] and hand orientation of `phase`; Close and Open stay at the pose
     the phase began with (`start_pos`, `start_rot`). `place` is where the held cube's centre
-    goes (`place_pose`) and `offset` its centre seen from the TCP (`held_offset`)."""
+    goes (`place_pose`) and `offset` its centre seen from the TCP (`held_offset`); `q1`, `q6`
+    the IK's joints 1 and 6 [rad] (the grasp keeps joint 6 unwound)."""
     target = start_pos
     target_rot = start_rot
     if phase == SkillPhase.APPROACH:
@@ -167,7 +172,8 @@ def phase_target(
         # a tower beside it, where a straight line from the hand would sweep the tower's top.
         hover = approach_hover_z(body_q, first_cube, cube_count, cube_edge_m, a, pos_a)
         target = wp.vec3(pos_a[0], pos_a[1], hover + p.approach_height_m)
-        yaw = grasp_yaw(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a)
+        yaw = grasp_yaw(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a, q1, q6,
+                        hand_yaw(start_rot))  # fmt: skip
         target_rot = hand_down(yaw)
     elif phase == SkillPhase.DESCEND:
         target = pos_a + wp.vec3(0.0, 0.0, p.grasp_depth_m)
@@ -262,6 +268,7 @@ def skill_step_kernel(
     place_xy_in: wp.array[wp.vec2],
     fault_in: wp.array[wp.int32],
     place_offset_in: wp.array[wp.vec2],
+    ik_q_in: wp.array2d[float],
     # Data out:
     skill_status_out: wp.array[wp.int32],
     phase_out: wp.array[wp.int32],
@@ -324,7 +331,7 @@ def skill_step_kernel(
         )  # fmt: skip
     target, target_rot = phase_target(
         phase, params, body_q_in, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a,
-        place, place_rot, offset, start_pos, start_rot,
+        place, place_rot, offset, start_pos, start_rot, ik_q_in[world, 0], ik_q_in[world, 5],
     )  # fmt: skip
     duration = phase_duration(phase, params)
     if phase == SkillPhase.DESCEND:

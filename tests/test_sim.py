@@ -469,6 +469,43 @@ def test_pick_beside_a_tower_leaves_the_tower_standing(worlds: ArmWorlds):
     assert moved < 0.005, f"the tower moved {moved * 1e3:.1f} mm"
 
 
+def test_a_cube_against_another_on_the_closing_axis_is_taken_across_its_free_faces(worlds: ArmWorlds):
+    """Red has green against its face towards the arm (the fingers' closing axis, square to
+    red's faces and nearest the arm's azimuth): the hand turns a quarter turn and takes red
+    across its free faces; green stays where it was."""
+    pos, quat = scene(2)
+    pos[:, GREEN] = TABLE_POS_M[RED] + [-(EDGE_M + 0.0005), 0.0, 0.0]  # red sits at azimuth -18 deg
+    worlds.reset(pos, quat)
+    assert (run_skill(worlds, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert obs.held.tolist() == [RED, RED]
+    moved = np.linalg.norm(obs.cube_pos_m[:, GREEN] - pos[:, GREEN], axis=1).max()
+    assert moved < 0.005, f"green moved {moved * 1e3:.1f} mm"
+
+
+def test_a_wound_up_flange_joint_is_unwound_by_the_next_grasp(worlds: ArmWorlds):
+    """Joint 6 turned near its +360 degree limit (as grasp after grasp can leave it): the
+    next Pick takes the hand yaw half a turn away, which gives the same grasp, instead of
+    turning the joint into its limit, where the arm cannot follow and the Pick fails."""
+    import warp as wp
+
+    pos, quat = scene(2, yaw_rad=(np.radians(-40.0), np.radians(-40.0)))
+    worlds.reset(pos, quat)
+    wound = 2.0 * np.pi - np.radians(10.0)  # the same hand pose as -10 degrees
+    for arr in (worlds.state_0.joint_q, worlds.control.joint_target_q):
+        q = arr.numpy()
+        q[[w * worlds.coords_per_world + 5 for w in range(worlds.world_count)]] += wound
+        arr.assign(wp.array(q, dtype=float, device=worlds.device))
+    ik = worlds.ik_joint_q.numpy()
+    ik[:, 5] += wound
+    worlds.ik_joint_q.assign(wp.array(ik, dtype=float, device=worlds.device))
+    worlds.notify_state_changed()
+    assert (run_skill(worlds, SkillKind.PICK, RED) == SkillStatus.DONE).all()
+    assert worlds.observe().held.tolist() == [RED, RED]
+    q6 = worlds.ik_joint_q.numpy()[:, 5]
+    assert (np.abs(q6) < np.radians(270.0)).all(), np.degrees(q6)
+
+
 @pytest.mark.slow
 def test_a_grasp_below_the_centre_does_not_slow_descend(worlds: ArmWorlds):
     """Descend is stretched only when Approach ended higher than over the cube alone (beside a

@@ -115,7 +115,7 @@ class FrameStepping:
                 self.params, self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
                 self.cube_body_start, self.cube_count, self.cube_edges, self.state_0.body_q,
                 self.skill_kind, self.cube_a, self.cube_b, self.place_xy, self.fault,
-                self.place_offset_m,
+                self.place_offset_m, self.ik_joint_q,
             ],
             outputs=[
                 self.skill_status, self.phase, self.phase_time, self.start_pos, self.start_rot,
