@@ -164,9 +164,8 @@ def plan_all(planner, situations: Sequence[Situation]) -> list:
 
 def _unsound(schemas: Sequence[ActionSchema]) -> tuple[str, set[str]] | None:
     """The first way the actions differ from the four-operator blocksworld, and the names of
-    the actions involved (those of its skill and arity that apply there), or None."""
-    import itertools
-
+    the actions involved (those of its skill that apply there to its cubes, or of its skill
+    when none does), or None."""
     from batchlfd.learn.soundness import atoms_of, check_bisimulation
     from batchlfd.learn.symbolic import applicable
 
@@ -175,11 +174,12 @@ def _unsound(schemas: Sequence[ActionSchema]) -> tuple[str, set[str]] | None:
         problems = check_bisimulation(schemas, cubes, SOUNDNESS_SAMPLES, seed=n)
         if problems:
             p = problems[0]
+            skill, args = p.key
             state = atoms_of([p.state], cubes)[0]
-            involved = {sc.name for sc in schemas
-                        if any(applicable(sc, args, state)
-                               for args in itertools.permutations(cubes, len(sc.parameters)))}  # fmt: skip
-            return f"on {n} cubes: {p.problem}", involved
+            mine = [sc for sc in schemas if sc.skill == skill]
+            involved = {sc.name for sc in mine
+                        if len(sc.parameters) == len(args) and applicable(sc, args, state)}  # fmt: skip
+            return f"on {n} cubes: {p.problem}", involved or {sc.name for sc in mine}
     return None
 
 

@@ -318,3 +318,26 @@ def test_refine_needs_the_support_counts(tmp_path, capsys, schemas):
     code = main(["refine", "--domain", str(tmp_path / "d" / "domain.pddl"), "-o", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 1 and "needs the actions.json" in err and err.count("\n") == 1
+
+
+def test_a_practised_variant_the_blocksworld_check_refutes_is_left_out(schemas):
+    """A practised stack that would also add a contact with a third cube applies wherever
+    stack does: it is left out with a warning, the rest stays, and a widening the check does
+    not refute stays too."""
+    from dataclasses import replace
+
+    from batchlfd.refine import _sound
+
+    stack = next(s for s in schemas if s.name == "stack")
+    release = next(s for s in schemas if s.name == "release")
+    src = (SourceEpisode("practice:s", 0, "stack", 0, 0, ("a", "b", "c"), "practice"),)
+    bad = replace(stack, name="stack_2", parameters=(*stack.parameters, ("?z", "cube")),
+                  effects=stack.effects | {("is_in_touch", ("?x", "?z"), True)}, sources=src)  # fmt: skip
+    widened = replace(release, preconditions=release.preconditions - {("is_reachable", ("?x",), True)},
+                      sources=release.sources + src)  # fmt: skip
+    given = [widened if s.name == "release" else s for s in schemas] + [bad]
+    warnings: list[str] = []
+    out = _sound(given, schemas, warnings)
+    assert [s.name for s in out] == [s.name for s in schemas]
+    assert next(s for s in out if s.name == "release") == widened
+    assert len(warnings) == 1 and warnings[0].startswith("stack_2 (1 trials) left out")

@@ -115,8 +115,12 @@ def atoms_of(states: Sequence[BWState], cubes: Sequence[str], device: str = "cpu
 
 @dataclass(frozen=True)
 class Mismatch:
+    """Where the learned actions differ from blocksworld: the state, the (skill, cubes) in
+    question and the difference in words."""
+
     state: BWState
     problem: str
+    key: tuple[str, tuple[str, ...]] | None = None
 
 
 def check_bisimulation(
@@ -142,13 +146,13 @@ def check_bisimulation(
                 if applicable(sc, args, a):
                     learned[(sc.skill, args)] = apply(sc, args, a)
         for key in sorted(set(ref) - set(learned)):
-            problems.append(Mismatch(st, f"blocksworld allows {key[0]}{key[1]} but no learned action applies"))
+            problems.append(Mismatch(st, f"blocksworld allows {key[0]}{key[1]} but no learned action applies", key))
         for key in sorted(set(learned) - set(ref)):
-            problems.append(Mismatch(st, f"learned {key[0]}{key[1]} applies but blocksworld forbids it"))
+            problems.append(Mismatch(st, f"learned {key[0]}{key[1]} applies but blocksworld forbids it", key))
         for key in sorted(set(ref) & set(learned)):
             want, got = atom_of[ref[key]], learned[key]
             if want != got:
                 extra = sorted(got - want)[:3]
                 lost = sorted(want - got)[:3]
-                problems.append(Mismatch(st, f"{key[0]}{key[1]} leads elsewhere: extra {extra}, missing {lost}"))
+                problems.append(Mismatch(st, f"{key[0]}{key[1]} leads elsewhere: extra {extra}, missing {lost}", key))
     return problems
