@@ -168,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True, help="directory for the results")
     args = ap.parse_args(argv)
+    import warnings
+
+    # Newton 1.8 declares mujoco ~=3.17; the 4.0 wheels this project pins are what it was tested with.
+    warnings.filterwarnings("ignore", message="MuJoCo dependency version mismatch")
     native_prints_to_stderr()
     args.device = resolve_device(args.device)
     machine = machine_description(args.device)
