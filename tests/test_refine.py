@@ -341,3 +341,22 @@ def test_a_practised_variant_the_blocksworld_check_refutes_is_left_out(schemas):
     assert [s.name for s in out] == [s.name for s in schemas]
     assert next(s for s in out if s.name == "release") == widened
     assert len(warnings) == 1 and warnings[0].startswith("stack_2 (1 trials) left out")
+
+
+@pytest.mark.slow
+def test_the_benchmarks_and_the_tui_take_the_refined_domain(tmp_path, refined, capsys):
+    from batchlfd.bench.planner import domain_times
+    from batchlfd.bench.rollout_setup import _learned
+    from batchlfd.learn.domain import write_domain
+    from batchlfd.tui.screens.actions import schema_words
+    from batchlfd.tui.session import load_session
+
+    write_domain(refined.schemas, tmp_path)
+    _, schemas, _ = _learned("pyperplan", tmp_path)
+    assert [s.name for s in schemas] == [s.name for s in refined.schemas]
+    rows = domain_times({"refined": schemas}, planners=("pyperplan",), runs=1)
+    assert {r["goal"] for r in rows} == {"goal1", "goal2", "goal3"}
+    assert all(r["status"] == "solved" and r["actions"] == len(schemas) for r in rows)
+    session = load_session(domain=tmp_path / "domain.pddl")
+    practised = next(s for s in session.schemas if s.support_by_origin()["practice"])
+    assert "practised" in schema_words(practised).plain

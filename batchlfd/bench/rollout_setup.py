@@ -8,13 +8,20 @@ from importlib import resources
 from pathlib import Path
 
 
-def _learned(planner_name: str):
-    from batchlfd.learn.domain import build_domain
+def _learned(planner_name: str, domain: str | Path | None = None):
+    """The thesis scenario, its actions (learned from the shipped demonstrations, or those of
+    `domain`: a directory, actions.json or domain.pddl, e.g. refine's output) and a Planner."""
+    from batchlfd.learn.domain import build_domain, load_actions, read_domain, schemas_from_domain
     from batchlfd.pipeline import learn_from_files
     from batchlfd.plan.planner import Planner
     from batchlfd.scenario import load_scenario
 
     scenario = load_scenario("thesis")
+    if domain is not None:
+        path = Path(domain)
+        path = path / "actions.json" if path.is_dir() else path
+        schemas = load_actions(path) if path.suffix == ".json" else schemas_from_domain(read_domain(path))
+        return scenario, schemas, Planner(build_domain(list(schemas)), scenario.cube_names, planner_name)
     demos = sorted(
         Path(str(resources.files("batchlfd.scenarios").joinpath("demos"))).glob("thesis-*.jsonl")
     )

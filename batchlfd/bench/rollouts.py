@@ -71,6 +71,7 @@ def run_rollout_bench(
     jitter_m: float = 0.0,
     progress_s: float = 15.0,
     rows: Rows | None = None,
+    domain: str | None = None,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
@@ -79,11 +80,13 @@ def run_rollout_bench(
     Each mode's row is emitted (stderr, JSON line) as soon as it ends, and a "progress" row
     at most every `progress_s` while it runs, so a run cut short still leaves its rate. The
     kernels are compiled (and the graph captured) before any timing starts. Rows go into
-    `rows` as they come (a new `Rows` if not given), which is returned."""
+    `rows` as they come (a new `Rows` if not given), which is returned. `domain`: the actions
+    to run (a directory, actions.json or domain.pddl; default: learned from the shipped
+    demonstrations)."""
     from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.execute.stats import run_goal
 
-    scenario, schemas, planner = _learned(planner_name)
+    scenario, schemas, planner = _learned(planner_name, domain)
     spec = preset_spec(scenario, preset)
     if rollouts_per_world < 1:
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
@@ -103,6 +106,7 @@ def run_rollout_bench(
             **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
             "planner": planner.planner, "planner_workers": planner.workers,
+            "domain": domain or "demonstrated", "actions": len(schemas),
         }  # fmt: skip
         for mode in modes:
             # One line at most every `progress_s`: what a run cut short still tells.

@@ -32,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--domain", help="actions to run: a directory, actions.json or domain.pddl "
+                    "(e.g. refine's output; default: learned from the shipped demonstrations)")
     ap.add_argument("--hold-s", type=float, default=5.0,
                     help="after the rollouts, seconds the worlds stand (0: none) before the goal is checked again")
     return ap
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                     graph=not args.no_graph, modes=tuple(args.modes.split(",")),
                     rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
                     overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
-                    hold_s=args.hold_s, rows=rows,
+                    hold_s=args.hold_s, rows=rows, domain=args.domain,
                 )  # fmt: skip
     except (ValueError, SimError) as exc:
         print(f"bench_rollouts: error: {exc}", file=sys.stderr)

@@ -15,6 +15,8 @@ def cmd_bench(args) -> int:
     from batchlfd.bench import predicates as bench_predicates
 
     if args.what == "rollouts" and args.ray is not None:
+        if args.domain:
+            raise UsageError("bench rollouts --ray runs the demonstrated domain; --domain is for one process")
         return _bench_rollouts_on_ray(args)
 
     if args.what == "planner" and args.chart:
@@ -78,6 +80,12 @@ def _bench_rollouts(args, device: str, machine) -> int:
     from batchlfd.interrupts import sigterm_interrupts
 
     sim_config(args.dt_ms)  # a step that does not divide the frame: one-line error
+    if args.domain and len(args.domain) > 1:
+        raise UsageError("bench rollouts --domain: one domain at a time")
+    if args.domain:
+        from batchlfd.commands.refine import actions_path
+
+        args.domain = [str(actions_path(args.domain[0]))]  # a missing file: one line, before any work
     rows = Rows()
     try:
         with sigterm_interrupts():
@@ -88,6 +96,7 @@ def _bench_rollouts(args, device: str, machine) -> int:
                     device, args.worlds, preset=args.preset, planner_name=args.planner,
                     graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
                     dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m, rows=rows,
+                    domain=args.domain[0] if args.domain else None,
                 )  # fmt: skip
     except ValueError as exc:
         raise UsageError(f"bench rollouts: {exc}") from None
@@ -194,7 +203,8 @@ def add_parsers(sub) -> None:
     s.add_argument("--chart", help="planner: write the Fig. 7 chart (PNG) here")
     s.add_argument("--domain", nargs="+", metavar="DIR",
                    help="planner: instead of Fig. 7, the thesis goals' planning time with these "
-                   "domains (e.g. refine's output) beside the demonstrated one")  # fmt: skip
+                   "domains (e.g. refine's output) beside the demonstrated one; rollouts: the "
+                   "domain to run (one)")  # fmt: skip
     s.add_argument("--minutes", type=positive_float, nargs="+", default=[1, 10, 60], help="learn")
     s.add_argument("--jitter-mm", type=nonneg_float, nargs="+", default=[0.0, 2.0, 4.0, 8.0, 12.0],
                    help="recognition: tracker jitter (std per axis, mm)")  # fmt: skip
