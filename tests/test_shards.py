@@ -358,7 +358,9 @@ def test_a_rollouts_events_and_steps_do_not_depend_on_the_worlds_beside_it(setup
     kinds = [{e["perturbation"] for e in r[5] if e["kind"] == "perturbation"} for r in alone]
     # The knocks, and the glitches as observation noise the monitor saw wrong.
     assert kinds == [{"displace"}, set(), {"displace"}, {"observation_noise"}, {"displace"}, {"observation_noise"}]
-    assert alone[0][6][:3] == [0, 100, 200] and alone[3][6][0] == 400
+    # Rollout 0's blue is knocked off after its second action: the precondition check of the
+    # third fails on two looks, 100 steps apart (a tenth of the settle time), before it replans.
+    assert alone[0][6][:3] == [0, 100, 300] and alone[3][6][0] == 400
     for slots in (1, 2, 3, 6):
         assert rollouts(setup, slots, 0, 6) == alone, f"{slots} worlds"
     assert rollouts(setup, 2, 0, 3) + rollouts(setup, 1, 3, 3) == alone  # two shards
@@ -374,7 +376,8 @@ def test_with_the_status_read_every_few_steps_a_rollout_still_does_not_depend_on
     alone = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40)]
     assert [r[1] for r in alone] == ["success"] * 6
     assert all(t % 40 == 0 for r in alone for t in r[6])  # every command on the grid
-    assert alone[0][6][:3] == [0, 120, 240]  # 100-step actions, seen at the next read
+    # 100-step actions, seen at the next read; the third after the second look at the knock
+    assert alone[0][6][:3] == [0, 120, 360]
     for slots in (2, 3, 6):
         assert rollouts(setup, slots, 0, 6, period=40) == alone, f"{slots} worlds"
     assert rollouts(setup, 2, 0, 3, period=40) + rollouts(setup, 1, 3, 3, period=40) == alone

@@ -39,7 +39,7 @@ def results_file(tmp_path):
                     "failures": {"goal-not-reached": 1},
                     "per_world": [
                         world(
-                            0, "success", [{"kind": "action", "action": "pick(green)", "status": 1}]
+                            0, "success", [{"kind": "action", "action": "pick(green)", "status": "done"}]
                         ),
                         world(1, "goal-not-reached", []),
                     ],

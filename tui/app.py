@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import ClassVar
 
 from platformdirs import user_downloads_path
+from textual import events
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
-from textual.widgets import Footer, TabbedContent, TabPane
+from textual.widgets import Footer, Static, TabbedContent, TabPane
 
 from batchlfd.tui.commands import BatchlfdCommands
 from batchlfd.tui.messages import JumpToFrames, Relearned, SceneGoal
@@ -28,6 +29,10 @@ from batchlfd.tui.screens.record import RecordPane
 from batchlfd.tui.screens.replay import ReplayScreen
 from batchlfd.tui.screens.rollouts import RolloutsPane
 from batchlfd.tui.session import Session, load_session
+
+# The smallest terminal the screens are laid out for (columns, rows); below it the app says so
+# instead of drawing them (a table squeezed to a few columns is not a table).
+MIN_SIZE = (60, 18)
 
 PANES = {
     "demo": DemoPane,
@@ -79,6 +84,7 @@ class BatchlfdApp(App):
         self.sub_title = f"scenario {s.scenario.name}, {len(s.analyses)} demos, planner {s.planner}"
 
     def compose(self) -> ComposeResult:
+        yield Static(id="too-small")
         with TabbedContent(id="tabs"):
             for tab, title in self.TABS:
                 with TabPane(title, id=f"tab-{tab}"):
@@ -91,6 +97,15 @@ class BatchlfdApp(App):
                     else:
                         yield PANES[tab](self.session, id=tab)
         yield Footer()
+
+    def on_resize(self, event: events.Resize) -> None:
+        small = event.size.width < MIN_SIZE[0] or event.size.height < MIN_SIZE[1]
+        self.screen.set_class(small, "-too-small")
+        if small:
+            self.query_one("#too-small", Static).update(
+                f"The terminal is {event.size.width}x{event.size.height}; batchlfd needs at "
+                f"least {MIN_SIZE[0]}x{MIN_SIZE[1]}. Make it larger, or ctrl+q to quit."
+            )
 
     def on_mount(self) -> None:
         self.focus_pane("demo")

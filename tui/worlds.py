@@ -54,6 +54,20 @@ class WorldRow:
     def failed_checks(self) -> list[dict]:
         return [e for e in self.events if e.get("kind") == "check" and e.get("ok") is False]
 
+    @property
+    def summary(self) -> dict | None:
+        """What the file keeps of a world whose events it did not keep (``--events failed``
+        keeps only the failed worlds' events), or None."""
+        s = self.raw.get("summary")
+        return s if isinstance(s, dict) and "events" not in self.raw else None
+
+    @property
+    def failed_check_count(self) -> int:
+        """Failed checks: counted from the events, or read from the summary."""
+        if self.summary is not None:
+            return _count(self.summary.get("failed_checks"))
+        return len(self.failed_checks)
+
     @cached_property
     def cause(self) -> Cause:
         """Why it failed (the file's ``cause``, else read from its events)."""
@@ -108,14 +122,14 @@ COLUMNS: dict[str, Callable[[WorldRow], str]] = {
     "world": lambda r: f"{r.goal} {MODE_SHORT.get(r.mode, r.mode)} {r.world}",
     "outcome": lambda r: r.outcome,
     "replans": lambda r: str(r.replans),
-    "✗": lambda r: str(len(r.failed_checks)) if r.failed_checks else "",
+    "✗": lambda r: str(r.failed_check_count) if r.failed_check_count else "",
 }
 
 # Orders of the world list: name -> sort key (ascending; ties keep the file's order).
 SORTS: dict[str, Callable[[WorldRow], object]] = {
     "file order": lambda r: r.order,
     "replans ↓": lambda r: -r.replans,
-    "failed checks ↓": lambda r: -len(r.failed_checks),
+    "failed checks ↓": lambda r: -r.failed_check_count,
     "outcome": lambda r: (not r.failed, r.outcome),
     "actions ↓": lambda r: -r.actions,
     "cause": lambda r: (not r.failed, r.cause.kind),
@@ -136,7 +150,7 @@ def filters(rows: list[WorldRow]) -> dict[str, Callable[[WorldRow], bool]]:
         out[f"cause {cause}"] = lambda r, c=cause: r.failed and r.cause.kind == c
     for kind in sorted(set().union(*(r.perturbations for r in rows))):
         out[f"perturbation {kind}"] = lambda r, k=kind: k in r.perturbations
-    out["failed checks"] = lambda r: bool(r.failed_checks)
+    out["failed checks"] = lambda r: r.failed_check_count > 0
     out["replanned"] = lambda r: r.replans > 0
     out["success"] = lambda r: not r.failed
     return out

@@ -63,6 +63,11 @@ def world_summary(row: WorldRow, wall_s: float | None) -> Text:
         cause = row.cause
         culprit = cause.text.split(" -> ")[0]
         out.append(f"cause: {cause.kind}" + (f": {culprit}" if culprit != cause.kind else "") + "\n", "red")
+    elif row.summary is not None:
+        s = row.summary
+        kept = (f"{_count(s.get('failed_checks'))} failed checks, {_count(s.get('plans'))} plans, "
+                f"{_count(s.get('events'))} events")  # fmt: skip
+        out.append(f"✓ success; its events were not kept (summary: {kept})\n", "bold green")
     elif row.failed_checks:
         out.append(f"{why(row)} (recovered)\n", "bold yellow")
     else:
@@ -72,6 +77,10 @@ def world_summary(row: WorldRow, wall_s: float | None) -> Text:
     out.append(row.outcome, "bold green" if not row.failed else "bold red")
     out.append(f", {row.actions} actions, {row.replans} replans{wall}")
     return out
+
+
+def _count(value) -> int:
+    return value if isinstance(value, int) and not isinstance(value, bool) else 0
 
 
 def _number(value) -> float | None:
@@ -222,10 +231,11 @@ class RolloutsPane(BatchRunner, Vertical, can_focus=True):
         table = self.query_one("#rates", DataTable)
         table.clear()
         self.wall_s = {}
+        bars = fig6_rows(data)  # the intervals the table and Fig. 6 both show
+        intervals = {(r.goal, r.mode): r.interval for r in bars}
         for goal, modes in goals.items():
             for mode, m in modes.items():
-                ci = m.get("wilson95")
-                lo, hi = ci[:2] if isinstance(ci, list) and len(ci) >= 2 else (0.0, 1.0)
+                ci = intervals.get((goal, mode))
                 failures = m.get("failures") if isinstance(m.get("failures"), dict) else {}
                 fails = ", ".join(f"{k} {v}" for k, v in sorted(failures.items())) or "-"
                 wall = self.wall_s[goal, mode] = _number(m.get("wall_s"))
@@ -233,12 +243,12 @@ class RolloutsPane(BatchRunner, Vertical, can_focus=True):
                     Text(goal),
                     Text(MODE_SHORT.get(mode, mode)),
                     f"{m['success_rate']:.0%}",
-                    f"{lo:.0%}-{hi:.0%}",
+                    f"{ci[0]:.0%}-{ci[1]:.0%}" if ci is not None else "-",
                     f"{_number(m.get('mean_replans')) or 0.0:.2f}",
                     Text(fails),
                     f"{wall:.1f}" if wall is not None else "-",
                 )
-        self.query_one("#fig6", IntervalChart).show(fig6_rows(data))
+        self.query_one("#fig6", IntervalChart).show(bars)
         self.query_one("#run-details", Static).update(self.details(data))
         self.rows = world_rows(data)
         self.filters = filters(self.rows)
@@ -290,7 +300,8 @@ class RolloutsPane(BatchRunner, Vertical, can_focus=True):
         out = Text()
         for ev in row.events:
             out.append_text(event_text(ev))
-        self.query_one("#events", Static).update(out or Text("(no events)", "dim"))
+        empty = "(events not kept: stats --events all keeps them)" if row.summary is not None else "(no events)"
+        self.query_one("#events", Static).update(out or Text(empty, "dim"))
         self.query_one("#events-box", VerticalScroll).scroll_home(animate=False)
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:

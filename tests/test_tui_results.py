@@ -1,0 +1,194 @@
+"""Results files in the Rollouts tab: the loader checks every field's type (docs/results.md),
+and whatever it accepts the tab shows without crashing, at every supported terminal size."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from batchlfd.execute import results as schema
+from batchlfd.execute.results import ResultsError, load_results
+from batchlfd.tui.app import MIN_SIZE, BatchlfdApp
+
+pytestmark = [pytest.mark.tui, pytest.mark.filterwarnings("ignore:Pyperplan does not support timeout")]
+
+TEXT = st.text(alphabet=st.characters(codec="utf-8", exclude_categories=("Cs",)), max_size=16)
+VALUES = {
+    "str": TEXT,
+    "int": st.integers(0, 10**6),
+    "num": st.floats(0, 1e6, allow_nan=False) | st.integers(0, 10**6),
+    "bool": st.booleans(),
+    "dict": st.dictionaries(TEXT, st.integers(0, 9), max_size=3),
+    "list": st.just([]),
+    "strs": st.lists(TEXT, max_size=3),
+    "nums": st.lists(st.floats(-10, 10, allow_nan=False), max_size=3),
+    "counts": st.dictionaries(TEXT, st.integers(0, 99), max_size=3),
+    "times": st.dictionaries(TEXT, st.floats(0, 100, allow_nan=False), max_size=3),
+}
+
+
+# Any JSON value: a field of the wrong type, which the loader must refuse or the tab show.
+ANY = st.recursive(st.none() | st.booleans() | st.integers(-5, 5) | st.floats(allow_nan=False) | TEXT,
+                   lambda inner: st.lists(inner, max_size=3) | st.dictionaries(TEXT, inner, max_size=3),
+                   max_leaves=6)  # fmt: skip
+
+
+def fields(table: dict[str, str], required=(), leave_out=()) -> st.SearchStrategy[dict]:
+    """Objects with the fields of `table`, of their types but one time in fifty any value."""
+
+    def value(t: str):
+        return st.integers(0, 49).flatmap(lambda k, t=t: ANY if k == 0 else VALUES[t])
+
+    keep = {k: value(t) for k, t in table.items() if k not in leave_out}
+    return st.fixed_dictionaries({k: v for k, v in keep.items() if k in required},
+                                 optional={k: v for k, v in keep.items() if k not in required})  # fmt: skip
+
+
+def event() -> st.SearchStrategy[dict]:
+    def of(kind: str):
+        table = {**schema.EVENT_FIELDS[kind], **schema.EVENT_OPTIONAL[kind], "t_s": "num"}
+        return fields(table, required=tuple(schema.EVENT_FIELDS[kind])).map(lambda d: {"kind": kind, **d})
+
+    return st.sampled_from(sorted(schema.EVENT_FIELDS)).flatmap(of)
+
+
+def world() -> st.SearchStrategy[dict]:
+    base = fields(schema.WORLD_FIELDS, required=("outcome",), leave_out=("events", "summary", "cause"))
+    extra = st.fixed_dictionaries({}, optional={
+        "events": st.lists(event(), max_size=6),
+        "summary": fields(schema.SUMMARY_FIELDS),
+        "cause": fields({"kind": "str", "text": "str"}, required=("kind", "text")),
+        "outcome": st.sampled_from(["success", "unsolvable", "replan-budget", "goal-not-reached"]) | TEXT,
+    })  # fmt: skip
+    return st.tuples(base, extra).map(lambda t: {**t[0], **t[1]})
+
+
+def mode() -> st.SearchStrategy[dict]:
+    counted = st.integers(0, 50).flatmap(lambda n: st.fixed_dictionaries(
+        {"worlds": st.just(n), "successes": st.integers(0, n)}))  # fmt: skip
+    rates = st.fixed_dictionaries({"success_rate": st.floats(0, 1)}, optional={
+        "wilson95": st.lists(st.floats(0, 1), min_size=2, max_size=2).map(sorted),
+        "per_world": st.lists(world(), max_size=5),
+    })  # fmt: skip
+    rest = fields(schema.MODE_FIELDS, leave_out=("worlds", "successes", "wilson95", "per_world"))
+    return st.tuples(rest, st.just({}) | counted, rates).map(lambda t: {**t[0], **t[1], **t[2]})
+
+
+RESULTS = st.fixed_dictionaries({
+    "goals": st.dictionaries(TEXT.filter(bool), st.dictionaries(
+        st.sampled_from(["open-loop", "error-handling"]) | TEXT.filter(bool), mode(),
+        min_size=1, max_size=2), min_size=1, max_size=2),
+}, optional={k: VALUES[t] for k, t in schema.TOP_FIELDS.items()})  # fmt: skip
+
+SIZES = (MIN_SIZE, (80, 24), (120, 40))
+
+
+async def browse(app: BatchlfdApp, size) -> None:
+    async with app.run_test(size=size) as pilot:
+        await pilot.press("5")
+        await pilot.pause()
+        for key in ("f", "f", "s", "s", "c", "w", "down", "down", "c", "r"):
+            await pilot.press(key)
+        await pilot.pause()
+
+
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                 HealthCheck.filter_too_much])  # fmt: skip
+@given(data=RESULTS, size=st.sampled_from(SIZES))
+def test_any_results_file_the_loader_accepts_is_shown_without_crashing(session, data, size):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "results.json"
+        path.write_text(json.dumps(data))
+        try:
+            load_results(path)
+        except ResultsError:
+            assume(False)
+        app = BatchlfdApp(session, str(path))
+        asyncio.run(browse(app, size))
+        assert app.return_code in (None, 0)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda w: w["events"][0].update(failed=3), r"events\[0\]\.failed: expected a list of strings, got 3"),
+        (lambda w: w["events"][1].update(plan=[1, 2]), r"events\[1\]\.plan: expected a list of strings"),
+        (lambda w: w["events"][2].update(goal_unmet=5), r"events\[2\]\.goal_unmet: expected a list of strings"),
+        (lambda w: w.update(replans="two"), r"per_world\[0\]\.replans: expected a whole number"),
+        (lambda w: w.update(summary={"failed_checks": "x"}), r"summary\.failed_checks: expected a whole number"),
+    ],
+)
+def test_a_field_of_the_wrong_type_is_refused_when_the_file_is_read(tmp_path, change, message):
+    """Each of these once passed the loader and crashed the Rollouts tab where a widget
+    formatted it (a check's failed literals as a number, a plan of numbers, ...)."""
+    w = {"world": 0, "outcome": "unsolvable", "events": [
+        {"kind": "check", "check": "pre", "action": "pick(red)", "ok": False, "failed": ["x"]},
+        {"kind": "plan", "status": "unsolvable", "plan": []},
+        {"kind": "stop", "outcome": "unsolvable", "goal_unmet": ["is_above(red, blue)"]},
+    ]}  # fmt: skip
+    change(w)
+    data = {"goals": {"goal1": {"error-handling": {"success_rate": 0.0, "per_world": [w]}}}}
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ResultsError, match=message) as info:
+        load_results(path)
+    assert "\n" not in str(info.value)
+
+
+def test_text_in_wilson95_is_refused(tmp_path):
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"goals": {"g": {"open-loop": {"success_rate": 0.5, "wilson95": ["a", "b"]}}}}))
+    with pytest.raises(ResultsError, match=r"goals\.g\.open-loop\.wilson95: expected a list of numbers"):
+        load_results(path)
+
+
+def test_the_table_and_fig6_show_one_interval_without_wilson95(session, tmp_path):
+    """A file with counts but no wilson95: the table shows the Wilson interval Fig. 6 shows
+    (computed once from the counts), not 0%-100%."""
+    from batchlfd.execute.stats import wilson_interval
+
+    data = {"goals": {"goal1": {"open-loop": {"success_rate": 0.5, "worlds": 4, "successes": 2}}}}
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(data))
+    lo, hi = wilson_interval(2, 4)
+
+    async def run() -> str:
+        app = BatchlfdApp(session, str(path))
+        async with app.run_test(size=(120, 40)) as pilot:
+            await pilot.press("5")
+            await pilot.pause()
+            table = app.query_one("#rates")
+            return str(table.get_row_at(0)[3])
+
+    assert asyncio.run(run()) == f"{lo:.0%}-{hi:.0%}" != "0%-100%"
+
+
+def test_a_summarised_world_shows_what_its_summary_holds(session, tmp_path):
+    """A successful world whose events were not kept (stats --events failed) but that
+    replanned after a failed check: the ✗ column, the filter and the world's view say so."""
+    w = {"world": 0, "outcome": "success", "replans": 1, "actions": 7,
+         "summary": {"events": 20, "perturbations": {"drop": 1}, "failed_checks": 2, "plans": 2}}  # fmt: skip
+    data = {"goals": {"goal1": {"error-handling": {"success_rate": 1.0, "per_world": [w]}}}}
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps(data))
+
+    async def run():
+        app = BatchlfdApp(session, str(path))
+        async with app.run_test(size=(120, 40)) as pilot:
+            await pilot.press("5")
+            await pilot.pause()
+            pane = app.pane("rollouts")
+            cell = str(app.query_one("#worlds").get_row_at(0)[3])
+            summary = str(app.query_one("#world-summary").render())
+            return cell, summary, pane.filters["failed checks"](pane.rows[0])
+
+    cell, summary, in_filter = asyncio.run(run())
+    assert cell == "2" and in_filter
+    assert "events were not kept" in summary and "2 failed checks" in summary
