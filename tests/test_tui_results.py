@@ -192,3 +192,24 @@ def test_a_summarised_world_shows_what_its_summary_holds(session, tmp_path):
     cell, summary, in_filter = asyncio.run(run())
     assert cell == "2" and in_filter
     assert "events were not kept" in summary and "2 failed checks" in summary
+
+
+def test_below_the_smallest_size_the_app_says_so_and_keeps_running(session):
+    """At 31 columns the Learned actions tab crashed inside Rich (a table column of width
+    zero); below MIN_SIZE the app shows one line instead, and the screens again once the
+    terminal is large enough."""
+
+    async def run():
+        app = BatchlfdApp(session)
+        async with app.run_test(size=(31, 20)) as pilot:
+            await pilot.press("2", "down", "down")
+            await pilot.pause()
+            small = app.screen.has_class("-too-small")
+            line = str(app.query_one("#too-small").render())
+            await pilot.resize_terminal(100, 32)
+            await pilot.pause()
+            return small, line, app.screen.has_class("-too-small"), app.return_code
+
+    small, line, still, code = asyncio.run(run())
+    assert small and "31x20" in line and f"{MIN_SIZE[0]}x{MIN_SIZE[1]}" in line
+    assert not still and code in (None, 0)
