@@ -213,3 +213,28 @@ def test_below_the_smallest_size_the_app_says_so_and_keeps_running(session):
     small, line, still, code = asyncio.run(run())
     assert small and "31x20" in line and f"{MIN_SIZE[0]}x{MIN_SIZE[1]}" in line
     assert not still and code in (None, 0)
+
+
+def test_the_arrangement_becomes_the_goal_a_second_time_too(session):
+    """u twice on the Record tab: the second scene replaces the first goal "scene" (it
+    raised "already has a goal of that name"); a goal of the scenario file is not replaced."""
+    from batchlfd.plan.goal_scene import GoalSceneError
+
+    async def run():
+        app = BatchlfdApp(session)
+        async with app.run_test(size=(100, 32)) as pilot:
+            await pilot.press("6", "u")
+            await app.workers.wait_for_complete()
+            await pilot.pause()
+            first = app.session.scenario.goals["scene"]
+            await pilot.press("6", *["down"] * 6, "g", *["right"] * 3, "g", "u")
+            await app.workers.wait_for_complete()
+            await pilot.pause()
+            errors = [n.message for n in app._notifications if n.severity == "error"]
+            return first, app.session, errors, app.return_code
+
+    first, s, errors, code = asyncio.run(run())
+    assert not errors and code in (None, 0)
+    assert list(s.goals).count("scene") == 1 and s.scenario.goals["scene"] != first
+    with pytest.raises(GoalSceneError, match="already has a goal of that name"):
+        s.with_goal("goal1", first)

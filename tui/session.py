@@ -73,6 +73,7 @@ class Session:
     learned: LearnedDomain | None = None
     goal_atoms: dict[str, frozenset[Atom]] = field(default_factory=dict)
     timeout_s: float = 60.0
+    scene_goals: tuple[str, ...] = ()  # goals read from a scene in this session (with_goal)
     # The pyperplan worker of plan(), made at its first call with the domain, cubes, planner
     # and timeout of then (none of them changes during a session); a copy
     # (dataclasses.replace) starts its own.
@@ -154,11 +155,17 @@ class Session:
 
     def with_goal(self, name: str, arrangement) -> Session:
         """A new session whose scenario has goal ``name`` (an arrangement read from a scene,
-        :func:`batchlfd.plan.goal_scene.goal_from_recording`); the domain stays."""
+        :func:`batchlfd.plan.goal_scene.goal_from_recording`); the domain stays. A goal this
+        session read from a scene before under that name is replaced; a goal of the
+        scenario file is not (GoalSceneError)."""
         from batchlfd.plan.goal_scene import with_goal
 
         atoms = {g: a for g, a in self.goal_atoms.items() if g != name}
-        return replace(self, scenario=with_goal(self.scenario, name, arrangement), goal_atoms=atoms)
+        scenario = self.scenario
+        if name in self.scene_goals:
+            scenario = replace(scenario, goals={g: a for g, a in scenario.goals.items() if g != name})
+        return replace(self, scenario=with_goal(scenario, name, arrangement), goal_atoms=atoms,
+                       scene_goals=tuple(dict.fromkeys((*self.scene_goals, name))))  # fmt: skip
 
     def demo_index(self, name: str) -> int | None:
         for i, a in enumerate(self.analyses):
