@@ -238,3 +238,34 @@ def test_the_arrangement_becomes_the_goal_a_second_time_too(session):
     assert list(s.goals).count("scene") == 1 and s.scenario.goals["scene"] != first
     with pytest.raises(GoalSceneError, match="already has a goal of that name"):
         s.with_goal("goal1", first)
+
+
+def test_work_that_ends_in_the_background_moves_no_focus(session, tmp_path):
+    """Save & learn on the Record tab: learning and then planning with the new domain end
+    seconds later in the background; the focus stays on the Record tab (the Plan tab took
+    it, and keys meant for Record went to Plan)."""
+    from batchlfd.tui.recorder import STEP_M
+
+    async def run():
+        app = BatchlfdApp(session, record_dir=tmp_path)
+        async with app.run_test(size=(100, 32)) as pilot:
+            await pilot.press("6")
+            recorder = app.pane("record").recorder
+            for _ in range(6):
+                recorder.move(STEP_M, 0.0)
+            recorder.grab_or_release()
+            for _ in range(4):
+                recorder.move(0.0, STEP_M)
+            recorder.grab_or_release()
+            await pilot.press("s")
+            for _ in range(2):  # learning, then planning with the new domain
+                await app.workers.wait_for_complete()
+                await pilot.pause()
+            record = app.pane("record")
+            focused = app.focused
+            here = focused is record or record in focused.ancestors
+            return here, app.pane("plan").outcome, app.query_one("#tabs").active
+
+    here, outcome, tab = asyncio.run(run())
+    assert outcome is not None and outcome.status == "solved"  # it did plan, in the background
+    assert here and tab == "tab-record"

@@ -123,6 +123,11 @@ class PlanPane(Vertical, can_focus=True):
             (goals.index(self.goal) + 1) % len(goals)
         ]
 
+    def focus_is_here(self) -> bool:
+        """Whether the focus is on this pane or a widget in it (the person is looking here)."""
+        focused = self.app.focused
+        return focused is not None and (focused is self or self in focused.ancestors)
+
     def action_plan(self, goal: str | None = None) -> None:
         if goal is not None:
             self.query_one("#plan-goal", Select).value = goal
@@ -196,7 +201,8 @@ class PlanPane(Vertical, can_focus=True):
             detail.update(Text(f"{o.status}: {o.reason}", "bold red"))
         elif o.plan:
             steps.highlighted = 0
-            steps.focus()
+            if self.focus_is_here():  # a plan made in the background moves no focus
+                steps.focus()
         else:
             detail.update(o.reason or "empty plan")
 
