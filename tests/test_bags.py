@@ -457,3 +457,20 @@ def test_a_rollout_replay_exports_and_imports_like_a_recording(tmp_path):
     np.testing.assert_allclose(back.cube_pos_m, demo.cube_pos_m, atol=1e-6)
     np.testing.assert_array_equal(back.held, demo.held)
     assert back.side == "robot" and back.meta["replay"]["events"] == events
+
+
+@pytest.mark.parametrize("keep", [8, 40, 400, -200, -20])
+def test_a_bag_cut_short_anywhere_is_a_damaged_file_error(tmp_path, goal1, capsys, keep):
+    """An MCAP cut to its 8-byte magic (what a recorder that died right after opening its
+    file leaves), or anywhere else, is refused in one line naming the file (exit 1), whatever
+    the reader raises inside (it was exit 70: TypeError from the MCAP parser)."""
+    from batchlfd.cli import main
+
+    export_bag(goal1, tmp_path / "full")
+    whole = next((tmp_path / "full").glob("*.mcap")).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[:keep])
+    code = main(["import", str(cut), "-o", str(tmp_path / "out.jsonl")])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and str(cut) in err, err
+    assert "internal error" not in err

@@ -4,6 +4,7 @@ recording header a bag ``export_bag`` wrote. See :mod:`batchlfd.demo.bag_import`
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -25,6 +26,8 @@ from batchlfd.demo.bag_map import (
 )
 from batchlfd.demo.lines import Header, read_header
 from batchlfd.reference import HELD_NONE
+
+log = logging.getLogger(__name__)
 
 
 def _typestore():
@@ -54,6 +57,44 @@ class _McapFile:
         self.reader.close()
 
 
+def _damaged(path: Path, exc: Exception) -> BagError:
+    first = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else ""
+    return BagError(f"{path}: a damaged or cut-short bag ({type(exc).__name__}"
+                    f"{': ' + first if first else ''})")  # fmt: skip
+
+
+class _Guarded:
+    """A bag reader whose every read turns what a damaged file makes the readers raise
+    (rosbags' and the MCAP parser's errors, but also TypeError, struct.error, EOFError,
+    KeyError, ... on a truncated file) into one BagError naming the file."""
+
+    def __init__(self, path: Path, bag) -> None:
+        self.path, self.bag = path, bag
+        self.connections = self.bag.connections
+
+    def messages(self, connections):
+        it = iter(self.bag.messages(connections))
+        while True:
+            try:
+                item = next(it)
+            except StopIteration:
+                return
+            except BagError:
+                raise
+            except Exception as exc:  # the readers raise unrelated types on a damaged file
+                raise _damaged(self.path, exc) from None
+            yield item
+
+    def deserialize(self, raw, msgtype: str):
+        return self.bag.deserialize(raw, msgtype)  # decode errors: _collect names the topic
+
+    def close(self) -> None:
+        try:
+            self.bag.close()
+        except Exception:  # closing a damaged file can fail too; nothing is lost by it
+            log.debug("closing %s failed", self.path, exc_info=True)
+
+
 @contextmanager
 def _open_bag(path: Path) -> Iterator[Any]:
     from rosbags.highlevel import AnyReader, AnyReaderError
@@ -69,12 +110,19 @@ def _open_bag(path: Path) -> Iterator[Any]:
             bag.open()
         else:
             raise BagError(f"{path}: not a ROS 2 bag (expected a bag directory or an .mcap file)")
+    except BagError:
+        raise
     except (AnyReaderError, ReaderError, FileNotFoundError) as exc:
         raise BagError(f"{path}: cannot read the bag ({exc})") from None
+    except (MemoryError, RecursionError):
+        raise
+    except Exception as exc:  # a file cut short: the readers raise unrelated types
+        raise _damaged(path, exc) from None
+    guarded = _Guarded(path, bag)
     try:
-        yield bag
+        yield guarded
     finally:
-        bag.close()
+        guarded.close()
 
 
 def _stamp_ns(stamp) -> int:
