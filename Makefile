@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/batchlfd pipeline --scenario thesis --output out
 	$(VENV)/bin/batchlfd stats --scenario thesis --goal goal1,goal2,goal3 --worlds 2 \
-		--perturb default --seed 0 --out out/stats.json
+		--perturb default --seed 0 --out out/stats.json --force
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check batchlfd kernels tui tests benchmarks

@@ -54,14 +54,18 @@ def _writable_dir(directory: Path, what: str) -> None:
         raise BatchLfdError(f"{what}: cannot write in {directory} ({exc.strerror})") from None
 
 
-def check_output_file(path: str | Path, what: str) -> Path:
+def check_output_file(path: str | Path, what: str, replace: bool = True) -> Path:
     """An output file we can write: not a directory or a device, in a directory we can
-    create and write in. Raises BatchLfdError naming ``what`` (the flag) and the path."""
+    create and write in, and (unless `replace`) not there already: a file named on the command
+    line is never replaced unasked (--force asks). Raises BatchLfdError naming ``what`` (the
+    flag) and the path."""
     path = Path(path)
     if path.is_dir():
         raise BatchLfdError(f"{what}: {path} is a directory, not a file")
     if path.exists() and not path.is_file():
         raise BatchLfdError(f"{what}: {path} is not a regular file")
+    if not replace and path.exists():
+        raise BatchLfdError(f"{what}: {path} exists already (pass --force to replace it)")
     _writable_dir(path.parent, what)
     return path
 

@@ -401,7 +401,7 @@ def test_not_a_bag(tmp_path):
 
 def test_export_refuses_an_existing_bag_and_a_map_that_does_not_fit(tmp_path, goal1):
     export_bag(goal1, tmp_path / "x")
-    with pytest.raises(BagError, match=r"x: exists already, not overwriting$"):
+    with pytest.raises(BagError, match=r"x: exists already \(pass --force to replace it\)$"):
         export_bag(goal1, tmp_path / "x")
     m = parse_map_text(MAP_100HZ, "tracker_map.toml")
     with pytest.raises(BagMapError, match=r"^tracker_map\.toml: hand\.closed_joint: export writes"):

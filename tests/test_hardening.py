@@ -488,3 +488,34 @@ def test_a_header_with_200000_cubes_is_checked_in_linear_time(tmp_path):
     path.write_text(json.dumps(header) + "\n" + json.dumps(frame) + "\n")
     with pytest.raises(RecordingError, match=r"many\.jsonl:2: cubes\.c0: missing field"):
         load_demonstration(path)
+
+
+def test_no_file_named_on_the_command_line_is_replaced_unasked(tmp_path, capsys):
+    """One rule for every command that writes a file (or bag) it is given: an existing one is
+    refused in one line that names it and --force, and stays as it was; --force replaces
+    it. (import -o replaced, record and export refused.)"""
+    from batchlfd.cli import main
+
+    demo = str(DEMOS / "thesis-goal1.jsonl")
+    bag = tmp_path / "bag"
+    assert main(["export", demo, "-o", str(bag)]) == 0
+    cases = {
+        "synth": (["synth", "thesis", "--goal", "goal1", "-o"], tmp_path / "s.jsonl", 2),
+        "import": (["import", str(bag), "-o"], tmp_path / "i.jsonl", 2),
+        "export": (["export", demo, "-o"], bag, 1),
+        "stats": (["stats", "--goal", "goal1", "--worlds", "1", "--out"], tmp_path / "r.json", 2),
+    }
+    for name, (argv, path, code) in cases.items():
+        if not path.exists():
+            path.write_text("kept")
+        before = sorted(p.name for p in path.iterdir()) if path.is_dir() else path.read_text()
+        capsys.readouterr()
+        assert main([*argv, str(path)]) == code, name
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0] and "--force" in err[0], (name, err)
+        after = sorted(p.name for p in path.iterdir()) if path.is_dir() else path.read_text()
+        assert after == before, name
+    for name in ("synth", "import", "export"):
+        argv, path, _ = cases[name]
+        assert main([*argv, str(path), "--force"]) == 0, name
+    assert (tmp_path / "s.jsonl").read_text().startswith('{"format": "batchlfd-demo"')

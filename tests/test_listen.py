@@ -143,7 +143,7 @@ def test_lines_before_a_good_header_are_each_read_as_the_header(tmp_path):
 def test_the_output_file_is_not_overwritten(tmp_path):
     out = tmp_path / "exists.jsonl"
     out.write_text("keep\n")
-    with pytest.raises(RecordingError, match=r"exists\.jsonl: exists already \(remove it or pass --force\)$"):
+    with pytest.raises(RecordingError, match=r"exists\.jsonl: exists already \(pass --force to replace it\)$"):
         Listener("127.0.0.1", 0, out)
     assert out.read_text() == "keep\n"
 

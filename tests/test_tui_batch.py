@@ -130,7 +130,7 @@ async def test_cancel_keeps_the_goals_that_finished(session, stand_in_sim):
 
 
 @sync
-async def test_the_form_refuses_bad_fields(session):
+async def test_the_form_refuses_bad_fields(session, tmp_path):
     app = BatchlfdApp(session)
     async with app.run_test(size=SIZE) as pilot:
         await pilot.press("5", "n")
@@ -148,6 +148,14 @@ async def test_the_form_refuses_bad_fields(session):
         assert form.query_one("#batch-preset", Select).value == "rates"
         await pilot.press("ctrl+r")
         assert "outside [0, 1]" in str(error.render())
+        form.query_one("#batch-rates", Input).value = ""
+        form.query_one("#batch-preset", Select).value = "none"
+        kept = tmp_path / "results.json"
+        kept.write_text('{"goals": {}}')  # an earlier, perhaps long, run
+        fill_form(form, ["goal1"], save=str(kept))
+        await pilot.press("ctrl+r")
+        assert "exists already" in str(error.render())
+        assert kept.read_text() == '{"goals": {}}' and not app.pane("rollouts").batch_running
         assert type(app.screen).__name__ == "BatchFormScreen"
         await pilot.press("escape")
         assert type(app.screen).__name__ != "BatchFormScreen"

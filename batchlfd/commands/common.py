@@ -16,11 +16,13 @@ console = Console(highlight=False)
 err_console = Console(stderr=True, highlight=False)
 
 
-def output_file(path, flag: str) -> Path:
+def output_file(path, flag: str, replace: bool = True) -> Path:
+    """`check_output_file` as a usage error (exit 2); `replace` False refuses an existing
+    file (the command's --force sets it)."""
     from batchlfd.files import check_output_file
 
     try:
-        return check_output_file(path, flag)
+        return check_output_file(path, flag, replace)
     except BatchLfdError as exc:
         raise UsageError(str(exc)) from None
 

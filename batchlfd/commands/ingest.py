@@ -34,10 +34,12 @@ def _address(text: str) -> tuple[str, int]:
 
 
 def cmd_import(args) -> int:
+    from batchlfd.commands.common import output_file
     from batchlfd.demo.bag_import import import_bag
     from batchlfd.demo.bag_map import load_map
     from batchlfd.demo.recording import save_demonstration
 
+    output_file(args.output, "-o", replace=args.force)  # before any work
     bag_map = load_map(args.map) if args.map else None
     result = import_bag(args.bag, bag_map, rate_hz=args.rate, max_gap_periods=args.max_gap_periods)
     demo = result.demo
@@ -62,7 +64,7 @@ def cmd_export(args) -> int:
 
     demo = load_demonstration(args.demo)
     bag_map = load_map(args.map) if args.map else None
-    path = export_bag(demo, args.output, bag_map, storage=args.storage)
+    path = export_bag(demo, args.output, bag_map, storage=args.storage, replace=args.force)
     print(f"wrote {path} ({args.storage}): {demo.frame_count} frames, {demo.duration_s:.2f} s")
     return 0
 
@@ -104,6 +106,7 @@ def add_parsers(sub) -> None:
                    "default: the map's, the bag's recording header's, else the hand's rate)")  # fmt: skip
     s.add_argument("--max-gap-periods", type=_gap_periods,
                    help="report a body silent for longer than this many frames (default 2)")  # fmt: skip
+    s.add_argument("--force", action="store_true", help="replace the output file if it exists")
     s.set_defaults(func=cmd_import)
 
     s = sub.add_parser("export", help="write a recording as a ROS 2 bag (Foxglove, ros2 bag play)")
@@ -111,6 +114,7 @@ def add_parsers(sub) -> None:
     s.add_argument("-o", "--output", required=True, help="bag directory to create")
     s.add_argument("--map", help="MAP.toml naming the frames and topics to write")
     s.add_argument("--storage", choices=STORAGES, default="mcap")
+    s.add_argument("--force", action="store_true", help="replace the bag if it exists")
     s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("record", help="record a live stream of the recording format over TCP")
@@ -119,5 +123,5 @@ def add_parsers(sub) -> None:
     s.add_argument("-o", "--output", required=True, help="recording to write (.jsonl)")
     s.add_argument("--recognise-every", type=_positive_float, default=2.0, metavar="S",
                    help="recognise episodes over what has arrived every S seconds")  # fmt: skip
-    s.add_argument("--force", action="store_true", help="overwrite the output file")
+    s.add_argument("--force", action="store_true", help="replace the output file if it exists")
     s.set_defaults(func=cmd_record)

@@ -9,6 +9,8 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rich.markup import escape
+
 from batchlfd.arguments import nonneg_float, positive_float, whole
 from batchlfd.commands.common import (
     checked_device,
@@ -43,7 +45,8 @@ def cmd_stats(args) -> int:
     from batchlfd.scenario import load_scenario
 
     _check_counts(args)
-    results_path, shard_dir = _stats_outputs(args.out) if args.out else (None, None)
+    keep = args.resume or args.force
+    results_path, shard_dir = _stats_outputs(args.out, keep) if args.out else (None, None)
     config = sim_config(args.dt_ms, deterministic=args.deterministic)
     replay = _replay_settings(args, config, results_path)
     if args.goal_from and args.resume:
@@ -73,6 +76,9 @@ def cmd_stats(args) -> int:
         batch = _open_batch(args, scenario, goals, spec, planner, device, config, kind, actors,
                             results_path, shard_dir)  # fmt: skip
         batch.replay = replay
+        if results_path is not None:
+            err_console.print(escape(f"writing the results to {results_path}, each shard into "
+                                     f"{shard_dir}/ as it finishes"))  # fmt: skip
         try:
             with sigterm_interrupts():
                 if actors is None:
@@ -145,21 +151,27 @@ def _check_batch_size(worlds: int, slots: int, device: str, goals: int) -> None:
         )
 
 
-def _stats_outputs(out: str) -> tuple[Path, Path]:
+def _stats_outputs(out: str, keep: bool = False) -> tuple[Path, Path]:
     """(the results file, the shard directory) of `--out`: a directory (one that exists, or
     a name ending in a slash) holds both, the results as results.json; a file FILE.json
-    has its shards in FILE.shards/ beside it. Both are checked before any work."""
+    has its shards in FILE.shards/ beside it. Both are checked before any work: an earlier
+    run's results or shards are replaced only when asked (`keep`: --resume continues them,
+    --force replaces them)."""
     path = Path(out)
     if out.endswith(("/", os.sep)) or path.is_dir():
         directory = output_dir(path, "--out")
-        return output_file(directory / "results.json", "--out"), directory
-    results = output_file(path, "--out")
-    shards = (
-        results.with_suffix(".shards")
-        if results.suffix
-        else results.with_name(results.name + ".shards")
-    )
-    return results, output_dir(shards, "--out")
+        results = output_file(directory / "results.json", "--out")
+    else:
+        results = output_file(path, "--out")
+        directory = output_dir(
+            results.with_suffix(".shards") if results.suffix else results.with_name(results.name + ".shards"),
+            "--out",
+        )  # fmt: skip
+    earlier = [p for p in (results, directory / "run.json") if p.exists()]
+    if not keep and earlier:
+        raise UsageError(f"--out: {earlier[0]} holds an earlier run (pass --resume to continue "
+                         "it, or --force to replace it)")  # fmt: skip
+    return results, directory
 
 
 def _shard_size(args, actors: int | None) -> tuple[int, bool]:
@@ -375,6 +387,8 @@ def add_parsers(sub) -> None:
         action="store_true",
         help="skip the shards --out already holds (refused if written with other parameters)",
     )
+    s.add_argument("--force", action="store_true",
+                   help="replace an earlier run's results and shards in --out")  # fmt: skip
     s.add_argument(
         "--shard-rollouts",
         type=whole,

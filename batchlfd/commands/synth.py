@@ -16,7 +16,7 @@ def cmd_synth(args) -> int:
     from batchlfd.demo.synth import synthesise
     from batchlfd.scenario import load_scenario
 
-    out = output_file(args.output, "-o")
+    out = output_file(args.output, "-o", replace=args.force)
     if args.rate > MAX_RATE_HZ:
         raise UsageError(f"--rate: at most {MAX_RATE_HZ:g} Hz (a tracker's rate), got {args.rate:g}")
     scenario = load_scenario(args.scenario)
@@ -40,6 +40,7 @@ def add_parsers(sub) -> None:
     s.add_argument("scenario", help="scenario name (shipped) or .toml path")
     s.add_argument("--goal", required=True)
     s.add_argument("-o", "--output", required=True, help="recording to write (.jsonl)")
+    s.add_argument("--force", action="store_true", help="replace the output file if it exists")
     s.add_argument("--seed", type=nonneg_int, default=0)
     s.add_argument("--rate", type=positive_float, default=90.0, help="frame rate (Hz)")
     s.add_argument("--noise-mm", type=nonneg_float, default=1.0, help="tracking noise std (mm)")

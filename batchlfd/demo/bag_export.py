@@ -93,10 +93,26 @@ def _check_export(demo: Demonstration, m: BagMap) -> None:
         raise BagError(f"{demo.path}: times start at {demo.t_s[0]} s; bag stamps cannot be negative")
 
 
+def _remove_bag(path: Path) -> None:
+    """Remove a bag directory written before; refuse anything else."""
+    files = list(path.iterdir()) if path.is_dir() else []
+    bag = {"metadata.yaml"} <= {f.name for f in files} and all(
+        f.is_file() and (f.name == "metadata.yaml" or f.suffix in (".mcap", ".db3")) for f in files
+    )
+    if not bag:
+        raise BagError(f"{path}: exists and is not a bag directory; not replacing it")
+    for f in files:
+        f.unlink()
+    path.rmdir()
+
+
 def export_bag(
-    demo: Demonstration, path: str | Path, bag_map: BagMap | None = None, storage: str = "mcap"
+    demo: Demonstration, path: str | Path, bag_map: BagMap | None = None, storage: str = "mcap",
+    replace: bool = False,
 ) -> Path:
-    """Write ``demo`` as a ROS 2 bag directory at ``path`` (which must not exist); returns it.
+    """Write ``demo`` as a ROS 2 bag directory at ``path``; returns it. An existing ``path``
+    is refused, or with `replace` removed first if it is a bag directory (a metadata.yaml
+    and its storage files, nothing else).
 
     Poses go out in the recording's world frame (``demo.frame.to_world``) as the map names
     them (default: :func:`map_for_recording`); a message's stamp and log time are its frame's
@@ -108,8 +124,10 @@ def export_bag(
     _check_export(demo, m)
     if storage not in STORAGES:
         raise BagError(f"{path}: unknown storage {storage!r} (expected {', '.join(STORAGES)})")
+    if path.exists() and not replace:
+        raise BagError(f"{path}: exists already (pass --force to replace it)")
     if path.exists():
-        raise BagError(f"{path}: exists already, not overwriting")
+        _remove_bag(path)
     msgs = _Messages(_typestore())
     T = msgs.T
     world_pos = demo.frame.to_world(demo.cube_pos_m)

@@ -174,7 +174,7 @@ class Listener:
     ) -> None:
         self.out_path = Path(out_path)
         if self.out_path.exists() and not overwrite:
-            raise RecordingError(f"{self.out_path}: exists already (remove it or pass --force)")
+            raise RecordingError(f"{self.out_path}: exists already (pass --force to replace it)")
         self.overwrite = overwrite
         self.recognise_every_s = recognise_every_s
         self.thresholds = thresholds

@@ -133,7 +133,7 @@ def cmd_chart(args) -> int:
     from batchlfd.files import check_output_file
 
     try:
-        out = check_output_file(args.out, "-o")
+        out = check_output_file(args.out, "-o", replace=args.force)
     except BatchLfdError as exc:
         raise UsageError(str(exc)) from None
     plot_fig6(beside([(Path(r).stem, load_results(r)) for r in args.results]), out)
@@ -148,5 +148,6 @@ def add_chart_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser
                    help="stats --out files; several are shown side by side, each by its domain "
                    "(e.g. before and after refine)")  # fmt: skip
     s.add_argument("-o", "--out", required=True, metavar="FIG6.png", help="the PNG to write")
+    s.add_argument("--force", action="store_true", help="replace the PNG if it exists")
     s.set_defaults(func=cmd_chart)
     return s

@@ -125,6 +125,8 @@ class BatchFormScreen(ModalScreen[BatchRequest | None]):
             raise BatchError(f"save to: {save} is a directory; name a .json file in it")
         if save and not Path(save).parent.is_dir():
             raise BatchError(f"save to: no directory {Path(save).parent}")
+        if save and Path(save).exists():  # a results file is never replaced unasked
+            raise BatchError(f"save to: {save} exists already; name another file")
         return BatchRequest(params, save or None)
 
     def action_run(self) -> None:
