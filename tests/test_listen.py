@@ -265,3 +265,28 @@ def test_ctrl_c_ends_the_recording_and_keeps_every_line(tmp_path):
     assert proc.returncode == 130
     assert "300 frames from tcp://127.0.0.1:" in stdout and "interrupted" in stdout
     assert out.read_text().splitlines() == LINES[:301]
+
+
+def test_a_stream_of_no_frame_leaves_no_file(tmp_path):
+    """Stopped before a client came, or a client that sent only a header or bad lines: no
+    file is left (an empty or header-only file blocked the next run, as docs/streaming.md
+    says it should not)."""
+    quiet = tmp_path / "nobody.jsonl"
+    s = Session(quiet, every_s=10.0)
+    time.sleep(0.2)
+    s.listener.stop()
+    s.wait()
+    assert s.summary.ended == "stopped" and not quiet.exists()
+    for name, lines in (("header.jsonl", LINES[:1]), ("bad.jsonl", [LINES[0], "{not json", "[]"])):
+        out = tmp_path / name
+        s = Session(out, every_s=10.0)
+        with s.connect() as sock:
+            sock.sendall(("\n".join(lines) + "\n").encode())
+        s.wait()
+        assert s.summary.frames == 0 and not out.exists(), name
+    kept = tmp_path / "one.jsonl"
+    s = Session(kept, every_s=10.0)
+    with s.connect() as sock:
+        sock.sendall(("\n".join(LINES[:2]) + "\n").encode())
+    s.wait()
+    assert kept.read_text().splitlines() == LINES[:2]

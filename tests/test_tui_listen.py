@@ -144,3 +144,22 @@ def test_stopping_before_a_client_connects_leaves_no_file(session, tmp_path):
 
     asyncio.run(run())
     assert not list(tmp_path.iterdir())
+
+
+def test_quitting_while_listening_with_no_client_leaves_no_file(session, tmp_path):
+    async def run():
+        app = BatchlfdApp(session, record_dir=tmp_path)
+        async with app.run_test(size=(100, 32)) as pilot:
+            await pilot.press("6", "l")
+            app.screen.query_one("#address-input", Input).value = "127.0.0.1:0"
+            await pilot.press("enter")
+            record = app.pane("record")
+            await until(pilot, lambda: record.stream is not None)
+            await pilot.press("ctrl+q")
+        return app
+
+    asyncio.run(run())
+    deadline = time.monotonic() + 10
+    while list(tmp_path.glob("*.jsonl")) and time.monotonic() < deadline:
+        time.sleep(0.05)  # the listening thread ends within its poll period
+    assert list(tmp_path.glob("*.jsonl")) == []

@@ -149,6 +149,15 @@ def parse_address(text: str) -> tuple[str, int]:
     return host.strip("[]") or "0.0.0.0", int(port)
 
 
+def _holds_a_frame(path: Path) -> bool:
+    """Whether a recording file has a line after its header."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            return sum(1 for _, line in zip(range(2), fh, strict=False) if line.strip()) > 1
+    except OSError:
+        return False
+
+
 class Listener:
     """A TCP server for one streamed recording into ``out_path`` (which must not exist unless
     ``overwrite``). Bound on construction, so :attr:`address` gives the port when 0 was asked.
@@ -206,12 +215,21 @@ class Listener:
         self._stop.set()
 
     def record(self) -> ListenSummary:
-        """Accept one connection and record it until it ends (or Ctrl-C, or :meth:`stop`)."""
+        """Accept one connection and record it until it ends (or Ctrl-C, or :meth:`stop`).
+        A recording of no frame leaves no file (no client came, or none of its lines was a
+        frame): an empty or header-only file would only block the next run."""
         summary = ListenSummary(out=str(self.out_path))
         try:
             fh = open(self.out_path, "w" if self.overwrite else "x", encoding="utf-8")  # noqa: SIM115
         except OSError as exc:
             raise RecordingError(f"{self.out_path}: cannot write ({exc.strerror or exc})") from None
+        try:
+            return self._record_into(fh, summary)
+        finally:
+            if not summary.frames and not _holds_a_frame(self.out_path):
+                self.out_path.unlink(missing_ok=True)
+
+    def _record_into(self, fh, summary: ListenSummary) -> ListenSummary:
         with fh:
             try:
                 accepted = self._accept()
