@@ -519,3 +519,32 @@ def test_no_file_named_on_the_command_line_is_replaced_unasked(tmp_path, capsys)
         argv, path, _ = cases[name]
         assert main([*argv, str(path), "--force"]) == 0, name
     assert (tmp_path / "s.jsonl").read_text().startswith('{"format": "batchlfd-demo"')
+
+
+def test_what_the_domain_tab_shows_loads_in_fast_downward_and_names_stay_put(tmp_path, learned):
+    """The Domain & problem tab showed "(domain batchlfd-domain)" beside a problem naming
+    "thesis-goal1-domain" (Fast Downward: exit 31), and a domain read back was written as
+    "batchlfd-domain-domain". Now one rule names them: the tab's pair, from the learned or
+    from a read domain, solves in Fast Downward; pipeline writes its problems beside the
+    domain under the same rule."""
+    import subprocess
+    import sys
+
+    from batchlfd.learn.domain import domain_text, read_domain
+    from batchlfd.tui.session import load_session
+
+    fd = pytest.importorskip("up_fast_downward")
+    driver = Path(fd.__file__).parent / "downward" / "fast-downward.py"
+    assert domain_text(read_domain(learned / "domain.pddl")).splitlines()[0] == \
+        (learned / "domain.pddl").read_text().splitlines()[0]  # fmt: skip
+    for s in (load_session(planner="pyperplan"), load_session(domain=learned / "domain.pddl")):
+        (tmp_path / "d.pddl").write_text(s.domain_text())
+        (tmp_path / "p.pddl").write_text(s.problem_text("goal1"))
+        done = subprocess.run([sys.executable, str(driver), "d.pddl", "p.pddl", "--search",
+                               "astar(blind())"], cwd=tmp_path, capture_output=True, text=True,
+                              timeout=120)  # fmt: skip
+        assert done.returncode == 0 and "Solution found" in done.stdout, done.stdout[-1500:]
+    assert main(["pipeline", "-o", str(tmp_path / "p"), "--planner", "pyperplan"]) == 0
+    name = (tmp_path / "p" / "domain.pddl").read_text().splitlines()[0].split("(domain ")[1].rstrip(")")
+    for goal in ("goal1", "goal2", "goal3"):
+        assert f"(:domain {name})" in (tmp_path / "p" / f"problem-{goal}.pddl").read_text()

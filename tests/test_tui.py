@@ -264,8 +264,10 @@ async def test_domain_file_option(session, tmp_path):
         await pilot.press("3")
         assert "(:action unstack" in app.query_one("#domain-text").pddl_text
         assert "(:goal" in app.query_one("#problem-text").pddl_text
+        goal1 = app.query_one("#problem-text").pddl_text
         await pilot.press("g")
-        assert "thesis-goal2" in app.query_one("#problem-text").pddl_text
+        goal2 = app.query_one("#problem-text").pddl_text
+        assert goal2 != goal1 and "(is_above red green)" in goal2  # goal2: red on green
 
 
 def test_planning_thread_stops_pyperplan_at_its_timeout(session):

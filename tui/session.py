@@ -23,7 +23,7 @@ from batchlfd.errors import ScenarioError
 from batchlfd.learn.domain import build_domain, domain_text, load_actions, read_domain
 from batchlfd.learn.learning import ActionSchema, LearnedDomain
 from batchlfd.pipeline import learn_from_analyses, robot_init_state
-from batchlfd.plan.problem import build_problem, scenario_goal
+from batchlfd.plan.problem import build_problem, problem_name, scenario_goal
 from batchlfd.plan.solve import NO_TIMEOUT_ENGINES, PlanOutcome, deadline_reaches_here, solve
 from batchlfd.plan.workers import PlanWorkers
 from batchlfd.scenario import load_scenario
@@ -97,12 +97,14 @@ class Session:
         return self.goal_atoms[goal]
 
     def problem_text(self, goal: str) -> str:
+        """The problem of `goal` as PDDL, naming the domain as :meth:`domain_text` writes it
+        (a problem's name is its domain's: PDDLWriter refers to the domain by it)."""
         problem = build_problem(
             self.domain,
             self.scenario.cube_names,
             self.init,
             self.goal(goal),
-            name=f"{self.scenario.name}-{goal}",
+            name=problem_name(self.domain),
         )
         return PDDLWriter(problem).get_problem()
 

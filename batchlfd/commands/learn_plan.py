@@ -211,10 +211,13 @@ def print_plan(outcome, title: str) -> None:
 def cmd_pipeline(args) -> int:
     from importlib import resources
 
+    from unified_planning.io import PDDLWriter
+
+    from batchlfd.files import atomic_write_text
     from batchlfd.learn.domain import build_domain, write_domain
     from batchlfd.pipeline import learn_from_files, robot_init_state
     from batchlfd.plan.planner import Planner
-    from batchlfd.plan.problem import scenario_goal
+    from batchlfd.plan.problem import build_problem, problem_name, scenario_goal
     from batchlfd.scenario import load_scenario
 
     out = output_dir(args.output, "-o")
@@ -232,11 +235,24 @@ def cmd_pipeline(args) -> int:
     domain = build_domain(learned.schemas)
     planner = Planner(domain, scenario.cube_names, args.planner, args.timeout)
     console.rule("planning the goals from the robot-side scene")
-    for goal in scenario.goals:
+    written = []
+    for k, goal in enumerate(scenario.goals, 1):
         init = robot_init_state(scenario.for_goal(goal))
-        outcome = planner.plan(init, scenario_goal(scenario, goal))
-        print_plan(outcome, goal)
+        goal_atoms = scenario_goal(scenario, goal)
+        # Each goal's problem beside the domain, so that a validator can check the plans.
+        problem = build_problem(domain, scenario.cube_names, init, goal_atoms, name=problem_name(domain))
+        path = out / f"problem-{_file_part(goal, k)}.pddl"
+        atomic_write_text(path, PDDLWriter(problem).get_problem())
+        written.append(path)
+        print_plan(planner.plan(init, goal_atoms), goal)
+    console.print(escape(f"wrote {', '.join(str(p) for p in written)}"))
     return 0
+
+
+def _file_part(goal: str, k: int) -> str:
+    """A goal's name as part of a file name (goal names are TOML keys: any text)."""
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in goal)
+    return safe if safe and safe == goal else f"{k}-{safe or 'goal'}"
 
 
 def add_parsers(sub) -> None:

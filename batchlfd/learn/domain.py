@@ -272,6 +272,11 @@ def read_domain(path: str | Path) -> Problem:
                           f"({', '.join(TYPE_NAMES)})")  # fmt: skip
     if not problem.actions:
         raise DomainError(f"{path}: the domain has no actions")
+    # One naming rule: PDDLWriter writes a problem named N as "(domain N-domain)", so a domain
+    # read back is named without the suffix; written again, it keeps its name (it grew by
+    # "-domain" each time), and problems built from it name it as it is written.
+    if problem.name.endswith("-domain"):
+        problem.name = problem.name[: -len("-domain")]
     # Make sure every batchlfd fluent exists so problems can state any observed atom.
     types = {t.name: t for t in problem.user_types}
     for t in TYPE_NAMES:
