@@ -474,3 +474,28 @@ def test_a_bag_cut_short_anywhere_is_a_damaged_file_error(tmp_path, goal1, capsy
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and str(cut) in err, err
     assert "internal error" not in err
+
+
+def test_an_exported_bag_keeps_the_recordings_own_start_time(tmp_path, goal1):
+    """Bags started at 1970 (time 0): a recording that knows when its time 0 was
+    (start_unix_s, which import keeps from a bag and the TUI recorder sets) exports its
+    stamps from then, and importing that bag gives the same start and frames back."""
+    from dataclasses import replace as with_
+
+    start = 1_766_400_000.25  # 2025-12-22
+    dated = with_(goal1, meta={**goal1.meta, "start_unix_s": start})
+    path = export_bag(dated, tmp_path / "dated")
+    back = import_bag(path).demo
+    assert back.meta["start_unix_s"] == pytest.approx(start, abs=1e-6)
+    assert np.allclose(back.t_s, goal1.t_s, atol=1e-6)
+    stamps = [t for _, t, _ in _raw_messages(path)]
+    assert min(stamps) >= round(start * 1e9)
+    plain = export_bag(goal1, tmp_path / "plain")  # a synthetic recording has no date
+    assert "start_unix_s" not in goal1.meta and min(t for _, t, _ in _raw_messages(plain)) < 10**12
+
+
+def _raw_messages(bag_dir):
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag_dir], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        return list(reader.messages())

@@ -5,6 +5,7 @@ cube onto what is below (another cube or the table), opens and rises. Frames at 
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ class Recorder:
         self.reset()
 
     def reset(self) -> None:
+        self.started_unix_s = round(time.time(), 3)
         self.cube_pos_m = self.scenario.human_start.positions(self.names).copy()
         self.held = HELD_NONE
         self.hand_pos_m = np.array([0.3, 0.0, self.hover_z()])
@@ -131,7 +133,8 @@ class Recorder:
             held=np.array(held, np.int32),
             cube_pos_m=np.array(cubes),
             cube_quat_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (n, count, 1)),
-            meta={"scenario": self.scenario.name, "generator": "batchlfd tui"},
+            meta={"scenario": self.scenario.name, "generator": "batchlfd tui",
+                  "start_unix_s": self.started_unix_s},
         )
 
 

@@ -116,7 +116,8 @@ def export_bag(
 
     Poses go out in the recording's world frame (``demo.frame.to_world``) as the map names
     them (default: :func:`map_for_recording`); a message's stamp and log time are its frame's
-    time in ns. The hand has no orientation in a recording: it goes out unrotated."""
+    time in ns, counted from the recording's ``start_unix_s`` where it has one (else from
+    1970: a synthetic recording has no date). The hand has no orientation in a recording: it goes out unrotated."""
     from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
     path = Path(path)
@@ -149,7 +150,9 @@ def export_bag(
                     conn[name] = w.add_connection(src.topic, POSE, typestore=msgs.ts)
             if m.held_topic:
                 conn["held"] = w.add_connection(m.held_topic, STRING, typestore=msgs.ts)
-            times_ns = [round(float(t) * 1e9) for t in demo.t_s]
+            # A recording that knows when its time 0 was keeps that date in the bag's stamps.
+            start_ns = round(float(demo.meta.get("start_unix_s", 0.0)) * 1e9)
+            times_ns = [start_ns + round(float(t) * 1e9) for t in demo.t_s]
             w.write(conn["header"], times_ns[0] if times_ns else 0,
                     msgs.cdr(T[STRING](data=json.dumps(header_of(demo)))))  # fmt: skip
             for f, t_ns in enumerate(times_ns):

@@ -106,6 +106,8 @@ def import_bag(
     side, names = m.side, m.cube_names
     meta = dict(header.meta) if header else {}
     meta.update(rate_hz=rate, side=side.name, held_known=m.held_topic is not None, bag=str(path))
+    if origin_ns > 0:  # the bag's own time of the recording's first frame
+        meta["start_unix_s"] = round(origin_ns / 1e9 + float(start), 9)
     held = (_sample_nearest(col.held, at, period) if m.held_topic
             else np.full(count, HELD_UNKNOWN))  # fmt: skip
     demo = Demonstration(

@@ -188,6 +188,10 @@ def parse_header(path: str, lineno: int, text: str) -> Header:
             raise h.fail(f"cubes[{k}].edge_m", f"must be positive, got {edge}")
         names.append(name)
         edges.append(edge)
+    if "start_unix_s" in header:  # when the recording's time 0 was, if the recorder knew it
+        start = h.number(header, "start_unix_s", "start_unix_s")
+        if start < 0:
+            raise h.fail("start_unix_s", f"must not be negative, got {start}")
     return Header(
         rate_hz=rate,
         side=side,
