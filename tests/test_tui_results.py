@@ -269,3 +269,28 @@ def test_work_that_ends_in_the_background_moves_no_focus(session, tmp_path):
     here, outcome, tab = asyncio.run(run())
     assert outcome is not None and outcome.status == "solved"  # it did plan, in the background
     assert here and tab == "tab-record"
+
+
+def test_next_episode_names_the_episode_that_starts_where_the_last_one_ended(session):
+    """A Release starts on the frame its Pick ended: n landed there and the title and the
+    episode list named the Pick."""
+    from tui_support import static_text
+
+    async def run():
+        app = BatchlfdApp(session)
+        async with app.run_test(size=(100, 32)) as pilot:
+            demo = app.pane("demo")
+            eps = demo.analysis.recognition.episodes
+            shared = next(k for k in range(1, len(eps)) if eps[k].start_frame == eps[k - 1].end_frame)
+            seen = [None]  # frame 0: the first episode's start
+            for _ in range(shared):
+                await pilot.press("n")
+                await pilot.pause()
+                seen.append((demo.frame, static_text(app, "#demo-title"),
+                             app.query_one("#episodes").highlighted))  # fmt: skip
+            return eps, shared, seen
+
+    eps, shared, seen = asyncio.run(run())
+    frame, phase, highlighted = seen[shared]
+    assert frame == eps[shared].start_frame
+    assert f"episode {eps[shared].index}: {eps[shared].label()}" in phase and highlighted == shared

@@ -124,10 +124,10 @@ class DemoPane(PlaybackTimer, Vertical, can_focus=True):
                 eps.highlighted = idx
 
     def episode_at(self, frame: int):
-        for e in self.analysis.recognition.episodes:
-            if e.start_frame <= frame <= e.end_frame:
-                return e
-        return None
+        """The episode shown at `frame`: on the frame where one ends and the next starts (a
+        Release starts where its Pick ended), the one that starts there."""
+        here = [e for e in self.analysis.recognition.episodes if e.start_frame <= frame <= e.end_frame]
+        return max(here, key=lambda e: e.start_frame) if here else None
 
     def seek(self, frame: int) -> None:
         """Show ``frame`` (clamped to the recording); playback goes on from there."""
