@@ -28,9 +28,19 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         raise
 
 
+def refuse_special(path: str | Path, error: type[Exception]) -> None:
+    """Raise `error` for a path that exists but is neither a file nor a directory: reading a
+    FIFO blocks until something writes to it, a device never ends."""
+    p = Path(path)
+    if p.exists() and not p.is_file() and not p.is_dir():
+        raise error(f"{path}: not a regular file (a pipe or device)")
+
+
 def read_json_file(path: str | Path, error: type[Exception], what: str):
     """The JSON value in `path`; raises `error` with one line naming the file when it cannot
-    be read, is not UTF-8, is not JSON, or is nested too deeply to be `what`."""
+    be read, is not a regular file, is not UTF-8, is not JSON, or is nested too deeply to be
+    `what`."""
+    refuse_special(path, error)
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except OSError as exc:

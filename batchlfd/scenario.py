@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from batchlfd.errors import ScenarioError
+from batchlfd.files import refuse_special
 from batchlfd.scene import (
     BESIDE_SIDES,
     SIDES,
@@ -65,6 +66,7 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
         )
     if path.is_dir():
         raise ScenarioError(f"{path}: is a directory, not a scenario file")
+    refuse_special(path, ScenarioError)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:

@@ -548,3 +548,31 @@ def test_what_the_domain_tab_shows_loads_in_fast_downward_and_names_stay_put(tmp
     name = (tmp_path / "p" / "domain.pddl").read_text().splitlines()[0].split("(domain ")[1].rstrip(")")
     for goal in ("goal1", "goal2", "goal3"):
         assert f"(:domain {name})" in (tmp_path / "p" / f"problem-{goal}.pddl").read_text()
+
+
+def test_a_pipe_is_refused_at_once_not_read_forever(tmp_path, capsys):
+    """learn on a FIFO with no writer blocked forever; every file a command reads (a
+    recording, a scenario, a domain, a results or actions file) refuses a pipe in one line."""
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    argvs = (
+        ["learn", str(fifo), "-o", str(tmp_path / "o")],
+        ["plan", "--domain", str(fifo), "--goal", "goal1"],
+        ["tui", "--results", str(fifo)],
+        ["stats", "--scenario", str(fifo), "--goal", "goal1", "--worlds", "1"],
+    )
+    for argv in argvs:
+        codes = []
+        t = threading.Thread(target=lambda argv=argv: codes.append(main(argv)), daemon=True)
+        t.start()
+        t.join(30)
+        assert not t.is_alive(), f"{argv[0]} blocked on a pipe"
+        err = capsys.readouterr().err.strip().splitlines()
+        assert codes == [1] and len(err) == 1 and "not a regular file" in err[0], (argv, err)
+
+
+def test_synth_refuses_a_rate_below_a_frame_a_second(tmp_path, capsys):
+    assert main(["synth", "thesis", "--goal", "goal1", "--rate", "1e-300", "-o", str(tmp_path / "s.jsonl")]) == 2
+    assert "at least 1 Hz" in capsys.readouterr().err and not (tmp_path / "s.jsonl").exists()

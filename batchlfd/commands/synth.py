@@ -9,6 +9,7 @@ from batchlfd.commands.common import console, output_file
 from batchlfd.errors import UsageError
 
 MAX_RATE_HZ = 1000.0  # beyond any tracker: a faster rate only multiplies the frames
+MIN_RATE_HZ = 1.0  # below it a person's grasp (0.1 s to debounce) falls between two frames
 
 
 def cmd_synth(args) -> int:
@@ -19,6 +20,8 @@ def cmd_synth(args) -> int:
     out = output_file(args.output, "-o", replace=args.force)
     if args.rate > MAX_RATE_HZ:
         raise UsageError(f"--rate: at most {MAX_RATE_HZ:g} Hz (a tracker's rate), got {args.rate:g}")
+    if args.rate < MIN_RATE_HZ:
+        raise UsageError(f"--rate: at least {MIN_RATE_HZ:g} Hz (a frame a second), got {args.rate:g}")
     scenario = load_scenario(args.scenario)
     if args.goal not in scenario.goals:
         raise UsageError(f"--goal: {scenario.source or scenario.name}: unknown goal {args.goal!r} "

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from batchlfd.errors import RecordingError
+from batchlfd.files import refuse_special
 from batchlfd.reference import HELD_NONE, HELD_UNKNOWN
 from batchlfd.scene import SIDES, SideFrame
 from batchlfd.symbols import cube_name_problem
@@ -84,7 +85,9 @@ def _parse_json(path: str, lineno: int, text: str) -> Any:
 def read_lines(path: str) -> list[tuple[int, str]]:
     """The non-empty lines of a recording with their numbers, split on newlines only (a
     U+2028 inside a JSON string is not a line break). Raises RecordingError for a file that
-    cannot be read or is not UTF-8 text."""
+    cannot be read, is not a regular file (a FIFO would block until something writes to
+    it, a device would never end) or is not UTF-8 text."""
+    refuse_special(path, RecordingError)
     try:
         data = Path(path).read_bytes()
     except IsADirectoryError:

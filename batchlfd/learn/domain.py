@@ -24,7 +24,7 @@ from unified_planning.shortcuts import (
 )
 
 from batchlfd.errors import DomainError
-from batchlfd.files import atomic_write_text, read_json_file
+from batchlfd.files import atomic_write_text, read_json_file, refuse_special
 from batchlfd.learn.schema import ORIGINS, ActionSchema, LiteralSupport, SourceEpisode
 from batchlfd.scene import GRIPPER, TABLE
 from batchlfd.symbols import PREDICATES
@@ -246,6 +246,7 @@ def load_actions(path: str | Path) -> list[ActionSchema]:
 def read_domain(path: str | Path) -> Problem:
     """Parse a PDDL domain with unified-planning and check it speaks our vocabulary."""
     path = Path(path)
+    refuse_special(path, DomainError)
     if not path.is_file():
         raise DomainError(f"{path}: no such domain file")
     try:
