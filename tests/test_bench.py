@@ -259,3 +259,19 @@ def test_recognition_bench_counts_exact_demonstrations_per_cell(capsys):
         assert 0 <= r["exact"] <= r["demos"] == 3
         assert r["wilson_low"] <= r["exact"] / 3 <= r["wilson_high"]
     assert result["exact_recognition"][0]["30 Hz"].endswith("%")
+
+
+def test_bench_predicates_leaves_numpy_out_above_its_limit_and_reports_each_row(capsys):
+    """bench predicates --batches 4000000 printed nothing for minutes: the NumPy reference
+    ran at every size. The CLI has --numpy-max-batch (default 1,000,000) and says each row
+    on stderr as it is measured."""
+    from batchlfd.cli import main
+
+    assert main(["bench", "predicates", "--batches", "500", "3000", "--cubes", "4", "--repeat", "1",
+                 "--no-python", "--numpy-max-batch", "1000", "--format", "json"]) == 0  # fmt: skip
+    out = capsys.readouterr()
+    rows = json.loads(out.out)["rows"]
+    numpy = [r["batch"] for r in rows if r["method"] == "numpy"]
+    assert numpy == [500]
+    progress = [ln for ln in out.err.splitlines() if "configurations x 4 cubes in" in ln]
+    assert len(progress) == len(rows) and "--numpy-max-batch" in out.err

@@ -565,7 +565,7 @@ def test_a_pipe_is_refused_at_once_not_read_forever(tmp_path, capsys):
     )
     for argv in argvs:
         codes = []
-        t = threading.Thread(target=lambda argv=argv: codes.append(main(argv)), daemon=True)
+        t = threading.Thread(target=lambda argv=argv, codes=codes: codes.append(main(argv)), daemon=True)
         t.start()
         t.join(30)
         assert not t.is_alive(), f"{argv[0]} blocked on a pipe"

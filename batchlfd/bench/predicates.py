@@ -25,6 +25,7 @@ import json
 import platform
 import statistics
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -234,6 +235,7 @@ def run_predicate_bench(
     numpy_max_batch: int | None = None,
     seed: int = 0,
     variants=WARP_VARIANTS,
+    progress: Callable[[dict], None] | None = None,
 ) -> list[dict]:
     """Time the three evaluators; one row per (method, batch, cube_count).
 
@@ -243,12 +245,20 @@ def run_predicate_bench(
     rows also carry ``kernel_resources`` (registers and local bytes per launch on CUDA, see
     :func:`launch_resources`). ``variants`` defaults to WARP_VARIANTS; ALL_WARP_VARIANTS adds
     the tile and rows kernels. NumPy is left out for batches above ``numpy_max_batch``
-    (None: never). Raises DeviceError for an absent device.
+    (None: never). ``progress`` hears of each row as it is measured. Raises DeviceError for
+    an absent device.
     """
     from batchlfd.kernels.evaluator import CONFIG_CAPACITIES, resolve_device
 
     device = resolve_device(device)
-    rows: list[dict] = []
+
+    class _Rows(list):
+        def append(self, row: dict) -> None:
+            super().append(row)
+            if progress is not None:
+                progress(row)
+
+    rows: list[dict] = _Rows()
     python_seconds: dict[tuple[int, int], float] = {}  # (cube_count, configs) -> seconds
     for n in cube_counts:
         for batch in batches:
@@ -278,7 +288,7 @@ def run_predicate_bench(
                 note = "" if measured == batch else f"measured on {measured} configs"
                 rows.append(_row("python", "host", batch, n, seconds, note))
             del configs
-    return rows
+    return list(rows)
 
 
 def machine_description(device: str) -> str:

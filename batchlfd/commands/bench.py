@@ -28,9 +28,17 @@ def cmd_bench(args) -> int:
     device = checked_device(args.device)
     machine = bench_predicates.machine_description(device)
     if args.what == "predicates":
+        def row_done(row: dict) -> None:  # a line per row: a large batch takes minutes
+            print(f"  {row['method']} on {row['device']}: {row['batch']:,} configurations x "
+                  f"{row['cube_count']} cubes in {row['seconds'] * 1e3:,.2f} ms", file=sys.stderr,
+                  flush=True)  # fmt: skip
+
+        print(f"NumPy reference up to {args.numpy_max_batch:,} configurations "
+              "(--numpy-max-batch)", file=sys.stderr, flush=True)  # fmt: skip
         rows = bench_predicates.run_predicate_bench(
             device, args.batches, args.cubes, args.repeat, include_python=not args.no_python,
-            variants=bench_predicates.ALL_WARP_VARIANTS,
+            variants=bench_predicates.ALL_WARP_VARIANTS, numpy_max_batch=args.numpy_max_batch,
+            progress=row_done,
         )  # fmt: skip
         if args.format == "json":
             print(json.dumps({"machine": machine, "rows": rows}))
@@ -165,6 +173,9 @@ def add_parsers(sub) -> None:
     )
     s.add_argument("--cubes", type=positive_int, nargs="+", default=[4, 8, 16], help="predicates")
     s.add_argument("--repeat", type=positive_int, default=5, help="predicates")
+    s.add_argument("--numpy-max-batch", type=whole, default=1_000_000,
+                   help="predicates: time the NumPy reference up to this many configurations "
+                   "(default 1,000,000: at 4M and 16 cubes one repeat takes minutes)")  # fmt: skip
     s.add_argument(
         "--no-python", action="store_true", help="predicates: skip the plain Python loop"
     )
