@@ -124,7 +124,8 @@ async def test_cancel_keeps_the_goals_that_finished(session, stand_in_sim):
         assert rollouts.results_path is None  # shown, not saved
         details = str(app.query_one("#run-details", Static).render())
         assert "interrupted, unfinished: goal2" in details
-        assert any("cancelled; kept goal1" in n.message for n in app._notifications)
+        assert any("cancelled; kept goal1 (open-loop and error-handling)" in n.message
+                   for n in app._notifications)  # fmt: skip
         await pilot.press("n")  # the next batch can start
         assert type(app.screen).__name__ == "BatchFormScreen"
 

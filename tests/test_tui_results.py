@@ -294,3 +294,32 @@ def test_next_episode_names_the_episode_that_starts_where_the_last_one_ended(ses
     frame, phase, highlighted = seen[shared]
     assert frame == eps[shared].start_frame
     assert f"episode {eps[shared].index}: {eps[shared].label()}" in phase and highlighted == shared
+
+
+def test_the_screenshot_toast_and_the_cancel_toast_say_plainly_what_happened(session, tmp_path, monkeypatch):
+    import batchlfd.tui.app as app_module
+
+    monkeypatch.setattr(app_module, "user_downloads_path", lambda: tmp_path)
+
+    async def run():
+        app = BatchlfdApp(session)
+        async with app.run_test(size=(100, 32)) as pilot:
+            app.deliver_screenshot("shot.svg")
+            await pilot.pause(0.5)
+            return [n.message for n in app._notifications if n.title == "Screenshot"]
+
+    shots = asyncio.run(run())
+    assert shots == [f"Saved screenshot to {tmp_path / 'shot.svg'}"]
+
+
+def test_the_record_panel_stops_saying_listening_once_the_stream_ended(tmp_path):
+    from batchlfd.demo.listen import ListenSummary
+    from batchlfd.tui.live import LiveEnded, LiveState
+
+    live = LiveState(("127.0.0.1", 5555), tmp_path / "r.jsonl")
+    assert str(live.panel()).startswith("listening on 127.0.0.1:5555 (l stops)")
+    live.take(LiveEnded(ListenSummary(out=str(tmp_path / "r.jsonl"), frames=3, ended="closed"),
+                        tmp_path / "r.jsonl"))  # fmt: skip
+    panel = str(live.panel())
+    assert panel.startswith("listened on 127.0.0.1:5555") and "l stops" not in panel
+    assert "listening" not in panel

@@ -179,7 +179,16 @@ class BatchlfdApp(App):
     def notify(self, message: str, *, title: str = "", severity="information",
                timeout: float | None = None, markup: bool = False) -> None:  # fmt: skip
         """Notifications show file names, cube and goal names as they are: no markup."""
+        if title == "Screenshot" and "[$text-success]" in message:
+            return  # Textual's own toast, in markup: _on_delivery_complete says it plainly
         super().notify(message, title=title, severity=severity, timeout=timeout, markup=markup)
+
+    def _on_delivery_complete(self, event: events.DeliveryComplete) -> None:
+        """A saved screenshot, said in plain text (Textual's own toast carries markup that
+        our plain notifications would show as it is)."""
+        if event.name == "screenshot":
+            where = f" to {event.path}" if event.path is not None else ""
+            self.notify(f"Saved screenshot{where}", title="Screenshot")
 
     def deliver_screenshot(self, filename=None, path=None, time_format=None):
         """Screenshots go to the user's Downloads folder where there is one, else into the

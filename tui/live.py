@@ -106,8 +106,12 @@ class LiveState:
         """Where it listens and records, the client, how it ended, the episodes so far."""
         host, port = self.address
         text = Text()
-        text.append(f"listening on {host}:{port}", "bold")
-        text.append(f" (l stops), recording into {self.path}\n")
+        if self.summary is None and not self.error:
+            text.append(f"listening on {host}:{port}", "bold")
+            text.append(f" (l stops), recording into {self.path}\n")
+        else:  # the stream has ended: it listens no more
+            text.append(f"listened on {host}:{port}", "bold")
+            text.append(f", recorded into {self.path}\n")
         if self.client:
             text.append(self.client + "\n")
         if self.summary is not None:

@@ -170,7 +170,7 @@ class BatchRunner:
             return
         if event.error:
             self.notify(f"not saved: {event.error}", severity="error", title="batch")
-        kept = ", ".join(event.results["goals"]) or "nothing"
+        kept = ", ".join(f"{goal} ({' and '.join(modes)})" for goal, modes in event.results["goals"].items())
         if not event.results["goals"]:
             self.notify("batch cancelled before any goal and mode finished", title="batch")
             return
