@@ -188,6 +188,7 @@ def test_interrupted_stats_reports_the_goals_that_finished(tmp_path, capsys, mon
 
     monkeypatch.setattr(stats, "run_goal", one_goal_then_interrupt)
     monkeypatch.setattr(worlds, "ArmWorlds", lambda *a, **k: object())
+    monkeypatch.setattr(stats, "warm_up", lambda *a, **k: None)  # nothing to compile
     out_file = tmp_path / "r.json"
     argv = ["stats", "--goal", "goal1,goal2,goal3", "--worlds", "2"]
     assert main([*argv, "--format", "json", "--out", str(out_file)]) == 130
@@ -202,3 +203,20 @@ def test_interrupted_stats_reports_the_goals_that_finished(tmp_path, capsys, mon
     assert main(argv) == 130  # the human table of goal1, its header naming what did not run
     out = capsys.readouterr().out
     assert "interrupted, not run: goal2, goal3" in out and "goal1" in out
+
+
+def test_stats_says_it_is_building_and_compiling_before_the_first_rollout(tmp_path, capsys, monkeypatch):
+    """A fresh GPU machine spent minutes compiling before the first rollout, silently:
+    stats says it builds the worlds and compiles (or loads) the kernels, and how long each
+    took, before the rollouts start."""
+    import batchlfd.execute.sim.worlds as worlds
+    import batchlfd.execute.stats as stats
+
+    monkeypatch.setattr(worlds, "ArmWorlds", lambda *a, **k: object())
+    monkeypatch.setattr(stats, "warm_up", lambda *a, **k: None)
+    monkeypatch.setattr(stats, "run_goal", lambda *a, **k: {m: stats.ModeResult(m, 1, 1, 0.0, 1, 0, {}, 1.0, 10, [])
+                                                            for m in ("open-loop", "error-handling")})  # fmt: skip
+    assert main(["stats", "--goal", "goal1", "--worlds", "1", "--format", "json"]) == 0
+    err = capsys.readouterr().err
+    assert "building 1 worlds on cpu; a first run on a machine compiles the kernels" in " ".join(err.split())
+    assert "kernels compiled or loaded in" in err

@@ -315,9 +315,7 @@ def _stats_here(args, scenario, spec, device, config, schemas, planner, batch: _
     with progress:
         for shard in todo:
             if sim is None:
-                from batchlfd.execute.sim.worlds import ArmWorlds
-
-                sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
+                sim = _built_worlds(scenario, slots, device, config, progress.console)
             started = time.time()
             res = stats.run_goal(
                 scenario, shard.goal, schemas, args.worlds, spec, args.seed, device,
@@ -330,6 +328,30 @@ def _stats_here(args, scenario, spec, device, config, schemas, planner, batch: _
             batch.finished(
                 ShardResult(shard, res[shard.mode], started, time.time(), worker_name(device))
             )
+
+
+def _built_worlds(scenario, slots: int, device: str, config, console):
+    """The simulated worlds, built and their kernels compiled (warm_up), each step said as
+    it happens: on a fresh GPU machine the first run spends minutes compiling."""
+    import time
+
+    import warp as wp
+
+    from batchlfd.execute.sim.worlds import ArmWorlds
+    from batchlfd.execute.stats import warm_up
+
+    wp.init()
+    cache = wp.config.kernel_cache_dir or "Warp's kernel cache"
+    console.print(escape(f"building {slots:,} worlds on {device}; a first run on a machine "
+                         f"compiles the kernels (minutes on a GPU), later runs load them from "
+                         f"{cache}"), style="dim")  # fmt: skip
+    t0 = time.perf_counter()
+    sim = ArmWorlds(scenario.edges_m, slots, device=device, config=config)
+    t1 = time.perf_counter()
+    warm_up(sim, scenario, monitor=True)
+    console.print(f"built in {t1 - t0:.1f} s, kernels compiled or loaded in "
+                  f"{time.perf_counter() - t1:.1f} s", style="dim")  # fmt: skip
+    return sim
 
 
 def _stats_on_ray(args, scenario, spec, device, config, schemas, actors, kind, batch: _Batch,
