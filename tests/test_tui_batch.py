@@ -103,6 +103,10 @@ def stand_in_sim(monkeypatch):
 
     monkeypatch.setattr(batch, "run_goal", run_goal)
     monkeypatch.setattr(worlds, "ArmWorlds", lambda *args, **kwargs: object())
+    # The stand-ins live in this process: the batch runs in the worker thread here.
+    from batchlfd.tui.screens.batch_runner import BatchRunner
+
+    monkeypatch.setattr(BatchRunner, "batch_in_process", False)
 
 
 @sync
@@ -224,3 +228,51 @@ def test_snapshot_fig7(snap_compare, session, tmp_path, monkeypatch, size):
     (tmp_path / "times.json").write_text(json.dumps(TIMES))
     app = BatchlfdApp(session, planner_times="times.json")
     assert snap_compare(app, terminal_size=size, press=["4"])
+
+
+@sync
+async def test_a_batch_runs_in_a_process_of_its_own_that_quitting_ends(session):
+    """A CPU batch stepped its worlds in the UI's process: keys took seconds and ctrl+q
+    left a blank terminal for 7-10 s. The batch runs in a child process; quitting says it
+    stops the batch, and the child is gone."""
+    import os
+
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("5", "n")
+        fill_form(app.screen, ["goal3"], worlds="2")
+        await pilot.press("ctrl+r")
+        rollouts = app.pane("rollouts")
+        await wait_until(pilot, lambda: rollouts.batch_pid is not None, 60)
+        pid = rollouts.batch_pid
+        assert pid != os.getpid()
+        os.kill(pid, 0)  # alive
+        await pilot.press("ctrl+q")
+    assert any("stopping the batch" in n.message for n in app._notifications)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("the batch's process outlived the UI")
+
+
+@sync
+async def test_cancelling_the_batchs_process_keeps_the_goals_that_finished(session):
+    app = BatchlfdApp(session)
+    async with app.run_test(size=SIZE) as pilot:
+        await pilot.press("5", "n")
+        fill_form(app.screen, ["goal2", "goal3"], worlds="1")
+        await pilot.press("ctrl+r")
+        rollouts = app.pane("rollouts")
+        rates = app.query_one("#batch-rates", Static)
+        await wait_until(pilot, lambda: "goal2 EH" in str(rates.render()), 180)
+        await pilot.press("x")
+        await wait_until(pilot, lambda: not rollouts.batch_running, 180)
+        await pilot.pause()
+        assert {r.goal for r in rollouts.rows} == {"goal2"}
+        assert any("cancelled; kept goal2 (open-loop and error-handling)" in n.message
+                   for n in app._notifications)  # fmt: skip

@@ -122,6 +122,14 @@ class BatchlfdApp(App):
         self.push_screen(ReplayScreen(replay, self.session.scenario))
         return True
 
+    async def action_quit(self) -> None:
+        """Quit at once; a batch under way is stopped (its process ends) and says so."""
+        rollouts = self.pane("rollouts")
+        if rollouts.batch_running:
+            self.notify("stopping the batch ...", title="batch")
+            rollouts.batch_abandon.set()
+        await super().action_quit()
+
     def on_unmount(self) -> None:
         self.session.close()  # the planner worker process, a plan under way in it included
 

@@ -1,5 +1,6 @@
 """A batch started from the Rollouts pane: ``n`` opens the form, ``run_batch`` runs in a
-worker thread that reports only by messages, a progress bar follows each goal and mode,
+process of its own (``batch_process``: stepping CPU worlds would starve the UI's keys) that a
+worker thread follows and reports by messages only, a progress bar follows each goal and mode,
 each finished (goal, mode)'s rate shows as it comes, ``x`` cancels (the finished runs are
 kept), and the results are shown in the pane when it ends, saved first where the form names
 a file."""
@@ -52,9 +53,15 @@ class BatchRunner:
             super().__init__()
             self.results, self.saved, self.error = results, saved, error
 
+    # The batch runs in a process of its own; False: in the worker thread (tests that stand
+    # in for the simulation in this process).
+    batch_in_process = True
+
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.batch_cancel: threading.Event | None = None  # set while a batch runs
+        self.batch_abandon = threading.Event()  # the UI quits: the batch's process goes at once
+        self.batch_pid: int | None = None  # the batch's process, while one runs
         self.batch_started_s = 0.0
         self.batch_rates: list[Text] = []  # each finished (goal, mode)'s rate
 
@@ -127,7 +134,22 @@ class BatchRunner:
                 raise BatchCancelled
 
         try:
-            results = run_batch(request.params, scenario, schemas, progress, finished)
+            if self.batch_in_process:
+                from batchlfd.tui.batch_process import run_batch_process
+
+                def mode_done(goal: str, mode: str, successes: int, worlds: int) -> None:
+                    self.post_message(self.ModeDone(goal, mode, successes, worlds))
+
+                results = run_batch_process(
+                    request.params, scenario, schemas,
+                    lambda g, m, d, t: progress(g, m, d, t) if not cancel.is_set() else None,
+                    mode_done, cancel, self.batch_abandon,
+                    started=lambda pid: setattr(self, "batch_pid", pid),
+                )  # fmt: skip
+                if results is None:  # the UI is quitting
+                    return
+            else:
+                results = run_batch(request.params, scenario, schemas, progress, finished)
         except BatchLfdError as exc:
             self.post_message(self.Ended(None, None, str(exc)))
             return
@@ -187,5 +209,6 @@ class BatchRunner:
         self.focus_default()
 
     def on_unmount(self) -> None:
-        if self.batch_cancel is not None:  # the app is quitting: stop the batch's thread
+        if self.batch_cancel is not None:  # the app is quitting: stop the batch at once
             self.batch_cancel.set()
+            self.batch_abandon.set()
