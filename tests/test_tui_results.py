@@ -323,3 +323,36 @@ def test_the_record_panel_stops_saying_listening_once_the_stream_ended(tmp_path)
     panel = str(live.panel())
     assert panel.startswith("listened on 127.0.0.1:5555") and "l stops" not in panel
     assert "listening" not in panel
+
+
+@pytest.mark.parametrize("size", [(120, 40), (60, 20), (80, 24), (100, 32)])
+def test_the_side_view_draws_a_tower_without_gaps_or_merged_cubes(size):
+    """The side view drew a gap inside a tower at 120x40 and merged two cubes at 60x20:
+    bottom-up, each cube of a four-cube tower covers its own run of rows, in order, with no
+    empty row between them and none shared."""
+    import numpy as np
+
+    from batchlfd.tui.widgets.scene_view import render_scene
+
+    colors = ["#ff0000", "#00ff00", "#0000ff", "#ffff00"]
+    edges = np.full(4, 0.05)
+    pos = np.array([[0.5, 0.0, 0.025 + 0.05 * k] for k in range(4)])
+    text = render_scene(*size, ["red", "green", "blue", "yellow"], colors, pos, edges,
+                        np.array([0.3, 0.3, 0.3]), False)  # fmt: skip
+    lines = text.plain.split("\n")
+    side_at = lines.index("side view (z up)") + 1
+    side = lines[side_at:-1]  # above the table line
+    col = next(c for c, ch in enumerate(side[-1]) if ch == "█")
+    spans = text.spans
+    offsets = np.cumsum([0] + [len(ln) + 1 for ln in lines])
+
+    def colour(row: int) -> str | None:
+        at = offsets[side_at + row] + col
+        styles = [str(s.style) for s in spans if s.start <= at < s.end]
+        return next((c for c in colors if any(c in s for s in styles)), None)
+
+    bottom_up = [colour(r) for r in range(len(side) - 1, -1, -1)]
+    filled = [c for c in bottom_up if c is not None]
+    assert filled == bottom_up[: len(filled)], bottom_up  # contiguous from the table up
+    order = [c for k, c in enumerate(filled) if k == 0 or filled[k - 1] != c]
+    assert order == colors, bottom_up  # four cubes, each its own rows, in order

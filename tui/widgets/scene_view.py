@@ -59,8 +59,19 @@ def render_scene(
     def row_x(x: float) -> int:
         return round((x - x0) / (x1 - x0) * (top_rows - 1))
 
+    # A side-view row is never taller than the smallest cube: each cube of a tower gets a row
+    # of its own (two cubes in one row merged at 60x20), and its rows span its height with
+    # no row left out between it and the one below (a gap showed inside towers at 120x40).
+    row_h = min(Z_TOP_M / side_rows, float(np.min(edges_m)))
+
     def row_z(z: float) -> int:
-        return side_rows - 1 - int(np.floor(z / Z_TOP_M * side_rows))
+        return side_rows - 1 - int(np.floor(z / row_h))
+
+    def rows_of(z: float, edge: float) -> range:
+        """The side-view rows (top-down indices) a cube centred at height z covers."""
+        lo = max(0, round((z - edge / 2) / row_h))
+        hi = max(lo, round((z + edge / 2) / row_h) - 1)
+        return range(side_rows - 1 - min(hi, side_rows - 1), side_rows - lo)
 
     top = _canvas(top_rows, cols, "·")
     if area_m is not None:
@@ -85,11 +96,11 @@ def render_scene(
                     label if k == cube_w // 2 else "█",
                     f"black on {colors[i]}" if k == cube_w // 2 else style,
                 )
-        rz = row_z(z)
-        for k in range(cube_w):
-            c = c0 + k
-            if 0 <= rz < side_rows and 0 <= c < cols:
-                side[rz][c] = ("█", style)
+        for rz in rows_of(z, float(edges_m[i])):
+            for k in range(cube_w):
+                c = c0 + k
+                if 0 <= rz < side_rows and 0 <= c < cols:
+                    side[rz][c] = ("█", style)
     glyph = HAND_CLOSED if hand_closed else HAND_OPEN
     hand_style = "bold reverse white" if hand_closed else "bold white"
     hx, hy, hz = hand_pos_m
