@@ -39,6 +39,7 @@ class SkillParams:
     pad_outer_m: float
     pad_half_width_m: float
     pad_tip_below_tcp_m: float
+    unwind_at_rad: float
 
 
 @wp.func
@@ -166,21 +167,25 @@ def wrap_pi(a: float) -> float:
 
 
 @wp.func
-def unwound_yaw(yaw: float, pos_a: wp.vec3, q1: float, q6: float, hand_yaw_now: float) -> float:
-    """Of the hand yaws `yaw` + k pi [rad] (one grasp: the pads are symmetric), the one that
-    leaves the flange joint nearest zero. For a hand pointing down, joint 6 = joint 1 - hand
-    yaw; joint 1 turns to the cube's azimuth and the hand turns the short way, so each
-    grasp could otherwise wind joint 6 up, action after action, to its limit (360 degrees on
-    the A0509), where the arm can no longer turn the hand and every Pick fails."""
+def unwound_yaw(yaw: float, pos_a: wp.vec3, q1: float, q6: float, hand_yaw_now: float,
+                unwind_at: float) -> float:  # fmt: skip
+    """`yaw` [rad], unless it would turn the flange joint past `unwind_at` [rad]: then, of the
+    hand yaws `yaw` + k pi (one grasp: the pads are symmetric), the one that leaves it
+    nearest zero. For a hand pointing down, joint 6 = joint 1 - hand yaw; joint 1 turns to
+    the cube's azimuth and the hand turns the short way, so grasp after grasp could wind
+    joint 6 up to its limit (360 degrees on the A0509), where the arm can no longer turn the
+    hand and every Pick fails. (Unwinding at every grasp turned the hand half round more
+    often, and more Stacks failed: an H100 run of 8,192 goal3 rollouts.)"""
     q1_to = wp.atan2(pos_a[1], pos_a[0])
     best = yaw
-    best_q6 = float(1.0e9)
-    for k in range(3):
-        y = yaw + float(k - 1) * wp.pi
-        q6_to = q6 + (q1_to - q1) - wrap_pi(y - hand_yaw_now)
-        if wp.abs(q6_to) < best_q6:
-            best_q6 = wp.abs(q6_to)
-            best = y
+    if wp.abs(q6 + (q1_to - q1) - wrap_pi(yaw - hand_yaw_now)) > unwind_at:
+        best_q6 = float(1.0e9)
+        for k in range(3):
+            y = yaw + float(k - 1) * wp.pi
+            q6_to = q6 + (q1_to - q1) - wrap_pi(y - hand_yaw_now)
+            if wp.abs(q6_to) < best_q6:
+                best_q6 = wp.abs(q6_to)
+                best = y
     return best
 
 
@@ -201,8 +206,8 @@ def grasp_yaw(
     """The hand's yaw [rad] to take cube `a`: square to its faces, the nearest such to the
     arm's azimuth, or a quarter turn from it when only that one brings the pads down beside
     no other cube (a cube against another on its closing axis is taken across the free
-    faces); of the two hand yaws half a turn apart that give that grasp, the one that keeps
-    the flange joint unwound (`unwound_yaw`; `q1`, `q6` the IK's joints 1 and 6 [rad] now,
+    faces); half a turn from that when it would wind the flange joint past
+    ``p.unwind_at_rad`` (`unwound_yaw`; `q1`, `q6` the IK's joints 1 and 6 [rad] now,
     `hand_yaw_now` the hand's yaw now)."""
     azimuth = wp.atan2(pos_a[1], pos_a[0])
     yaw = azimuth + wrap_quarter(yaw_a - azimuth)
@@ -211,7 +216,7 @@ def grasp_yaw(
     free = not pads_blocked(p, body_q, first_cube, cube_count, cube_edge_m, a, pos_a, turned)
     if blocked and free:
         yaw = turned
-    return unwound_yaw(yaw, pos_a, q1, q6, hand_yaw_now)
+    return unwound_yaw(yaw, pos_a, q1, q6, hand_yaw_now, p.unwind_at_rad)
 
 
 @wp.func

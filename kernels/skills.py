@@ -14,8 +14,8 @@ Phases per skill:
 A skill FAILS only when the controller gives up: a waypoint beyond the arm's reach with
 a top-down hand, a bad cube index, a non-finite state, or a phase that overruns its
 duration by `timeout_s` (e.g. IK cannot get there). Cubes slipping is not a failure.
-The hand always points down; its yaw follows the cube's yaw (mod 90 deg), of two such yaws half
-a turn apart the one that keeps the flange joint unwound.
+The hand always points down; its yaw follows the cube's yaw (mod 90 deg), turned half a turn
+where the grasp would otherwise wind the flange joint past three quarters of its range.
 
 Frames: world frame = robot workspace frame, z up, metres; quaternions (x, y, z, w).
 The controller settings (`SkillParams`), the hand and cube geometry and the waypoints that

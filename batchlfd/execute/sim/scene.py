@@ -77,6 +77,9 @@ def skill_params(config: SimConfig) -> skills.SkillParams:
     p.pad_outer_m = float(config.finger_open_m) + arm.PAD_HALF_THICKNESS_M
     p.pad_half_width_m = arm.PAD_HALF_WIDTH_M
     p.pad_tip_below_tcp_m = arm.FINGER_LENGTH_M - arm.TCP_BELOW_PALM_M
+    # A grasp that would turn the flange joint past three quarters of its range takes the
+    # hand yaw half a turn away instead (`unwound_yaw`).
+    p.unwind_at_rad = 0.75 * float(arm.JOINT_LIMIT_RAD[5])
     return p
 
 
