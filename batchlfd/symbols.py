@@ -94,10 +94,16 @@ def out_of_reach(state: State, cubes: Iterable[str]) -> list[str]:
 def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, str]]:
     """What in an observed state the demonstrations never showed, and so no learned action
     starts from: a cube seen resting on nothing (not on the table, not above and touching a
-    cube, not grasped: in the air, or in a hand seen empty), two cubes touching side by side
-    (neither above the other), a cube out of reach. ``(kind, text)`` pairs: the kind names
-    the situation without its cubes, for counting over many worlds."""
+    cube, not grasped: in the air, or in a hand seen empty), a cube in the gripper above
+    another (a Stack that stopped short: the demonstrations only carried a cube clear of
+    all), two cubes touching side by side (neither above the other), a cube out of reach.
+    ``(kind, text)`` pairs: the kind names the situation without its cubes, for counting
+    over many worlds."""
     out = []
+    for c in cubes:
+        if ("is_grasped", (c,)) in state:
+            out += [("held above a cube", f"{c} is held above {o}")
+                    for o in cubes if o != c and ("is_above", (c, o)) in state]  # fmt: skip
     for c in cubes:
         on_something = any(
             ("is_above", (c, o)) in state and ("is_in_touch", (c, o)) in state

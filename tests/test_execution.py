@@ -549,3 +549,18 @@ def test_dead_end_situations_names_each_kind_once_per_cube_or_pair():
         ("out of reach", "blue is out of reach"),
         ("side by side", "red touches green side by side"),
     ]
+
+
+def test_dead_end_situations_names_a_cube_held_above_another():
+    """A Stack that stopped short: blue in the gripper, above red but not touching it. The
+    held cube rests on nothing only when not held; a held cube clear of the others is none."""
+    cubes = ["red", "blue", "green"]
+    state = frozenset({
+        ("is_on_table", ("red", "table")), ("is_reachable", ("red",)),
+        ("is_on_table", ("green", "table")), ("is_reachable", ("green",)),
+        ("is_grasped", ("blue",)), ("is_reachable", ("blue",)),
+        ("is_above", ("blue", "red")),
+    })  # fmt: skip
+    assert dead_end_situations(state, cubes) == [("held above a cube", "blue is held above red")]
+    clear = state - {("is_above", ("blue", "red"))}
+    assert dead_end_situations(clear, cubes) == []
