@@ -31,3 +31,7 @@ class DeviceError(BatchLfdError):
 
 class UsageError(BatchLfdError):
     """A command-line argument has a value the command cannot use (exit code 2)."""
+
+
+class RobotError(BatchLfdError):
+    """A robot table or its description is missing, malformed or unusable for the skills."""

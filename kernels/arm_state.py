@@ -33,7 +33,7 @@ def observe_hand_kernel(
     # Model:
     bodies_per_world: int,
     hand_body: int,
-    tcp_offset_m: wp.vec3,
+    tcp_xform: wp.transform,
     finger_coord: int,
     coords_per_world: int,
     cube_body_start: int,
@@ -61,8 +61,8 @@ def observe_hand_kernel(
     """
     world = wp.tid()
     base = world * bodies_per_world
-    hand = body_q_in[base + hand_body]
-    tcp = wp.transform_point(hand, tcp_offset_m)
+    tool = wp.transform_multiply(body_q_in[base + hand_body], tcp_xform)
+    tcp = wp.transform_get_translation(tool)
     hand_pos_out[world] = tcp
     closed = finger_target_in[world] < closed_below_m
     hand_closed_out[world] = 0
@@ -85,7 +85,7 @@ def observe_hand_kernel(
     held = int(-1)  # noqa: RUF046, UP018 (Warp: mutated inside the loop)
     nearest = float(1.0e9)  # noqa: UP018 (Warp: mutated inside the loop)
     if closed and finite == 1:
-        rot_inv = wp.quat_inverse(wp.transform_get_rotation(hand))
+        rot_inv = wp.quat_inverse(wp.transform_get_rotation(tool))
         for c in range(cube_count):
             p = wp.transform_get_translation(body_q_in[base + cube_body_start + c])
             local = wp.quat_rotate(rot_inv, p - tcp)
@@ -176,7 +176,7 @@ def reset_targets_kernel(
     # Model:
     bodies_per_world: int,
     hand_body: int,
-    tcp_offset_m: wp.vec3,
+    tcp_xform: wp.transform,
     # Data in:
     worlds_in: wp.array[wp.int32],
     body_q_in: wp.array[wp.transform],
@@ -186,7 +186,7 @@ def reset_targets_kernel(
 ):
     """After forward kinematics of reset worlds: hold the TCP where it is (one thread a world)."""
     world = worlds_in[wp.tid()]
-    hand = body_q_in[world * bodies_per_world + hand_body]
-    q = wp.transform_get_rotation(hand)
-    tcp_target_out[world] = wp.transform_point(hand, tcp_offset_m)
+    tool = wp.transform_multiply(body_q_in[world * bodies_per_world + hand_body], tcp_xform)
+    q = wp.transform_get_rotation(tool)
+    tcp_target_out[world] = wp.transform_get_translation(tool)
     rot_target_out[world] = wp.vec4(q[0], q[1], q[2], q[3])

@@ -40,6 +40,8 @@ class SkillParams:
     pad_half_width_m: float
     pad_tip_below_tcp_m: float
     unwind_at_rad: float
+    yaw_coord: int  # the base-yaw joint's coordinate in the IK's joint_q
+    flange_coord: int  # ... and the flange joint's
 
 
 @wp.func

@@ -104,7 +104,7 @@ def start_skill_kernel(
     # Model:
     bodies_per_world: int,
     hand_body: int,
-    tcp_offset_m: wp.vec3,
+    tcp_xform: wp.transform,
     # Data in:
     kind_in: wp.array[wp.int32],
     cube_a_in: wp.array[wp.int32],
@@ -127,7 +127,7 @@ def start_skill_kernel(
     kind = kind_in[world]
     if kind == SkillKind.NONE:
         return
-    hand = body_q_in[world * bodies_per_world + hand_body]
+    tool = wp.transform_multiply(body_q_in[world * bodies_per_world + hand_body], tcp_xform)
     skill_kind_out[world] = kind
     skill_status_out[world] = SkillStatus.RUNNING
     if kind == SkillKind.PICK or kind == SkillKind.UNSTACK:
@@ -138,8 +138,8 @@ def start_skill_kernel(
     cube_a_out[world] = cube_a_in[world]
     cube_b_out[world] = cube_b_in[world]
     place_xy_out[world] = place_xy_in[world]
-    start_pos_out[world] = wp.transform_point(hand, tcp_offset_m)
-    start_rot_out[world] = wp.transform_get_rotation(hand)
+    start_pos_out[world] = wp.transform_get_translation(tool)
+    start_rot_out[world] = wp.transform_get_rotation(tool)
 
 
 @wp.func
@@ -164,7 +164,7 @@ def phase_target(
     """The TCP waypoint [m] and hand orientation of `phase`; Close and Open stay at the pose
     the phase began with (`start_pos`, `start_rot`). `place` is where the held cube's centre
     goes (`place_pose`) and `offset` its centre seen from the TCP (`held_offset`); `q1`, `q6`
-    the IK's joints 1 and 6 [rad] (the grasp keeps joint 6 unwound)."""
+    the IK's base-yaw and flange joints [rad] (the grasp keeps the flange joint unwound)."""
     target = start_pos
     target_rot = start_rot
     if phase == SkillPhase.APPROACH:
@@ -256,7 +256,7 @@ def skill_step_kernel(
     params: SkillParams,
     bodies_per_world: int,
     hand_body: int,
-    tcp_offset_m: wp.vec3,
+    tcp_xform: wp.transform,
     cube_body_start: int,
     cube_count: int,
     cube_edge_m: wp.array[float],
@@ -290,8 +290,8 @@ def skill_step_kernel(
 
     base = world * bodies_per_world
     first_cube = base + cube_body_start
-    hand = body_q_in[base + hand_body]
-    tcp = wp.transform_point(hand, tcp_offset_m)
+    tool = wp.transform_multiply(body_q_in[base + hand_body], tcp_xform)
+    tcp = wp.transform_get_translation(tool)
     kind = skill_kind_in[world]
     a = cube_a_in[world]
     b = cube_b_in[world]
@@ -327,11 +327,12 @@ def skill_step_kernel(
     if holds:
         place, place_rot = place_pose(
             params, kind == SkillKind.STACK, body_q_in, first_cube, b, cube_edge_m, edge_a, yaw_a,
-            wp.transform_get_rotation(hand), start_rot, place_xy_in[world], place_offset_in[world],
+            wp.transform_get_rotation(tool), start_rot, place_xy_in[world], place_offset_in[world],
         )  # fmt: skip
     target, target_rot = phase_target(
         phase, params, body_q_in, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a,
-        place, place_rot, offset, start_pos, start_rot, ik_q_in[world, 0], ik_q_in[world, 5],
+        place, place_rot, offset, start_pos, start_rot, ik_q_in[world, params.yaw_coord],
+        ik_q_in[world, params.flange_coord],
     )  # fmt: skip
     duration = phase_duration(phase, params)
     if phase == SkillPhase.DESCEND:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from batchlfd.execute.sim import ArmWorlds, SimError, SkillKind, SkillStatus
-from batchlfd.execute.sim.arm import TCP_FROM_WRIST_M, home_joint_q
 from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
+from batchlfd.execute.sim.robot import home_joint_q, load_robot
 
 EDGE_M = 0.05
 RED, BLUE, GREEN, YELLOW = range(4)
@@ -45,13 +45,16 @@ def run_skill(worlds: ArmWorlds, kind: SkillKind, a: int, b: int = -1, xy=(0.0, 
 # -- fast ---------------------------------------------------------------------------------
 
 
-def test_home_pose_is_reached_in_closed_form():
-    q = home_joint_q((0.35, 0.0, 0.30))
+def test_home_pose_points_the_hand_down_and_refuses_what_is_out_of_reach():
+    from batchlfd.errors import RobotError
+
+    a0509 = load_robot("a0509")
+    q = home_joint_q(a0509, (0.35, 0.0, 0.30))
     assert q.shape == (6,)
-    # the hand points down: pitch joints sum to pi
-    assert q[1] + q[2] + q[4] == pytest.approx(np.pi, abs=1e-5)
-    with pytest.raises(ValueError, match="reach"):
-        home_joint_q((0.95, 0.0, 0.0 - TCP_FROM_WRIST_M))
+    # the A0509's hand points down when its pitch joints sum to pi (a spherical wrist)
+    assert q[1] + q[2] + q[4] == pytest.approx(np.pi, abs=1e-4)
+    with pytest.raises(RobotError, match="out of a0509's reach"):
+        home_joint_q(a0509, (0.95, 0.0, -0.186))
 
 
 def test_reset_and_observe_give_the_requested_scene(worlds: ArmWorlds):
@@ -593,7 +596,6 @@ def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
     world's, fingers commanded closed and stopped at 50 mm by 50 mm cubes."""
     import warp as wp
 
-    from batchlfd.execute.sim.arm import PAD_HALF_WIDTH_M
     from batchlfd.kernels import arm_state
 
     n = len(cube_xy)
@@ -602,8 +604,8 @@ def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
         outs = [wp.zeros(1, dtype=wp.vec3)] + [wp.zeros(1, dtype=wp.int32) for _ in range(3)]
         wp.launch(
             arm_state.observe_hand_kernel, dim=1,
-            inputs=[1 + n, 0, wp.vec3(0.0), 0, 2, 1, n, wp.full(n, 0.05, dtype=float), 0.02,
-                    PAD_HALF_WIDTH_M, wp.array(np.array(poses, np.float32), dtype=wp.transform),
+            inputs=[1 + n, 0, wp.transform_identity(), 0, 2, 1, n, wp.full(n, 0.05, dtype=float),
+                    0.02, 0.02, wp.array(np.array(poses, np.float32), dtype=wp.transform),
                     wp.array([0.025, 0.025], dtype=float), wp.array([0.0], dtype=float)],
             outputs=outs,
         )  # fmt: skip

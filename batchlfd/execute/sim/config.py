@@ -94,6 +94,8 @@ class SimConfig:
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
+    # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
+    robot: str = "a0509"
 
     def __post_init__(self) -> None:
         # The phase machine divides by these: a zero would stall a phase, not fail it.

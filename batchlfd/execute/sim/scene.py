@@ -1,5 +1,6 @@
-"""What one world holds: the arm, a table whose top is z = 0 and the cubes as free bodies;
-and the controller built over it (the phase machine's parameters, IK over one arm).
+"""What one world holds: the robot (from its description), a table whose top is z = 0 and the
+cubes as free bodies; and the controller built over it (the phase machine's parameters, IK
+over one arm).
 
 Grasping is by friction only (condim 4 on pads and cubes, pad friction 1.5, ~20 N grip
 from the finger position drives); there is no weld or attachment assist.
@@ -10,7 +11,7 @@ import newton.ik as ik
 import numpy as np
 import warp as wp
 
-from batchlfd.execute.sim import arm
+from batchlfd.execute.sim import robot
 from batchlfd.execute.sim.config import SimConfig
 from batchlfd.kernels import skills
 
@@ -25,13 +26,14 @@ def default_cube_pos(cube_edges_m: np.ndarray, world_count: int) -> np.ndarray:
 
 
 def build_template(
-    config: SimConfig, home_q: np.ndarray, cube_edges_m: np.ndarray
-) -> tuple[newton.ModelBuilder, arm.ArmLayout]:
-    """One world: the arm at `home_q` (6,) [rad], the table, and a cube of each edge in
-    `cube_edges_m` (cube_count,) [m] at `default_cube_pos`."""
+    config: SimConfig, spec: robot.RobotSpec, home_q: np.ndarray, cube_edges_m: np.ndarray
+) -> tuple[newton.ModelBuilder, robot.ArmLayout]:
+    """One world: the robot `spec` at `home_q` (arm joints) [rad], the table, and a cube of
+    each edge in `cube_edges_m` (cube_count,) [m] at `default_cube_pos`."""
     builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
-    layout = arm.add_arm(builder, home_q, config.finger_open_m)
+    layout = robot.add_robot(builder, spec, home_q, config.finger_open_m)
+    robot.check_gripper(spec, layout, config.finger_open_m, cube_edges_m)
     table_cfg = newton.ModelBuilder.ShapeConfig(mu=config.cube_friction)
     builder.add_shape_box(
         -1,
@@ -52,13 +54,13 @@ def build_template(
         )
         h = 0.5 * float(e)
         shape = builder.add_shape_box(body, hx=h, hy=h, hz=h, cfg=cube_cfg, label=f"cube_{i}")
-        arm.set_condim(builder, shape, 4)
+        robot.set_condim(builder, shape, 4)
     return builder, layout
 
 
-def skill_params(config: SimConfig) -> skills.SkillParams:
+def skill_params(config: SimConfig, layout: robot.ArmLayout) -> skills.SkillParams:
     """The phase machine's parameters: `config`'s heights, tolerances and durations, and the
-    arm's geometry and reach."""
+    robot's geometry and reach (`layout`)."""
     p = skills.SkillParams()
     for name in (
         "approach_height_m", "lift_height_m", "retract_height_m", "place_clearance_m",
@@ -68,37 +70,40 @@ def skill_params(config: SimConfig) -> skills.SkillParams:
     ):  # fmt: skip
         setattr(p, name, float(getattr(config, name)))
     p.frame_dt_s = config.frame_dt_s
-    p.shoulder_height_m = arm.SHOULDER_HEIGHT_M
-    p.tcp_from_wrist_m = arm.TCP_FROM_WRIST_M
-    p.reach_m = arm.UPPER_ARM_M + arm.FOREARM_M - config.reach_margin_m
+    p.shoulder_height_m = layout.shoulder_height_m
+    p.tcp_from_wrist_m = layout.tcp_from_wrist_m
+    p.reach_m = layout.upper_arm_m + layout.forearm_m - config.reach_margin_m
     p.carry_x_m, p.carry_y_m = (float(v) for v in config.carry_xy_m)
     # The finger pads' extent around the TCP, for choosing a grasp whose pads come down
     # beside no other cube (`grasp_yaw`).
-    p.pad_outer_m = float(config.finger_open_m) + arm.PAD_HALF_THICKNESS_M
-    p.pad_half_width_m = arm.PAD_HALF_WIDTH_M
-    p.pad_tip_below_tcp_m = arm.FINGER_LENGTH_M - arm.TCP_BELOW_PALM_M
+    p.pad_outer_m = float(config.finger_open_m) + layout.pad_centre_m
+    p.pad_half_width_m = layout.pad_half_width_m
+    p.pad_tip_below_tcp_m = layout.pad_tip_below_tcp_m
     # A grasp that would turn the flange joint past three quarters of its range takes the
     # hand yaw half a turn away instead (`unwound_yaw`).
-    p.unwind_at_rad = 0.75 * float(arm.JOINT_LIMIT_RAD[5])
+    f = layout.flange_coord
+    p.unwind_at_rad = 0.75 * min(-layout.joint_lower[f], layout.joint_upper[f])
+    p.yaw_coord = layout.yaw_coord
+    p.flange_coord = f
     return p
 
 
 def build_ik(
     config: SimConfig,
+    spec: robot.RobotSpec,
     home_q: np.ndarray,
-    layout: arm.ArmLayout,
+    layout: robot.ArmLayout,
     world_count: int,
     device: str,
-    tcp_offset: wp.vec3,
     tcp_target: wp.array,
     rot_target: wp.array,
 ) -> tuple[newton.Model, ik.IKSolver]:
     """A one-arm model and a Levenberg-Marquardt IK solver (analytic Jacobian) over it with
     one problem per world: the TCP at `tcp_target` (world_count,) vec3 [m] with the hand at
-    `rot_target` (world_count,) vec4 xyzw, within the joint limits."""
+    `rot_target` (world_count,) vec4 xyzw (the tool frame's), within the joint limits."""
     arm_builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(arm_builder)
-    arm.add_arm(arm_builder, home_q, config.finger_open_m)
+    robot.add_robot(arm_builder, spec, home_q, config.finger_open_m)
     arm_model = arm_builder.finalize(device=device)
     n = layout.coord_count
     # Limits of the one-arm model: IKSolver applies them to every problem (tiling them
@@ -106,8 +111,8 @@ def build_ik(
     lower = arm_model.joint_limit_lower.numpy()[:n]
     upper = arm_model.joint_limit_upper.numpy()[:n]
     objectives = [
-        ik.IKObjectivePosition(layout.hand_body, tcp_offset, tcp_target),
-        ik.IKObjectiveRotation(layout.hand_body, wp.quat_identity(), rot_target),
+        ik.IKObjectivePosition(layout.hand_body, wp.vec3(*layout.tcp_offset_m), tcp_target),
+        ik.IKObjectiveRotation(layout.hand_body, wp.quat(*layout.tool_rot_xyzw), rot_target),
         ik.IKObjectiveJointLimit(
             wp.array(lower, dtype=wp.float32, device=device),
             wp.array(upper, dtype=wp.float32, device=device),

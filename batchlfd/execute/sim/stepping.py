@@ -112,7 +112,7 @@ class FrameStepping:
             skills.skill_step_kernel,
             dim=self.world_count,
             inputs=[
-                self.params, self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
+                self.params, self.bodies_per_world, self.layout.hand_body, self.tcp_xform,
                 self.cube_body_start, self.cube_count, self.cube_edges, self.state_0.body_q,
                 self.skill_kind, self.cube_a, self.cube_b, self.place_xy, self.fault,
                 self.place_offset_m, self.ik_joint_q,
@@ -132,7 +132,7 @@ class FrameStepping:
             dim=(self.world_count, self.layout.coord_count),
             inputs=[
                 self.coords_per_world,
-                self.layout.coord_count - 2,
+                self.layout.arm_coord_count,
                 self.ik_joint_q,
                 self.finger_target,
             ],

@@ -1,7 +1,7 @@
 """Many Newton worlds of one arm + table + cubes, executing skills in batch.
 
 `ArmWorlds` builds one Newton model with `world_count` replicated worlds (the world of
-`batchlfd.execute.sim.scene`: the arm of `batchlfd.execute.sim.arm`, a static table whose top
+`batchlfd.execute.sim.scene`: the robot its description gives (`batchlfd.execute.sim.robot`), a table whose top
 is z = 0, the cubes as free bodies), and runs each world's skill through the phase machine of
 `batchlfd.kernels.skills`, batched IK (`newton.ik`, Levenberg-Marquardt, analytic Jacobian) to
 joint targets, and MuJoCo position actuators, stepped by one of the solvers of
@@ -9,13 +9,13 @@ joint targets, and MuJoCo position actuators, stepped by one of the solvers of
 base at the origin); quaternions (x, y, z, w). Settings: `batchlfd.execute.sim.config`.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import newton
 import numpy as np
 import warp as wp
 
-from batchlfd.execute.sim import arm, scene
+from batchlfd.execute.sim import robot, scene
 from batchlfd.execute.sim.config import NOSLIP_MUJOCO_C, SOLVERS, SimConfig, SimError
 from batchlfd.execute.sim.solvers import WorldSolvers, batched_solver, solver_options
 from batchlfd.execute.sim.stepping import FrameStepping
@@ -58,7 +58,8 @@ def world_indices(worlds, world_count: int, what: str) -> np.ndarray:
 
 
 class ArmWorlds(FrameStepping):
-    """`world_count` worlds, each an A0509-class arm with gripper, a table and cubes.
+    """`world_count` worlds, each the robot `config.robot` (a shipped name or a robot table;
+    `batchlfd.execute.sim.robot`), a table and cubes.
 
     cube_edges_m: (cube_count,) edge length of each cube [m], same in every world.
     """
@@ -86,14 +87,17 @@ class ArmWorlds(FrameStepping):
         if solver == "auto":
             solver = "mujoco_warp" if self.is_cuda else "mujoco_cpu"
         self.solver_name = solver
+        self.robot = robot.load_robot(config.robot)
+        if self.robot.carry_xy_m is not None:
+            config = replace(config, carry_xy_m=self.robot.carry_xy_m)
         self.config = config
         self.world_count = int(world_count)
         self.cube_count = int(edges.size)
         self.cube_edges_m = edges
         self.step_count = 0
 
-        self._home_q = arm.home_joint_q(config.home_tcp_m)
-        template, self.layout = scene.build_template(config, self._home_q, edges)
+        self._home_q = robot.home_joint_q(self.robot, config.home_tcp_m)
+        template, self.layout = scene.build_template(config, self.robot, self._home_q, edges)
         batch = newton.ModelBuilder()
         newton.solvers.SolverMuJoCo.register_custom_attributes(batch)
         batch.replicate(template, self.world_count)
@@ -168,9 +172,9 @@ class ArmWorlds(FrameStepping):
 
     def _setup_controller(self) -> None:
         c = self.config
-        self.params = scene.skill_params(c)
+        self.params = scene.skill_params(c, self.layout)
         w, d = self.world_count, self.device
-        self.tcp_offset = wp.vec3(*self.layout.tcp_offset_m)
+        self.tcp_xform = self.layout.tcp_xform  # the tool frame in the hand's
         self.cube_edges = wp.array(self.cube_edges_m, dtype=float, device=d)
         home = np.concatenate([self._home_q, [c.finger_open_m] * 2]).astype(np.float32)
         self._arm_q_wp = wp.array(home, dtype=float, device=d)  # arm coordinates at reset
@@ -202,8 +206,8 @@ class ArmWorlds(FrameStepping):
             (self.world_count, self.layout.coord_count), dtype=float, device=self.device
         )
         self.arm_model, self.ik_solver = scene.build_ik(
-            self.config, self._home_q, self.layout, self.world_count, self.device,
-            self.tcp_offset, self.tcp_target, self.rot_target,
+            self.config, self.robot, self._home_q, self.layout, self.world_count, self.device,
+            self.tcp_target, self.rot_target,
         )  # fmt: skip
 
     # -- public interface -------------------------------------------------------------------
@@ -271,7 +275,7 @@ class ArmWorlds(FrameStepping):
         wp.launch(
             arm_state.reset_targets_kernel,
             dim=k,
-            inputs=[self.bodies_per_world, self.layout.hand_body, self.tcp_offset, idx_wp,
+            inputs=[self.bodies_per_world, self.layout.hand_body, self.tcp_xform, idx_wp,
                     self.state_0.body_q],
             outputs=[self.tcp_target, self.rot_target],
             device=d,
@@ -332,7 +336,7 @@ class ArmWorlds(FrameStepping):
             skills.start_skill_kernel,
             dim=w,
             inputs=[
-                self.bodies_per_world, self.layout.hand_body, self.tcp_offset,
+                self.bodies_per_world, self.layout.hand_body, self.tcp_xform,
                 wp.array(kind, dtype=wp.int32, device=d), wp.array(a, dtype=wp.int32, device=d),
                 wp.array(b, dtype=wp.int32, device=d), wp.array(xy, dtype=wp.vec2, device=d),
                 self.state_0.body_q,
@@ -351,9 +355,9 @@ class ArmWorlds(FrameStepping):
             arm_state.observe_hand_kernel,
             dim=self.world_count,
             inputs=[
-                self.bodies_per_world, self.layout.hand_body, self.tcp_offset, self.layout.coord_count - 2,
+                self.bodies_per_world, self.layout.hand_body, self.tcp_xform, self.layout.arm_coord_count,
                 self.coords_per_world, self.cube_body_start, self.cube_count, self.cube_edges,
-                0.5 * (self.config.finger_open_m + self.config.finger_closed_m), arm.PAD_HALF_WIDTH_M,
+                0.5 * (self.config.finger_open_m + self.config.finger_closed_m), self.layout.pad_half_width_m,
                 self.state_0.body_q, self.state_0.joint_q, self.finger_target,
             ],
             outputs=[self._hand_pos, self._hand_closed, self._held, self._finite],
