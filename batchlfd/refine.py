@@ -113,7 +113,8 @@ def refine(
               for s in practised]  # fmt: skip
     report = (lambda d, t: progress("practice", d, t)) if progress else None
     trials = practise(scenes, schemas, names, scenario.edges_m, scenario.robot.base_m, device,
-                      seed, settings, planner, dt_ms=dt_ms, progress=report)  # fmt: skip
+                      seed, settings, planner, dt_ms=dt_ms, progress=report,
+                      robot=scenario.robot.description)  # fmt: skip
     refined, warnings = merge([*schemas, *practice_episodes(trials, names, mode)], practice=settings)
     refined = _sound(refined, schemas, warnings)
     closures = _closures(situations, refined, trials, schemas, names, planner)
@@ -265,7 +266,8 @@ def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
                     c.situation.arrangement.quats(names)) for c in todo]  # fmt: skip
     report = (lambda d, t: progress("verify", d, t)) if progress else None
     reached = run_scenes(scenes, refined, names, scenario.edges_m, scenario.robot.base_m, device,
-                         seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report)  # fmt: skip
+                         seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report,
+                         robot=scenario.robot.description)  # fmt: skip
     by_name = {c.situation.name: c for c in todo}
     out = []
     for c in closures:

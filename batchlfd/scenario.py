@@ -13,8 +13,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from batchlfd.errors import ScenarioError
+from batchlfd.errors import RobotError, ScenarioError
 from batchlfd.files import refuse_special
+from batchlfd.robots import DEFAULT_ROBOT, load_robot, shipped_robots
 from batchlfd.scene import (
     BESIDE_SIDES,
     SIDES,
@@ -159,7 +160,7 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     r.only(meta, ("name", "description"), "scenario")
     name = r.string(meta, "name", "scenario.name", default=Path(label).stem)
     table = _parse_table(r, data)
-    robot = _parse_robot(r, data)
+    robot = _parse_robot(r, data, source or None)
     sides = _parse_sides(r, data, table)
     cubes = _parse_cubes(r, data)
     cube_edges = {c.name: c.edge_m for c in cubes}
@@ -237,17 +238,36 @@ def _parse_table(r: TomlReader, data: dict) -> Table:
     return table
 
 
-def _parse_robot(r: TomlReader, data: dict) -> Robot:
+def _parse_robot(r: TomlReader, data: dict, source: str | None = None) -> Robot:
     rob = r.table(data, "robot", "robot")
-    r.only(rob, ("model", "base_m", "reach_m"), "robot")
+    r.only(rob, ("model", "base_m", "reach_m", "description"), "robot")
+    description = r.string(rob, "description", "robot.description", default=DEFAULT_ROBOT)
+    if description not in shipped_robots() and source is not None:
+        p = Path(description)
+        description = str(p if p.is_absolute() else Path(source).parent / p)
+    try:
+        spec = load_robot(description)
+    except RobotError as exc:
+        raise r.fail("robot.description", str(exc)) from None
     robot = Robot(
-        model=r.string(rob, "model", "robot.model", default="Doosan A0509"),
+        model=r.string(rob, "model", "robot.model", default=spec.model),
         base_m=r.vector(rob, "base_m", "robot.base_m", 3, default=(0.0, 0.0, 0.0)),  # type: ignore[arg-type]
         reach_m=r.number(rob, "reach_m", "robot.reach_m", default=0.9),
+        description=description,
     )
     if robot.reach_m <= 0:
         raise r.fail("robot.reach_m", f"must be positive, got {robot.reach_m}")
     return robot
+
+
+def with_robot(scenario: Scenario, name_or_path: str | None) -> Scenario:
+    """`scenario` with the robot `name_or_path` (a shipped name or a robot table: ``--robot``)
+    in place of its own; unchanged for None. RobotError when there is no such robot."""
+    if not name_or_path:
+        return scenario
+    spec = load_robot(name_or_path)
+    robot = replace(scenario.robot, description=name_or_path, model=spec.model)
+    return replace(scenario, robot=robot)
 
 
 def _parse_sides(r: TomlReader, data: dict, table: Table) -> dict[str, SideFrame]:

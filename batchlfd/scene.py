@@ -46,11 +46,13 @@ class Table:
 
 @dataclass(frozen=True)
 class Robot:
-    """A Doosan A0509-class arm mounted at ``base_m`` in the robot-side frame."""
+    """The robot mounted at ``base_m`` in the robot-side frame; ``description`` is a shipped
+    robot's name or the path of its robot table (`batchlfd.robots`)."""
 
     model: str = "Doosan A0509"
     base_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     reach_m: float = 0.9
+    description: str = "a0509"
 
 
 @dataclass(frozen=True)

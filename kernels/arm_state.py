@@ -13,19 +13,27 @@ def write_joint_targets_kernel(
     # Model:
     coords_per_world: int,
     arm_coord_count: int,
+    velocity_limit: wp.array[float],
+    frame_dt: float,
     # Data in:
     ik_joint_q_in: wp.array2d[float],
     finger_target_in: wp.array[float],
     # Data out:
     joint_target_q_out: wp.array[float],
 ):
-    """Joint position targets per world: IK solution for the arm, finger opening [m]."""
+    """Joint position targets per world: IK solution for the arm, finger opening [m], each
+    moving at most its joint's `velocity_limit` [rad/s, m/s] (the description's) per control
+    frame of `frame_dt` [s] from the target before."""
     world, j = wp.tid()
     value = ik_joint_q_in[world, j]
     if j >= arm_coord_count:
         value = finger_target_in[world]
     if wp.isfinite(value):
-        joint_target_q_out[world * coords_per_world + j] = value
+        i = world * coords_per_world + j
+        step = velocity_limit[j] * frame_dt
+        joint_target_q_out[i] = joint_target_q_out[i] + wp.clamp(
+            value - joint_target_q_out[i], -step, step
+        )
 
 
 @wp.kernel(enable_backward=False)

@@ -246,6 +246,7 @@ def make_app(
     planner_times: str | Path | None = None,
     replay: str | Path | None = None,
     request: str | None = None,
+    robot: str | None = None,
 ) -> BatchlfdApp:
     """Load and learn everything (the slow part, before the UI starts) and build the app.
     ``demos``: exactly these recordings (None: the shipped ones); ``record_dir``: where the
@@ -253,7 +254,8 @@ def make_app(
     save); ``planner_times``: a ``batchlfd bench planner`` JSON, shown as Fig. 7 on the Plan
     screen (None: the screen offers to open one, key t); ``replay``: a pose replay file
     (``batchlfd stats`` with replays), opened in the replay view over the tabs; ``request``:
-    a request of the scenario (``refine``'s requests.toml) whose scene both sides start from."""
-    session = load_session(scenario, demos, domain, planner, request)
+    a request of the scenario (``refine``'s requests.toml) whose scene both sides start from;
+    ``robot``: the robot the UI's batches run instead of the scenario's."""
+    session = load_session(scenario, demos, domain, planner, request, robot)
     path = str(results) if results is not None else None
     return BatchlfdApp(session, path, record_dir, planner_times, replay=replay)

@@ -38,6 +38,7 @@ class RolloutReplay:
     outcome: str
     events: tuple[dict, ...]
     event_t_s: np.ndarray
+    robot: str = ""  # the robot that ran (empty in replays written before robots were named)
 
     @property
     def title(self) -> str:
@@ -99,6 +100,7 @@ def load_replay(path: str | Path) -> RolloutReplay:
         outcome=str(meta.get("outcome", "?")),
         events=tuple(events),
         event_t_s=np.asarray(times, float),
+        robot=str(meta.get("robot", "")),
     )
 
 

@@ -26,7 +26,7 @@ from batchlfd.pipeline import learn_from_analyses, robot_init_state
 from batchlfd.plan.problem import build_problem, problem_name, scenario_goal
 from batchlfd.plan.solve import NO_TIMEOUT_ENGINES, PlanOutcome, deadline_reaches_here, solve
 from batchlfd.plan.workers import PlanWorkers
-from batchlfd.scenario import load_scenario
+from batchlfd.scenario import load_scenario, with_robot
 from batchlfd.scene import Scenario
 from batchlfd.symbols import Atom, State
 
@@ -182,13 +182,15 @@ def load_session(
     domain: str | Path | None = None,
     planner: str = "pyperplan",
     request: str | None = None,
+    robot: str | None = None,
 ) -> Session:
     """Analyse the demos (one kernel launch each), learn from them unless ``domain`` is given
     (a domain.pddl; the actions.json beside it supplies the schemas), and evaluate the robot
     side's initial state and every goal. With ``request`` (a request of the scenario, as
     ``refine`` writes them) both sides start from its scene: the Record screen records a
-    demonstration of it."""
-    sc = load_scenario(scenario)
+    demonstration of it. ``robot`` (a shipped robot or a robot table) replaces the
+    scenario's own: the Rollouts screen's batches run it."""
+    sc = with_robot(load_scenario(scenario), robot)
     if request is not None:
         if request not in sc.requests:
             known = ", ".join(sc.requests) or "none"

@@ -69,7 +69,7 @@ def run_stage(args, stage: str, out: Path, machine: str) -> list[dict]:
         schemas, domain = learn_from_files(demos)[0].schemas, "demonstrated"
     goals = args.goals.split(",")
     slots = min(args.batch or args.worlds, args.worlds)
-    config = SimConfig.with_step(args.dt_ms / 1e3)
+    config = SimConfig.with_step(args.dt_ms / 1e3, robot=scenario.robot.description)
     sim = ArmWorlds(scenario.edges_m, slots, device=args.device, config=config)
     t0 = time.perf_counter()
     warm_up(sim, scenario, monitor=True)

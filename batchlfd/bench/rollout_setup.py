@@ -8,15 +8,16 @@ from importlib import resources
 from pathlib import Path
 
 
-def _learned(planner_name: str, domain: str | Path | None = None):
-    """The thesis scenario, its actions (learned from the shipped demonstrations, or those of
-    `domain`: a directory, actions.json or domain.pddl, e.g. refine's output) and a Planner."""
+def _learned(planner_name: str, domain: str | Path | None = None, robot: str | None = None):
+    """The thesis scenario (with `robot` in place of its own, if given), its actions (learned
+    from the shipped demonstrations, or those of `domain`: a directory, actions.json or
+    domain.pddl, e.g. refine's output) and a Planner."""
     from batchlfd.learn.domain import build_domain, load_actions, read_domain, schemas_from_domain
     from batchlfd.pipeline import learn_from_files
     from batchlfd.plan.planner import Planner
-    from batchlfd.scenario import load_scenario
+    from batchlfd.scenario import load_scenario, with_robot
 
-    scenario = load_scenario("thesis")
+    scenario = with_robot(load_scenario("thesis"), robot)
     if domain is not None:
         path = Path(domain)
         path = path / "actions.json" if path.is_dir() else path

@@ -72,6 +72,7 @@ def run_rollout_bench(
     progress_s: float = 15.0,
     rows: Rows | None = None,
     domain: str | None = None,
+    robot: str | None = None,
 ) -> list[dict]:
     """Full rollouts per world count (`rollouts_per_world` rollouts per simulated world: a
     world that stops takes the next rollout); after the last mode, the worlds are stepped
@@ -82,15 +83,17 @@ def run_rollout_bench(
     kernels are compiled (and the graph captured) before any timing starts. Rows go into
     `rows` as they come (a new `Rows` if not given), which is returned. `domain`: the actions
     to run (a directory, actions.json or domain.pddl; default: learned from the shipped
-    demonstrations)."""
+    demonstrations); `robot`: a shipped robot or a robot table (default: the scenario's)."""
     from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.execute.stats import run_goal
 
-    scenario, schemas, planner = _learned(planner_name, domain)
+    scenario, schemas, planner = _learned(planner_name, domain, robot)
     spec = preset_spec(scenario, preset)
     if rollouts_per_world < 1:
         raise ValueError(f"rollouts per world must be at least 1, got {rollouts_per_world}")
-    config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
+    config = SimConfig.with_step(
+        dt_s, cuda_graph=graph, robot=scenario.robot.description, **(overrides or {})
+    )
     rows = Rows() if rows is None else rows
     planner.start_workers(max(worlds_list))  # while the first model is built and warmed up
     for w in worlds_list:
@@ -101,7 +104,8 @@ def run_rollout_bench(
         warm_up(sim, scenario, monitor=True)  # compilation and graph capture, not timed
         warmup_s = time.perf_counter() - t0
         common = {
-            "part": "rollouts", "slots": w, "graph": graph and sim.is_cuda, "goal": goal,
+            "part": "rollouts", "robot": sim.robot.name, "slots": w,
+            "graph": graph and sim.is_cuda, "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
             **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),

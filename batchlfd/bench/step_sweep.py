@@ -32,7 +32,9 @@ def step_sweep(
     for w in worlds_list:
         for graph in graphs:
             t0 = time.perf_counter()
-            config = SimConfig.with_step(dt_s, cuda_graph=graph, **(overrides or {}))
+            config = SimConfig.with_step(
+                dt_s, cuda_graph=graph, robot=scenario.robot.description, **(overrides or {})
+            )
             sim = ArmWorlds(scenario.edges_m, w, device=device, config=config)
             build_s = time.perf_counter() - t0
             warm_up(sim, scenario)  # every world now runs a PICK (about 2,000 steps long)

@@ -104,7 +104,7 @@ def _bench_rollouts(args, device: str, machine) -> int:
                     device, args.worlds, preset=args.preset, planner_name=args.planner,
                     graph=not args.no_graph, rollouts_per_world=args.rollouts_per_world,
                     dt_s=args.dt_ms / 1e3, jitter_m=args.start_jitter_m, rows=rows,
-                    domain=args.domain[0] if args.domain else None,
+                    domain=args.domain[0] if args.domain else None, robot=args.robot,
                 )  # fmt: skip
     except ValueError as exc:
         raise UsageError(f"bench rollouts: {exc}") from None
@@ -125,6 +125,8 @@ def _bench_rollouts_on_ray(args) -> int:
     from batchlfd.bench.rows import Rows
     from batchlfd.interrupts import sigterm_interrupts
 
+    if args.robot:
+        raise UsageError("bench rollouts --ray runs the scenario's robot; --robot is for a run here")
     if args.ray_actors is not None and args.ray_actors < 1:
         raise UsageError(f"--ray-actors must be at least 1, got {args.ray_actors}")
     if args.rollouts_per_world < 1:
@@ -183,6 +185,7 @@ def add_parsers(sub) -> None:
     s.add_argument("--planner", choices=list(PLANNERS), default="pyperplan", help="rollouts")
     s.add_argument("--preset", default="default", help="rollouts: a scenario preset, or none")
     s.add_argument("--no-graph", action="store_true", help="rollouts: no CUDA graph")
+    s.add_argument("--robot", help="rollouts: a shipped robot (a0509, panda) or a robot table")
     s.add_argument(
         "--dt-ms", type=positive_float, default=2.0, help="rollouts: physics step (ms)"
     )

@@ -69,8 +69,20 @@ def goal_arguments(s: argparse.ArgumentParser, several: bool = False) -> None:
                    help="with --goal-from: the scene at this time (s) instead of the end")  # fmt: skip
 
 
+def robot_argument(s: argparse.ArgumentParser) -> None:
+    s.add_argument(
+        "--robot",
+        help="a shipped robot (a0509, panda) or a robot table (robot.toml); default: the "
+        "scenario's [robot] description",
+    )
+
+
 def scenario_with_goal(args, scenario):
-    """The scenario, with the --goal-from scene added as goal ``scene`` (args.goal set)."""
+    """The scenario with the --robot of `args` (if any) in place of its own, and the
+    --goal-from scene added as goal ``scene`` (args.goal set)."""
+    from batchlfd.scenario import with_robot
+
+    scenario = with_robot(scenario, getattr(args, "robot", None))
     if args.goal_from:
         from batchlfd.plan.goal_scene import goal_from_file, with_goal
 
@@ -107,6 +119,7 @@ def world_arguments(s: argparse.ArgumentParser, *, several_goals: bool, device_d
     from batchlfd.plan.solve import DEFAULT_PLANNER, PLANNERS
 
     s.add_argument("--scenario", default="thesis")
+    robot_argument(s)
     goal_arguments(s, several=several_goals)
     s.add_argument(
         "--domain", help="domain.pddl or actions.json (default: learn from the shipped demos)"

@@ -24,6 +24,7 @@ def cmd_run(args) -> int:
 
     from batchlfd.execute.replay import ReplayChoice, write_replays
     from batchlfd.execute.sim.config import SimConfig
+    from batchlfd.execute.sim.robot import check_robot
     from batchlfd.execute.stats import run_goal
     from batchlfd.plan.planner import Planner
     from batchlfd.report import event_line
@@ -33,6 +34,7 @@ def cmd_run(args) -> int:
     every = replay_frames(args.replay_every_ms, SimConfig())
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
     goal = goal_names(args.goal, scenario)[0]
+    check_robot(scenario, [goal], SimConfig())  # per robot, before anything is planned
     spec = perturbation_spec(args.perturb, scenario)
     device = checked_device(args.device)
     schemas, domain = load_schemas(args, scenario)

@@ -47,12 +47,17 @@ def cmd_stats(args) -> int:
     _check_counts(args)
     keep = args.resume or args.force
     results_path, shard_dir = _stats_outputs(args.out, keep) if args.out else (None, None)
-    config = sim_config(args.dt_ms, deterministic=args.deterministic)
-    replay = _replay_settings(args, config, results_path)
     if args.goal_from and args.resume:
         raise UsageError("--resume takes a scenario goal (--goal), not --goal-from")
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
+    config = sim_config(
+        args.dt_ms, deterministic=args.deterministic, robot=scenario.robot.description
+    )
+    replay = _replay_settings(args, config, results_path)
     goals = goal_names(args.goal, scenario)
+    from batchlfd.execute.sim.robot import check_robot
+
+    check_robot(scenario, goals, config)  # per robot, before anything is planned
     spec = perturbation_spec(args.perturb, scenario)
     if args.ray is None:
         device = checked_device(args.device or "cpu")

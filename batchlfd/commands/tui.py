@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from batchlfd.commands.common import robot_argument
 from batchlfd.errors import UsageError
 
 
@@ -31,7 +32,7 @@ def cmd_tui(args) -> int:
     app = make_app(
         scenario=args.scenario, demos=demo_paths(args.demo or (), only=args.only),
         domain=args.domain, results=args.results, record_dir=record_dir, replay=args.replay,
-        planner_times=args.planner_times, request=args.request,
+        planner_times=args.planner_times, request=args.request, robot=args.robot,
     )  # fmt: skip
     app.run()
     return app.return_code or 0  # Textual sets 1 when the app ended on an error
@@ -41,6 +42,7 @@ def add_parsers(sub) -> None:
     """Add ``tui`` to an argparse subparsers object."""
     s = sub.add_parser("tui", help="the terminal UI")
     s.add_argument("--scenario", default="thesis")
+    robot_argument(s)
     s.add_argument("--demo", nargs="*", help="recordings to show besides the shipped ones")
     s.add_argument("--only", action="store_true", help="show the --demo recordings alone")
     s.add_argument("--domain")

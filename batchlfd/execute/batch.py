@@ -113,6 +113,7 @@ def results_json(
     interrupted = {"interrupted": True, "unfinished_goals": list(unfinished)} if unfinished else {}
     return {
         "scenario": scenario.name,
+        "robot": robot_json(scenario),
         "worlds": params.worlds,
         "batch": params.slots if slots is None else slots,
         "perturb": params.perturb,
@@ -128,6 +129,15 @@ def results_json(
         **params.extra,
         **interrupted,
     }
+
+
+def robot_json(scenario: Scenario) -> dict:
+    """Which robot ran: its name, model, robot table and description file."""
+    from batchlfd.robots import load_robot
+
+    spec = load_robot(scenario.robot.description)
+    return {"name": spec.name, "model": spec.model, "table": spec.path,
+            "description": spec.description}  # fmt: skip
 
 
 # progress(goal, mode, done, total): rollouts of (goal, mode) stopped so far, of total.
@@ -158,7 +168,7 @@ def run_batch(
     spec = perturbation_spec(params.perturb, scenario)
     device = resolve_device(params.device)
     try:
-        config = SimConfig.with_step(params.dt_ms / 1e3)
+        config = SimConfig.with_step(params.dt_ms / 1e3, robot=scenario.robot.description)
     except SimError as exc:
         raise BatchError(f"dt_ms: {exc}") from None
     if not schemas:

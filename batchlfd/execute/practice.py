@@ -51,11 +51,12 @@ def practise(
     max_worlds: int | None = None,
     dt_ms: float = 4.0,
     progress: Callable[[int, int], None] | None = None,
+    robot: str = "a0509",
 ) -> list[Trial]:
     """Try every scene ``settings.trials`` times with the relaxed actions (a goal with fewer
     trials than the worlds simulated at once gets a few more); returns the trials in scene
     order. `max_worlds` caps the worlds simulated at once (default: the trials of the goal
-    with the most scenes)."""
+    with the most scenes); `robot` the robot that practises (a name or a robot table)."""
     loose = relaxed(schemas)
     skill_of = {s.name: s.skill for s in loose}
     index = {c: i for i, c in enumerate(cube_names)}
@@ -74,7 +75,7 @@ def practise(
                             t.after, failure))  # fmt: skip
 
     _run(scenes, loose, cube_names, edges, base_m, device, seed, settings.trials, planner,
-         max_worlds, dt_ms, progress, settings.jitter_m, record)  # fmt: skip
+         max_worlds, dt_ms, progress, settings.jitter_m, record, robot)  # fmt: skip
     return [t for k in range(len(scenes)) for t in out[k]]
 
 
@@ -91,16 +92,17 @@ def run_scenes(
     dt_ms: float = 4.0,
     progress: Callable[[int, int], None] | None = None,
     jitter_m: float = DEFAULT_PRACTICE.jitter_m,
+    robot: str = "a0509",
 ) -> dict[str, list[bool]]:
     """Execute each scene's goal with `schemas` as they are (no relaxation, no
     perturbations, error handling on) in `worlds` worlds; whether each run reached it, by
     scene name."""
     return _run(scenes, schemas, cube_names, np.asarray(edges_m, dtype=np.float64), base_m,
-                device, seed, worlds, planner, None, dt_ms, progress, jitter_m, None)  # fmt: skip
+                device, seed, worlds, planner, None, dt_ms, progress, jitter_m, None, robot)  # fmt: skip
 
 
 def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, planner,
-         max_worlds, dt_ms, progress, jitter_m, record) -> dict[str, list[bool]]:  # fmt: skip
+         max_worlds, dt_ms, progress, jitter_m, record, robot) -> dict[str, list[bool]]:  # fmt: skip
     """Each scene in `per_scene` worlds or more, scenes of one goal in one batch; `record(k,
     transition)` hears of every executed action of scene k. Returns the runs' successes."""
     from batchlfd.execute.execution import BatchExecutor
@@ -118,7 +120,7 @@ def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, pl
         by_goal.setdefault(sc.goal, []).append(k)
     largest = max(len(v) for v in by_goal.values()) * per_scene
     slots = min(largest, max_worlds or largest)
-    config = SimConfig.with_step(dt_ms / 1e3)
+    config = SimConfig.with_step(dt_ms / 1e3, robot=robot)
     sim = ArmWorlds(edges, slots, device=device, config=config)
     evaluator = PredicateEvaluator(edges, base_m, device=device)
     # Every world of the simulation runs a trial: a goal with fewer trials than worlds gets a

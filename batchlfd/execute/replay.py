@@ -232,12 +232,16 @@ def write_replays(
 ) -> list[Path]:
     """Write the replays a mode's result kept (``ModeResult.replays``) into `directory`,
     and give each rollout's log its path relative to `base` (the results file's folder)."""
+    from batchlfd.robots import load_robot
+
     directory.mkdir(parents=True, exist_ok=True)
+    robot = load_robot(scenario.robot.description).name
     paths = []
     for replay in result.replays:
         path = directory / replay_name(goal, mode, replay.rollout)
         save_replay(replay, path, scenario.cube_names, scenario.edges_m,
-                    {"scenario": scenario.name, "goal": goal, "mode": mode, **about})  # fmt: skip
+                    {"scenario": scenario.name, "robot": robot, "goal": goal, "mode": mode,
+                     **about})  # fmt: skip
         replay.log.replay = os.path.relpath(path, base)
         paths.append(path)
     result.replays = []  # written: the poses need not stay in memory

@@ -52,8 +52,9 @@ SUMMARY_FIELDS = {"events": "int", "perturbations": "counts", "failed_checks": "
 TOP_FIELDS = {
     "scenario": "str", "worlds": "int", "batch": "int", "perturb": "str", "seed": "int",
     "device": "str", "max_replans": "int", "start_jitter_m": "num", "dt_ms": "num",
-    "interrupted": "bool", "unfinished_goals": "strs", "deterministic": "bool",
+    "interrupted": "bool", "unfinished_goals": "strs", "deterministic": "bool", "robot": "dict",
 }  # fmt: skip
+ROBOT_FIELDS = {"name": "str", "model": "str", "table": "str", "description": "str"}
 TYPE_WORDS = {
     "str": "a string", "int": "a whole number", "num": "a number", "bool": "true or false",
     "dict": "an object", "list": "a list", "strs": "a list of strings", "nums": "a list of numbers",
@@ -114,6 +115,8 @@ def load_results(path: str | Path) -> dict:
             f'{path}: expected {{"goals": {{goal: {{"open-loop": ..., "error-handling": ...}}}}}}'
         )
     _check_fields(path, "results", data, TOP_FIELDS)
+    if "robot" in data:
+        _check_fields(path, "robot", data["robot"], ROBOT_FIELDS, required=("name",))
     for goal, modes in goals.items():
         if not isinstance(modes, dict) or not modes:
             raise ResultsError(f"{path}: goals.{goal}: expected an object of modes")

@@ -220,7 +220,7 @@ def run_goal(
     from batchlfd.execute.execution import BatchExecutor
     from batchlfd.execute.replay import PoseRecorder
     from batchlfd.execute.sim.perturbations import Perturber
-    from batchlfd.execute.sim.worlds import ArmWorlds
+    from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.kernels.evaluator import PredicateEvaluator
     from batchlfd.plan.problem import scenario_goal
 
@@ -231,7 +231,9 @@ def run_goal(
     count = stop - first
     goal_atoms = scenario_goal(scenario, goal)
     slots = min(batch or count, count)
-    sim = sim_worlds or ArmWorlds(scenario.edges_m, slots, device=device)
+    sim = sim_worlds or ArmWorlds(
+        scenario.edges_m, slots, device=device, config=SimConfig(robot=scenario.robot.description)
+    )
     if sim.world_count != slots:
         raise ValueError(f"the simulation has {sim.world_count} worlds, expected {slots}")
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)

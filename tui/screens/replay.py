@@ -119,6 +119,7 @@ class ReplayScreen(PlaybackTimer, Screen[None]):
             Text.assemble(
                 ("▶ " if self.playing else "", "bold green"),
                 (f"{r.goal} {MODE_SHORT.get(r.mode, r.mode)} rollout {r.rollout}", "bold"),
+                (f" ({r.robot})" if r.robot else "", "dim"),
                 " ", (r.outcome, "bold green" if r.outcome == "success" else "bold red"),
                 "  ", (f"frame {frame}/{self.last_frame}", "bold cyan"),
                 f"  t={demo.t_s[frame]:.2f}/{demo.t_s[-1]:.2f} s",

@@ -16,11 +16,8 @@ opens in; the skills point tool z straight down and close the fingers along tool
 
 import functools
 import math
-import os
-import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import newton
@@ -29,36 +26,12 @@ import warp as wp
 
 from batchlfd.errors import RobotError
 from batchlfd.files import refuse_special
+from batchlfd.robots import RobotSpec, load_robot, resolve_asset
 
-DEFAULT_ROBOT = "a0509"
-DESCRIPTION_SUFFIXES = (".urdf", ".xml", ".mjcf")
+# Newton's mujoco:solref_mode value for a shape's raw MuJoCo solref.
+SOLREF_MODE_RAW = 1
 
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """A robot table, its paths resolved. Names are the description's link and joint names."""
-
-    name: str
-    model: str
-    path: str  # the robot table
-    description: str  # the URDF or MJCF file
-    hand: str
-    tcp_m: tuple[float, float, float]
-    fingers: tuple[str, str]
-    yaw_joint: str
-    flange_joint: str
-    shoulder: str
-    elbow: str
-    wrist: str
-    home_seed_q: tuple[float, ...]
-    stiffness: tuple[float, ...]
-    damping: tuple[float, ...]
-    finger_stiffness: float
-    finger_damping: float
-    armature: float | None
-    finger_armature: float | None
-    finger_friction: tuple[float, float] | None  # sliding, torsional; None: the description's
-    carry_xy_m: tuple[float, float] | None  # where Pick leaves a cube; None: SimConfig's
+__all__ = ["ArmLayout", "RobotSpec", "add_robot", "check_gripper", "home_joint_q", "load_robot"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +58,7 @@ class ArmLayout:
     shape_count: int
     joint_lower: tuple[float, ...]
     joint_upper: tuple[float, ...]
+    velocity_limit: tuple[float, ...]  # the description's joint speed limits [rad/s, m/s]
     finger_travel_m: float
     shoulder_height_m: float
     upper_arm_m: float
@@ -97,177 +71,6 @@ class ArmLayout:
     @property
     def tcp_xform(self) -> wp.transform:
         return wp.transform(wp.vec3(*self.tcp_offset_m), wp.quat(*self.tool_rot_xyzw))
-
-
-# --- the robot table ------------------------------------------------------------------------
-
-
-def shipped_robots() -> list[str]:
-    root = resources.files("batchlfd.scenarios").joinpath("robots")
-    return sorted(p.name for p in root.iterdir() if p.joinpath("robot.toml").is_file())
-
-
-def robot_table_path(name_or_path: str | Path) -> Path:
-    """A robot table as given, or the shipped one of that name (``panda`` ->
-    scenarios/robots/panda/robot.toml). A directory stands for its robot.toml."""
-    p = Path(name_or_path)
-    if p.suffix.lower() in DESCRIPTION_SUFFIXES:
-        raise RobotError(
-            f"{p}: a robot description alone does not say which links are the hand and "
-            "fingers; write a robot table (robot.toml) that names it (docs/robots.md)"
-        )
-    if p.is_dir():
-        return p / "robot.toml"
-    if p.suffix == ".toml" or p.exists() or os.sep in str(name_or_path):
-        return p
-    shipped = resources.files("batchlfd.scenarios").joinpath("robots", str(name_or_path))
-    return Path(str(shipped)) / "robot.toml"
-
-
-class _Reader:
-    """Typed access to the robot table; errors name the file and the key."""
-
-    def __init__(self, path: Path, table: dict) -> None:
-        self.path, self.t = path, table
-
-    def fail(self, key: str, problem: str) -> RobotError:
-        return RobotError(f"{self.path}: robot.{key}: {problem}")
-
-    def string(self, key: str, default: str | None = None) -> str:
-        v = self.t.get(key, default)
-        if not isinstance(v, str) or not v:
-            raise self.fail(key, "missing" if v is None else f"expected a name, got {v!r}")
-        return v
-
-    def numbers(self, key: str, n: int | None = None, default=None) -> tuple[float, ...] | None:
-        v = self.t.get(key, default)
-        if v is None:
-            return None
-        ok = isinstance(v, list) and (n is None or len(v) == n) and len(v) > 0
-        ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
-        if not ok or not all(math.isfinite(x) for x in v):
-            want = f"{n} numbers" if n else "a list of numbers"
-            raise self.fail(key, f"expected {want}, got {v!r}")
-        return tuple(float(x) for x in v)
-
-    def number(self, key: str, default: float | None = None) -> float | None:
-        v = self.t.get(key, default)
-        if v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-            raise self.fail(key, f"expected a non-negative number, got {v!r}")
-        return float(v)
-
-
-_KEYS = ("name", "model", "description", "hand", "tcp_m", "fingers", "yaw_joint",
-         "flange_joint", "shoulder", "elbow", "wrist", "home_seed_q", "stiffness", "damping",
-         "finger_stiffness", "finger_damping", "armature", "finger_armature",
-         "finger_friction", "carry_xy_m")  # fmt: skip
-
-
-def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> RobotSpec:
-    """The robot table of a shipped robot's name or of a file; RobotError (one line naming the
-    file and key) when it is missing or malformed or its description cannot be found."""
-    path = robot_table_path(name_or_path)
-    if not path.exists():
-        raise RobotError(
-            f"{name_or_path}: no such robot (shipped: {', '.join(shipped_robots())}; "
-            "or the path of a robot.toml)"
-        )
-    refuse_special(path, RobotError)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise RobotError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise RobotError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:
-        raise RobotError(f"{path}: not valid TOML: {str(exc).splitlines()[0][:120]}") from None
-    table = data.get("robot")
-    if not isinstance(table, dict):
-        raise RobotError(f"{path}: robot: missing (the robot table is a [robot] table)")
-    extra = sorted(set(table) - set(_KEYS))
-    if extra:
-        raise RobotError(f"{path}: robot.{extra[0]}: unknown key (expected {', '.join(_KEYS)})")
-    r = _Reader(path, table)
-    fingers = table.get("fingers")
-    if not (isinstance(fingers, list) and len(fingers) == 2 and all(
-            isinstance(f, str) and f for f in fingers)):  # fmt: skip
-        raise r.fail(
-            "fingers", f"expected the names of the gripper's two finger joints, got {fingers!r}"
-        )
-    stiffness = r.numbers("stiffness")
-    damping = r.numbers("damping", len(stiffness) if stiffness else None)
-    if stiffness is None or damping is None:
-        raise r.fail("stiffness" if stiffness is None else "damping", "missing")
-    seed = r.numbers("home_seed_q", len(stiffness), default=[0.0] * len(stiffness))
-    friction = r.numbers("finger_friction", 2)
-    spec = RobotSpec(
-        name=r.string("name"),
-        model=r.string("model", default=r.string("name")),
-        path=str(path),
-        description=_resolve_asset(r.string("description"), path.parent, path, "robot.description"),
-        hand=r.string("hand"),
-        tcp_m=r.numbers("tcp_m", 3),  # type: ignore[arg-type]
-        fingers=(fingers[0], fingers[1]),
-        yaw_joint=r.string("yaw_joint"),
-        flange_joint=r.string("flange_joint"),
-        shoulder=r.string("shoulder"),
-        elbow=r.string("elbow"),
-        wrist=r.string("wrist"),
-        home_seed_q=seed,  # type: ignore[arg-type]
-        stiffness=stiffness,
-        damping=damping,
-        finger_stiffness=r.number("finger_stiffness"),  # type: ignore[arg-type]
-        finger_damping=r.number("finger_damping"),  # type: ignore[arg-type]
-        armature=r.number("armature"),
-        finger_armature=r.number("finger_armature"),
-        finger_friction=friction,  # type: ignore[arg-type]
-        carry_xy_m=r.numbers("carry_xy_m", 2),  # type: ignore[arg-type]
-    )
-    if spec.tcp_m is None:
-        raise r.fail("tcp_m", "missing")
-    if spec.finger_stiffness is None or spec.finger_damping is None:
-        raise r.fail("finger_stiffness" if spec.finger_stiffness is None else "finger_damping",
-                     "missing")  # fmt: skip
-    if np.linalg.norm(spec.tcp_m) < 1e-3:
-        raise r.fail("tcp_m", "the TCP must lie away from the hand link's origin (it sets tool z)")
-    return spec
-
-
-def _package_roots() -> list[Path]:
-    """Where ``package://NAME/...`` is looked up: ROS_PACKAGE_PATH, then the share folders of
-    installed description packages (example-robot-data installs under cmeel.prefix/share)."""
-    roots = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    try:
-        import importlib.util
-
-        import cmeel  # noqa: F401  (example-robot-data's installer)
-
-        spec = importlib.util.find_spec("cmeel")
-        if spec and spec.origin:
-            roots.append(Path(spec.origin).parent.parent / "cmeel.prefix" / "share")
-    except ImportError:
-        pass
-    return roots
-
-
-def _resolve_asset(uri: str, base: Path, file: Path, key: str) -> str:
-    """An absolute path for a description or mesh reference: ``package://``, ``file://``,
-    absolute, or relative to `base`. RobotError naming `file` and `key` if it is not there."""
-    if uri.startswith("package://"):
-        rel = uri[len("package://") :]
-        for root in _package_roots():
-            if (root / rel).exists():
-                return str((root / rel).resolve())
-        pkg = rel.split("/", 1)[0]
-        hint = " (pip install example-robot-data)" if pkg == "example-robot-data" else ""
-        raise RobotError(f"{file}: {key}: package '{pkg}' of {uri} is not installed{hint}")
-    p = Path(uri[len("file://") :] if uri.startswith("file://") else uri)
-    p = p if p.is_absolute() else base / p
-    if not p.is_file():
-        raise RobotError(f"{file}: {key}: {p} does not exist")
-    return str(p.resolve())
 
 
 # --- building ---------------------------------------------------------------------------------
@@ -289,7 +92,7 @@ def _description_source(spec: RobotSpec) -> tuple[str, str]:
         for mesh in root.iter("mesh"):
             f = mesh.get("file")
             if f is not None:
-                _resolve_asset(f, path.parent, path, f"mesh {mesh.get('name') or f}")
+                resolve_asset(f, path.parent, path, f"mesh {mesh.get('name') or f}")
         return "mjcf", str(path)
     if root.tag != "robot":
         raise RobotError(
@@ -302,7 +105,7 @@ def _description_source(spec: RobotSpec) -> tuple[str, str]:
         f = mesh.get("filename")
         if not f:
             raise RobotError(f"{path}: a <mesh> has no filename")
-        resolved = _resolve_asset(f, path.parent, path, f"mesh {f}")
+        resolved = resolve_asset(f, path.parent, path, f"mesh {f}")
         _check_mesh(resolved, path)
         mesh.set("filename", resolved)
     return "urdf", ET.tostring(root, encoding="unicode")
@@ -329,6 +132,13 @@ def _find(labels: list[str], name: str) -> int:
         if label == name or label.endswith("/" + name):
             return i
     return -1
+
+
+def _set_attr(builder: newton.ModelBuilder, name: str, index: int, value) -> None:
+    attr = builder.custom_attributes[name]
+    if attr.values is None:
+        attr.values = {}
+    attr.values[index] = value
 
 
 def set_condim(builder: newton.ModelBuilder, shape: int, condim: int) -> None:
@@ -407,11 +217,6 @@ def add_robot(
     travel = float(min(upper[arm_n:]))
     if travel <= 0.0:
         raise RobotError(f"{where}: the finger joints do not open (upper limit {travel} m)")
-    if finger_open_m > travel + 1e-9:
-        raise RobotError(
-            f"{where}: the gripper opens {travel * 1e3:.0f} mm a finger, less than the "
-            f"{finger_open_m * 1e3:.0f} mm the skills open it to"
-        )
 
     # Drives, armature, friction and gravity compensation.
     ke = [*spec.stiffness, spec.finger_stiffness, spec.finger_stiffness]
@@ -433,6 +238,11 @@ def add_robot(
                 builder.shape_material_mu_torsional[s] = spec.finger_friction[1]
             # Torsional friction stops a pinched cube from pivoting between the pads.
             set_condim(builder, s, 4)
+            if spec.finger_solref is not None:
+                _set_attr(builder, "mujoco:solref", s, wp.vec2(*spec.finger_solref))
+                _set_attr(builder, "mujoco:solref_mode", s, SOLREF_MODE_RAW)
+                # MuJoCo averages two geoms' solref weighted by solmix: the pad's governs.
+                _set_attr(builder, "mujoco:geom_solmix", s, 100.0)
     # Links of one arm never touch each other in the workspace; filtering them keeps the
     # closed gripper and the wrist from generating spurious contacts.
     for a in range(shape_start, shape_end):
@@ -468,6 +278,9 @@ def add_robot(
         shape_count=shape_end - shape_start,
         joint_lower=tuple(float(v) for v in lower),
         joint_upper=tuple(float(v) for v in upper),
+        velocity_limit=tuple(
+            float(v) for v in builder.joint_velocity_limit[dof_start : dof_start + coord_count]
+        ),
         finger_travel_m=travel,
         **geometry,
     )
@@ -663,7 +476,8 @@ def home_joint_q(spec: RobotSpec, tcp_pos_m: tuple[float, float, float]) -> np.n
 
 
 def check_gripper(spec: RobotSpec, layout: ArmLayout, finger_open_m: float, edges_m) -> None:
-    """RobotError when the open gripper is not wider than every cube."""
+    """RobotError when the open gripper (`finger_open_m` a finger, at most its travel) is not
+    wider than every cube by 4 mm."""
     opening = 2.0 * min(finger_open_m, layout.finger_travel_m)
     widest = float(np.max(edges_m))
     if opening <= widest + 0.004:
@@ -671,3 +485,51 @@ def check_gripper(spec: RobotSpec, layout: ArmLayout, finger_open_m: float, edge
             f"{spec.description}: the gripper opens {opening * 1e3:.0f} mm, too narrow for "
             f"{widest * 1e3:.0f} mm cubes"
         )
+
+
+@functools.lru_cache(maxsize=16)
+def robot_layout(spec: RobotSpec) -> ArmLayout:
+    """The layout of `spec` alone in a builder (its geometry, without building worlds)."""
+    builder = newton.ModelBuilder()
+    newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
+    return add_robot(builder, spec, None, 0.0)
+
+
+def out_of_reach(scenario, goals, config) -> list[str]:
+    """The cubes the scenario's robot cannot take from above or put down where `goals` (names
+    of the scenario's goals) start and end them, each as "CUBE at (x, y, z) m in WHERE":
+    the TCP over the cube at grasp and at approach height must be reachable, as the skills
+    check it (`kernels.skill_phases.reachable`) with `config` (a SimConfig)."""
+    spec = load_robot(scenario.robot.description)
+    lay = robot_layout(spec)
+    reach = lay.upper_arm_m + lay.forearm_m - config.reach_margin_m
+    shoulder = np.array([0.0, 0.0, lay.shoulder_height_m])
+    base = np.asarray(scenario.robot.base_m, dtype=float)
+    names = scenario.cube_names
+    places = []
+    for goal in goals:
+        sc = scenario.for_goal(goal)
+        places += [(f"{goal}'s start", sc.robot_start), (f"goal {goal}", sc.goals[goal])]
+    out = []
+    for where, arrangement in places:
+        for name, p in zip(names, arrangement.positions(names), strict=True):
+            rel = p - base
+            for lift in (config.grasp_depth_m, config.approach_height_m):
+                wrist = rel + np.array([0.0, 0.0, lift + lay.tcp_from_wrist_m])
+                if np.linalg.norm(wrist - shoulder) > reach:
+                    xyz = ", ".join(f"{v:.2f}" for v in rel)
+                    out.append(f"{name} at ({xyz}) m in {where}")
+                    break
+    return list(dict.fromkeys(out))
+
+
+def check_robot(scenario, goals, config) -> None:
+    """RobotError when the scenario's robot cannot do `goals`, said before anything is
+    planned: its gripper is too narrow for the cubes, or a cube is out of its reach (the
+    first of `out_of_reach`)."""
+    spec = load_robot(scenario.robot.description)
+    check_gripper(spec, robot_layout(spec), config.finger_open_m, scenario.edges_m)
+    far = out_of_reach(scenario, goals, config)
+    if far:
+        more = f" (and {len(far) - 1} more)" if len(far) > 1 else ""
+        raise RobotError(f"{spec.name} cannot reach {far[0]}{more}: out of the robot's reach")

@@ -33,7 +33,6 @@ def build_template(
     builder = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
     layout = robot.add_robot(builder, spec, home_q, config.finger_open_m)
-    robot.check_gripper(spec, layout, config.finger_open_m, cube_edges_m)
     table_cfg = newton.ModelBuilder.ShapeConfig(mu=config.cube_friction)
     builder.add_shape_box(
         -1,

@@ -133,6 +133,8 @@ class FrameStepping:
             inputs=[
                 self.coords_per_world,
                 self.layout.arm_coord_count,
+                self.velocity_limit,
+                self.config.frame_dt_s,
                 self.ik_joint_q,
                 self.finger_target,
             ],

@@ -90,6 +90,11 @@ class ArmWorlds(FrameStepping):
         self.robot = robot.load_robot(config.robot)
         if self.robot.carry_xy_m is not None:
             config = replace(config, carry_xy_m=self.robot.carry_xy_m)
+        # A gripper that opens less than the skills' opening opens as far as it goes.
+        travel = robot.robot_layout(self.robot).finger_travel_m
+        if config.finger_open_m > travel:
+            config = replace(config, finger_open_m=travel)
+        robot.check_gripper(self.robot, robot.robot_layout(self.robot), config.finger_open_m, edges)
         self.config = config
         self.world_count = int(world_count)
         self.cube_count = int(edges.size)
@@ -178,6 +183,7 @@ class ArmWorlds(FrameStepping):
         self.cube_edges = wp.array(self.cube_edges_m, dtype=float, device=d)
         home = np.concatenate([self._home_q, [c.finger_open_m] * 2]).astype(np.float32)
         self._arm_q_wp = wp.array(home, dtype=float, device=d)  # arm coordinates at reset
+        self.velocity_limit = wp.array(self.layout.velocity_limit, dtype=float, device=d)
         self.skill_kind = wp.zeros(w, dtype=wp.int32, device=d)
         self.skill_status = wp.zeros(w, dtype=wp.int32, device=d)
         self.phase = wp.zeros(w, dtype=wp.int32, device=d)
