@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--modes", default="open-loop,error-handling")
     ap.add_argument("--sweep", action="store_true", help="step throughput only, with and without graph")
     ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--robot", help="a shipped robot (a0509, panda) or a robot table")
     ap.add_argument("--domain", help="actions to run: a directory, actions.json or domain.pddl "
                     "(e.g. refine's output; default: learned from the shipped demonstrations)")
     ap.add_argument("--hold-s", type=float, default=5.0,
@@ -56,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     dev = resolve_device(args.device)
     machine = machine_description(dev)
     print("machine:", machine, file=sys.stderr, flush=True)
+    from batchlfd.errors import BatchLfdError
     from batchlfd.execute.sim.worlds import SimError
 
     rows = Rows()
@@ -65,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
                 step_sweep(
                     dev, args.worlds, args.frames, graphs=(True,) if args.graph_only else (True, False),
                     dt_s=args.dt_ms / 1e3, overrides=sim_overrides(args.set), rows=rows,
+                    robot=args.robot,
                 )  # fmt: skip
             else:
                 run_rollout_bench(
@@ -72,9 +75,9 @@ def main(argv: list[str] | None = None) -> int:
                     graph=not args.no_graph, modes=tuple(args.modes.split(",")),
                     rollouts_per_world=args.rollouts_per_world, dt_s=args.dt_ms / 1e3,
                     overrides=sim_overrides(args.set), jitter_m=args.start_jitter_m, seed=args.seed,
-                    hold_s=args.hold_s, rows=rows, domain=args.domain,
+                    hold_s=args.hold_s, rows=rows, domain=args.domain, robot=args.robot,
                 )  # fmt: skip
-    except (ValueError, SimError) as exc:
+    except (ValueError, SimError, BatchLfdError) as exc:
         print(f"bench_rollouts: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

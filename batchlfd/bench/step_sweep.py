@@ -18,13 +18,15 @@ def step_sweep(
     dt_s: float = 0.002,
     overrides: dict | None = None,
     rows: Rows | None = None,
+    robot: str | None = None,
 ) -> list[dict]:
-    """Step throughput of every world running a PICK, per world count and graph setting;
-    rows go into `rows` as they come (a new `Rows` if not given), which is returned."""
+    """Step throughput of every world running a PICK, per world count and graph setting,
+    with `robot` (default: the scenario's); rows go into `rows` as they come (a new `Rows`
+    if not given), which is returned."""
     from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.kernels.evaluator import resolve_device
 
-    scenario, _, _ = _learned("pyperplan")
+    scenario, _, _ = _learned("pyperplan", robot=robot)
 
     if not resolve_device(device).startswith("cuda"):
         graphs = (False,)  # CUDA graphs exist on CUDA devices only
@@ -47,7 +49,8 @@ def step_sweep(
                 for _ in range(10):
                     sim.run(sim.config.substeps, until="steps")
             _emit({
-                "part": "steps", "worlds": w, "graph": graph, "dt_ms": 1e3 * dt_s,
+                "part": "steps", "robot": sim.robot.name, "worlds": w, "graph": graph,
+                "dt_ms": 1e3 * dt_s,
                 "overrides": overrides or {}, **sim.solver_settings,
                 "build_s": round(build_s, 2),
                 "frames": frames, "ms_per_step": 1e3 * wall / steps,

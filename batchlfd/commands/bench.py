@@ -98,7 +98,7 @@ def _bench_rollouts(args, device: str, machine) -> int:
     try:
         with sigterm_interrupts():
             if args.sweep:
-                step_sweep(device, args.worlds, dt_s=args.dt_ms / 1e3, rows=rows)
+                step_sweep(device, args.worlds, dt_s=args.dt_ms / 1e3, rows=rows, robot=args.robot)
             else:
                 run_rollout_bench(
                     device, args.worlds, preset=args.preset, planner_name=args.planner,

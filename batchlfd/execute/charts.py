@@ -77,9 +77,12 @@ def beside(files: list[tuple[str, dict]]) -> dict:
 
 
 def run_details(results: dict) -> str:
-    """The run in one line: scenario, perturbations, seed, device (the fields present)."""
+    """The run in one line: scenario, robot, perturbations, seed, device (the fields present)."""
     labels = {"scenario": "", "perturb": "perturbations ", "seed": "seed ", "device": "device "}
     parts = [f"{label}{results[k]}" for k, label in labels.items() if results.get(k) is not None]
+    robot = results.get("robot")
+    if isinstance(robot, dict) and robot.get("name"):
+        parts.insert(1 if results.get("scenario") is not None else 0, f"robot {robot['name']}")
     return ", ".join(parts)
 
 
