@@ -81,7 +81,10 @@ class BatchlfdApp(App):
 
     def set_sub_title(self) -> None:
         s = self.session
-        self.sub_title = f"scenario {s.scenario.name}, {len(s.analyses)} demos, planner {s.planner}"
+        self.sub_title = (
+            f"scenario {s.scenario.name}, robot {robot_name(s.scenario)}, {len(s.analyses)} demos, "
+            f"planner {s.planner}"
+        )
 
     def compose(self) -> ComposeResult:
         yield Static(id="too-small")
@@ -234,6 +237,17 @@ class BatchlfdApp(App):
             self.action_open_tab("demo")
         else:
             self.notify(f"demonstration {message.demo!r} is not loaded", severity="warning")
+
+
+def robot_name(scenario) -> str:
+    """The scenario's robot as its table names it (the description itself if unreadable)."""
+    from batchlfd.errors import RobotError
+    from batchlfd.robots import load_robot
+
+    try:
+        return load_robot(scenario.robot.description).name
+    except RobotError:
+        return scenario.robot.description
 
 
 def make_app(
