@@ -100,6 +100,26 @@ def test_merged_shards_give_the_unsharded_statistics():
     assert merge([one]) is one.result
 
 
+def test_the_busy_fraction_is_the_share_of_simulated_world_steps_that_ran_a_rollout(tmp_path):
+    """Two shards on 2 worlds: 100 + 107 and 114 + 121 rollout steps against 2 x 200 and
+    2 x 150 world-steps simulated; merged, and read back from a shard file, it stays exact."""
+    a = fake_result("open-loop", fake_logs(0, ["success", "success"]))
+    b = fake_result("open-loop", fake_logs(2, ["success", "success"]))
+    a.batch_steps, a.slot_steps = 200, 400
+    b.batch_steps, b.slot_steps = 150, 300
+    assert a.busy_fraction == pytest.approx((100 + 107) / 400)
+    assert a.to_json()["busy_fraction"] == pytest.approx((100 + 107) / 400, abs=1e-4)
+    parts = [ShardResult(Shard("g", "open-loop", 0, 2), a, 1.0, 2.0),
+             ShardResult(Shard("g", "open-loop", 2, 4), b, 2.0, 3.0)]  # fmt: skip
+    assert merge(parts).busy_fraction == pytest.approx((100 + 107 + 114 + 121) / 700)
+    store = ShardStore(tmp_path, {"seed": 1})
+    store.open(resume=False, shard_rollouts=2, explicit=False)
+    store.write(parts[1])
+    assert store.get(parts[1].shard).result.busy_fraction == pytest.approx(b.busy_fraction)
+    # A result that does not know what was simulated says nothing.
+    assert "busy_fraction" not in fake_result("open-loop", fake_logs(0, ["success"])).to_json()
+
+
 def test_a_shard_file_reads_back_as_written(tmp_path):
     store = ShardStore(tmp_path, {"seed": 1})
     store.open(resume=False, shard_rollouts=2, explicit=False)

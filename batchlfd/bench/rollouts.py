@@ -146,6 +146,7 @@ def _mode_row(m, slots: int) -> dict:
     )  # fmt: skip
     return row | {
         "physics_steps": m.batch_steps,
+        "busy_fraction": m.busy_fraction,
         "mean_steps_per_rollout": sum(steps) / m.worlds,
         "mean_actions": len(steps) / m.worlds,
         "mean_steps_per_action": sum(steps) / max(1, len(steps)),

@@ -231,6 +231,18 @@ class _Batch:
                       path=self.results_path, slots=self.slots, extra=self.extra)  # fmt: skip
 
 
+# Worlds at once on a GPU when --batch is not given: refilled, 16,384 worlds finished goal3
+# faster than 65,536 in one batch, whose slowest rollouts kept every world stepping
+# (BENCHMARKS.md, "Rollouts", H100: 13,656 against 8,508 rollouts/min).
+CUDA_BATCH = 16384
+
+
+def default_batch(kind: str, rollouts: int) -> int:
+    """--batch when not given: CUDA_BATCH on a GPU; on the CPU every rollout at once (no
+    split has been measured faster there)."""
+    return min(CUDA_BATCH, rollouts) if kind == "cuda" else rollouts
+
+
 def _open_batch(args, scenario, goals, spec, planner, device, config, kind, actors,
                 results_path, shard_dir) -> _Batch:  # fmt: skip
     """The run's shards, with those --resume finds in the shard directory already done."""
@@ -251,7 +263,7 @@ def _open_batch(args, scenario, goals, spec, planner, device, config, kind, acto
         shard_rollouts = store.open(args.resume, shard_rollouts, explicit)
     plan = sh.plan_shards(goals, args.worlds, shard_rollouts)
     smallest = sh.smallest_shard(args.worlds, shard_rollouts)
-    slots = min(args.batch or smallest, smallest)
+    slots = min(args.batch or default_batch(kind, smallest), smallest)
     results = sh.RunResults(goals, plan)
     for shard in plan:
         done = store.get(shard) if store is not None else None
@@ -393,7 +405,7 @@ def add_parsers(sub) -> None:
         "--batch",
         type=whole,
         help="simulate at most this many worlds at once; a world that stops takes the "
-        "next rollout (default: all at once)",
+        "next rollout (default: 16,384 on a GPU, all at once on the CPU)",
     )
     s.add_argument("--format", choices=("human", "json"), default="human")
     s.add_argument(

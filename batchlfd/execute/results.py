@@ -40,7 +40,7 @@ EVENT_OPTIONAL: dict[str, dict[str, str]] = {
 MODE_FIELDS = {
     "mode": "str", "worlds": "int", "successes": "int", "wilson95": "nums",
     "mean_replans": "num", "planner_calls": "int", "cache_hits": "int", "failures": "counts",
-    "causes": "counts", "wall_s": "num", "slots": "int", "world_steps": "int",
+    "causes": "counts", "wall_s": "num", "slots": "int", "world_steps": "int", "busy_fraction": "num",
     "world_steps_per_s": "num", "rollouts_per_min": "num", "timing_s": "times",
     "events_kept": "str", "per_world": "list",
 }  # fmt: skip

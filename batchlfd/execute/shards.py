@@ -143,6 +143,7 @@ class ShardResult:
             "result": self.result.to_json(with_worlds=True),
             "rollout_steps": [int(log.steps) for log in self.result.logs],
             "batch_steps": int(self.result.batch_steps),
+            "slot_steps": int(self.result.slot_steps),
         }
 
     @classmethod
@@ -150,6 +151,7 @@ class ShardResult:
         shard = Shard(data["goal"], data["mode"], int(data["start"]), int(data["stop"]))
         result = ModeResult.from_json(data["result"], data["rollout_steps"])
         result.batch_steps = int(data.get("batch_steps", 0))
+        result.slot_steps = int(data.get("slot_steps", 0))
         return cls(shard, result, float(data["started_at"]), float(data["ended_at"]), data["worker"])
 
 
@@ -314,6 +316,7 @@ def merge(parts: Sequence[ShardResult]) -> ModeResult:
         slots=max(r.slots or r.worlds for r in results),
         slot_rollout=[],
         batch_steps=sum(r.batch_steps for r in results),
+        slot_steps=sum(r.slot_steps for r in results),
     )
 
 

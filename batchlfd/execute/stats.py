@@ -54,6 +54,7 @@ class ModeResult:
     slots: int = 0  # worlds simulated at once (0: one per rollout)
     slot_rollout: list = field(default_factory=list)  # the log each world ran last
     batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
+    slot_steps: int = 0  # world-steps simulated: per batch, its worlds times its steps, summed
     replays: list = field(default_factory=list)  # batchlfd.execute.replay.Replay, kept ones
 
     def causes(self) -> dict[str, int]:
@@ -65,6 +66,12 @@ class ModeResult:
     @property
     def rate(self) -> float:
         return self.successes / self.worlds if self.worlds else 0.0
+
+    @property
+    def busy_fraction(self) -> float | None:
+        """Of the world-steps simulated, the share that advanced a rollout (the rest stepped
+        worlds whose rollout had stopped, waiting for the batch's slowest); None if unknown."""
+        return self.world_steps / self.slot_steps if self.slot_steps > 0 else None
 
     def to_json(self, with_worlds: bool = True, events: str = "all") -> dict:
         """The mode's statistics; `with_worlds` adds the per-world entries, each failed one
@@ -90,6 +97,8 @@ class ModeResult:
             "rollouts_per_min": 60.0 * self.worlds / self.wall_s if self.wall_s > 0 else 0.0,
             "timing_s": self.timing,
         }
+        if self.busy_fraction is not None:
+            out["busy_fraction"] = round(self.busy_fraction, 4)
         if with_worlds:
             worlds = []
             causes: Counter = Counter()
@@ -277,6 +286,7 @@ def run_goal(
             slots=slots,
             slot_rollout=[int(r) for r in ex.slot_rollout],
             batch_steps=sim.step_count - steps0,
+            slot_steps=(sim.step_count - steps0) * slots,
             replays=recorder.kept if recorder is not None else [],
         )
     return results
@@ -293,7 +303,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
     t = Table(title=escape(header), title_justify="left", padding=(0, 1))
-    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s"):
+    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s", "busy"):
         t.add_column(col, no_wrap=True)
     failures = []
     for goal, modes in per_goal.items():
@@ -321,6 +331,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
                 str(m.cache_hits),
                 f"{m.wall_s:.0f}",
                 f"{m.world_steps / m.wall_s:,.0f}" if m.wall_s else "-",
+                f"{m.busy_fraction:.0%}" if m.busy_fraction is not None else "-",
             )
     console.print(t)
     console.print("failures by cause:" if failures else "failures by cause: none")
@@ -328,7 +339,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
         console.print(line)
     console.print(
         "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; s = wall seconds; "
-        "plans = planner calls, hits = plan-cache hits"
+        "plans = planner calls, hits = plan-cache hits; busy = share of the simulated world-steps that advanced a rollout"
     )
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
