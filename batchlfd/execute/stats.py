@@ -303,7 +303,7 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     from rich.table import Table
 
     t = Table(title=escape(header), title_justify="left", padding=(0, 1))
-    for col in ("goal", "mode", "ok", "95% CI", "replans", "plans", "hits", "s", "steps/s", "busy"):
+    for col in ("goal", "mode", "ok", "95% CI", "repl", "plan", "hits", "s", "st/s", "busy"):
         t.add_column(col, no_wrap=True)
     failures = []
     for goal, modes in per_goal.items():
@@ -338,8 +338,9 @@ def print_stats(console, per_goal: dict, header: str) -> None:
     for line in failures:
         console.print(line)
     console.print(
-        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; s = wall seconds; "
-        "plans = planner calls, hits = plan-cache hits; busy = share of the simulated world-steps that advanced a rollout"
+        "open = first plan open-loop; handled = Fig. 3 error handling; ok = worlds that reached the goal; "
+        "repl = mean replans; plan = planner calls, hits = plan-cache hits; s = wall seconds; st/s = world-steps "
+        "a second; busy = share of the simulated world-steps that advanced a rollout"
     )
     console.print("success rate by goal (Fig. 6 style):")
     for goal, modes in per_goal.items():
