@@ -103,17 +103,21 @@ def test_goal1_is_reached_with_each_robot(robot):
     assert eh.successes >= ol.successes
 
 
-def test_stats_results_say_which_robot_ran(tmp_path, capsys):
+def test_stats_results_and_replays_say_which_robot_ran(tmp_path, capsys):
     from batchlfd.execute.results import load_results
 
     out = tmp_path / "r.json"
     code = main(["stats", "--goal", "goal1", "--worlds", "1", "--perturb", "none", "--robot",
-                 "panda", "--out", str(out), "--max-replans", "0", "--dt-ms", "4"])  # fmt: skip
+                 "panda", "--out", str(out), "--max-replans", "0", "--dt-ms", "4", "--replay",
+                 "all"])  # fmt: skip
     capsys.readouterr()
     assert code == 0
     robot = load_results(out)["robot"]
     assert robot["name"] == "panda" and robot["model"] == "Franka Emika Panda"
     assert robot["description"].endswith("panda.urdf")
+    replays = sorted((tmp_path / "r.replays").glob("*.jsonl"))
+    assert replays
+    assert json.loads(replays[0].read_text().splitlines()[0])["replay"]["robot"] == "panda"
 
 
 # --- bad descriptions: one line naming the file and what is wrong, exit 1 -----------------
@@ -239,3 +243,24 @@ def test_a_cube_out_of_the_robots_reach_is_said_before_planning(tmp_path, capsys
     )
     one_line_error(capsys, ["run", "--scenario", str(tmp_path / "far.toml"), "--goal", "goal1",
                             "--perturb", "none"], "a0509 cannot reach", "out of the robot's reach")  # fmt: skip
+
+
+def test_a_replay_names_the_robot_that_ran_and_its_view_shows_it(tmp_path):
+    from types import SimpleNamespace
+
+    from batchlfd.execute.replay import Replay, save_replay
+    from batchlfd.tui.replays import load_replay
+    from batchlfd.tui.widgets.scene_view import render_scene
+
+    n = 3
+    cubes = np.tile([[0.4, 0.0, 0.025]], (n, 1, 1))
+    log = SimpleNamespace(world=0, outcome="success", events=[{"kind": "stop", "outcome": "success", "t_s": 0.1}])
+    replay = Replay(0, 0.02 * np.arange(1, n + 1), cubes, np.tile([0, 0, 0, 1.0], (n, 1, 1)),
+                    np.tile([0.3, 0.0, 0.2], (n, 1)), np.zeros(n, bool), np.full(n, -1), log)  # fmt: skip
+    save_replay(replay, tmp_path / "r.jsonl", ["red"], [0.05], {"goal": "goal1", "mode": "open-loop",
+                                                                 "robot": "panda"})  # fmt: skip
+    assert load_replay(tmp_path / "r.jsonl").robot == "panda"
+    text = render_scene(60, 20, ["red"], ["#ff0000"], cubes[0], np.array([0.05]), np.array([0.3, 0.0, 0.2]),
+                        False, robot="panda")  # fmt: skip
+    assert text.plain.startswith("top view (x down, y across), robot panda")
+

@@ -72,9 +72,9 @@ class ReplayScreen(PlaybackTimer, Screen[None]):
         by_name = {c.name: c.color for c in sc.cubes} if sc is not None else {}
         colors = [by_name.get(n, FALLBACK_COLORS[i % len(FALLBACK_COLORS)])
                   for i, n in enumerate(demo.cube_names)]  # fmt: skip
-        robot = sc.sides.get("robot") if sc is not None else None
-        view = SceneView(demo.cube_names, colors, demo.edges_m,
-                         robot.area_m if robot else None, id="replay-scene")  # fmt: skip
+        side = sc.sides.get("robot") if sc is not None else None
+        view = SceneView(demo.cube_names, colors, demo.edges_m, side.area_m if side else None,
+                         robot=self.replay.robot, id="replay-scene")  # fmt: skip
         view.border_title = "robot side"
         return view
 

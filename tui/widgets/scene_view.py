@@ -41,6 +41,7 @@ def render_scene(
     hand_pos_m: np.ndarray,
     hand_closed: bool,
     area_m: tuple[float, float, float, float] | None = None,
+    robot: str = "",
 ) -> Text:
     """Top view above side view, fitted to ``width`` x ``height`` cells.
 
@@ -111,7 +112,7 @@ def render_scene(
     if 0 <= c < cols:
         side[min(max(rz, 0), side_rows - 1)][c] = (glyph, hand_style)
     out = Text()
-    out.append("top view (x down, y across)\n", "dim")
+    out.append("top view (x down, y across)" + (f", robot {robot}" if robot else "") + "\n", "dim")
     out.append_text(_to_text(top))
     out.append("\nside view (z up)\n", style="dim")
     out.append_text(_to_text(side))
@@ -140,9 +141,11 @@ class SceneView(Widget):
         colors: Sequence[str],
         edges_m: np.ndarray,
         area_m=None,
+        robot: str = "",
         **kwargs,
     ) -> None:
         super().__init__(**kwargs)
+        self.robot = robot  # the robot that ran, named in the caption (a replay's)
         self.names, self.cube_colors, self.edges_m, self.area_m = (
             tuple(names),
             tuple(colors),
@@ -172,4 +175,5 @@ class SceneView(Widget):
             self.hand_pos_m,
             self.hand_closed,
             self.area_m,
+            self.robot,
         )
