@@ -3,7 +3,7 @@
 # probe on the same card, and goal3 error-handling success and rollouts/min per robot, with
 # the hand-built arm of the code before robot descriptions (an archive of commit 55b09be
 # unpacked in $OLD, default .oldarm, with its package layout linked) beside them.
-#   bash benchmarks/robots_gpu.sh steps      # probe + a PICK's step time, every robot
+#   PROBE=.../arm_mujoco_warp.py bash benchmarks/robots_gpu.sh steps   # probe + a PICK's step, every robot
 #   bash benchmarks/robots_gpu.sh rollouts ROBOT...   # goal3, error handling; 'old' = hand-built
 # W (default 16384) worlds; DEVICE (default cuda:0). Rows go to $OUT (default ./robots-out).
 set -uo pipefail
@@ -13,7 +13,8 @@ w=${W:-16384}
 dev=${DEVICE:-cuda:0}
 py=${PYTHON:-python3}
 mkdir -p "$out"
-# The old tree importable from its root with its installed layout (as .gpu/install does).
+# The old tree importable from its root with its installed layout (the subpackages that
+# pyproject.toml maps onto other folders linked into place).
 [ -d "$old" ] && "$py" - "$old" <<'PY'
 import os, sys, pathlib, tomllib
 root = pathlib.Path(sys.argv[1]).resolve()
@@ -37,7 +38,7 @@ bench() {  # bench NAME ROBOT ARGS...: one bench rollouts run, its JSON in $out/
 case "${1:?steps or rollouts}" in
   steps)
     nvidia-smi --query-gpu=name --format=csv,noheader | tee "$out/gpu.txt"
-    timeout 300 "$py" "${PROBE:-.gpu/baselines/arm_mujoco_warp.py}" "$w" > "$out/probe.txt" 2>&1
+    timeout 300 "$py" "${PROBE:?PROBE=the bare-arm probe arm_mujoco_warp.py}" "$w" > "$out/probe.txt" 2>&1
     tail -5 "$out/probe.txt"
     for r in a0509 old panda; do
       bench "steps-$r" "$r" --worlds "$w" --sweep --graph-only --frames ${FRAMES:-20}
