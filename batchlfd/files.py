@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import tomllib
 from pathlib import Path
 
 from batchlfd.errors import BatchLfdError
@@ -52,6 +53,26 @@ def read_json_file(path: str | Path, error: type[Exception], what: str):
     except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
         where = f" at line {exc.lineno}" if isinstance(exc, json.JSONDecodeError) else ""
         raise error(f"{path}: not valid JSON ({str(exc).split(':')[0]}{where})") from None
+
+
+def read_toml_file(path: str | Path, error: type[Exception], what: str, label: str | None = None):
+    """The TOML document in `path` (a dict); raises `error` with one line when it cannot be
+    read (naming `path`), or is not UTF-8, not TOML or nested too deeply to be `what`
+    (naming `label`, default `path`)."""
+    label = str(path) if label is None else label
+    refuse_special(path, error)
+    try:
+        return tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{label}: not UTF-8 text (byte {exc.start})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{label}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{label}: nested too deeply to be {what}") from None
+    except ValueError as exc:  # e.g. an integer of thousands of digits
+        raise error(f"{label}: not valid TOML: {str(exc).splitlines()[0][:120]}") from None
 
 
 def _writable_dir(directory: Path, what: str) -> None:

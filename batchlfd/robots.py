@@ -8,13 +8,12 @@ to write one. Building the robot from its description is `batchlfd.execute.sim.r
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 from batchlfd.errors import RobotError
-from batchlfd.files import refuse_special
+from batchlfd.files import read_toml_file
 
 DEFAULT_ROBOT = "a0509"
 DESCRIPTION_SUFFIXES = (".urdf", ".xml", ".mjcf")
@@ -123,15 +122,7 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> RobotSpec:
             f"{name_or_path}: no such robot (shipped: {', '.join(shipped_robots())}; "
             "or the path of a robot.toml)"
         )
-    refuse_special(path, RobotError)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise RobotError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise RobotError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:
-        raise RobotError(f"{path}: not valid TOML: {str(exc).splitlines()[0][:120]}") from None
+    data = read_toml_file(path, RobotError, "a robot table")
     table = data.get("robot")
     if not isinstance(table, dict):
         raise RobotError(f"{path}: robot: missing (the robot table is a [robot] table)")

@@ -7,14 +7,13 @@ Every problem is reported as one line naming the file, the key and what is wrong
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from batchlfd.errors import RobotError, ScenarioError
-from batchlfd.files import refuse_special
+from batchlfd.files import read_toml_file
 from batchlfd.robots import DEFAULT_ROBOT, load_robot, shipped_robots
 from batchlfd.scene import (
     BESIDE_SIDES,
@@ -67,19 +66,7 @@ def load_scenario(name_or_path: str | Path = DEFAULT_SCENARIO) -> Scenario:
         )
     if path.is_dir():
         raise ScenarioError(f"{path}: is a directory, not a scenario file")
-    refuse_special(path, ScenarioError)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{label}: not UTF-8 text (byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{label}: not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(f"{label}: nested too deeply to be a scenario") from None
-    except ValueError as exc:  # e.g. an integer of thousands of digits
-        raise ScenarioError(f"{label}: not valid TOML: {str(exc).splitlines()[0][:120]}") from None
+    data = read_toml_file(path, ScenarioError, "a scenario", label)
     return parse_scenario(data, label=label, source=str(path))
 
 

@@ -143,10 +143,7 @@ def _set_attr(builder: newton.ModelBuilder, name: str, index: int, value) -> Non
 
 def set_condim(builder: newton.ModelBuilder, shape: int, condim: int) -> None:
     """Set MuJoCo's contact dimensionality of one shape (3 sliding, 4 + torsional)."""
-    attr = builder.custom_attributes["mujoco:condim"]
-    if attr.values is None:
-        attr.values = {}
-    attr.values[shape] = condim
+    _set_attr(builder, "mujoco:condim", shape, condim)
 
 
 def add_robot(
@@ -248,13 +245,10 @@ def add_robot(
     for a in range(shape_start, shape_end):
         for b in range(a + 1, shape_end):
             builder.add_shape_collision_filter_pair(a, b)
-    for name, values, lo, hi in (("mujoco:jnt_actgravcomp", True, dof_start, dof_start + coord_count),
-                                 ("mujoco:gravcomp", 1.0, body_start, builder.body_count)):  # fmt: skip
-        attr = builder.custom_attributes[name]
-        if attr.values is None:
-            attr.values = {}
-        for i in range(lo, hi):
-            attr.values[i] = values
+    for d in range(dof_start, dof_start + coord_count):
+        _set_attr(builder, "mujoco:jnt_actgravcomp", d, True)
+    for b in range(body_start, builder.body_count):
+        _set_attr(builder, "mujoco:gravcomp", b, 1.0)
 
     q0 = np.zeros(arm_n) if home_q is None else np.asarray(home_q, dtype=float)
     q = [*map(float, q0), finger_open_m, finger_open_m]
