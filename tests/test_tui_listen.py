@@ -137,9 +137,13 @@ def test_stopping_before_a_client_connects_leaves_no_file(session, tmp_path):
         async with app.run_test(size=(100, 32)) as pilot:
             await pilot.press("6", "l")
             app.screen.query_one("#address-input", Input).value = "127.0.0.1:0"
-            await pilot.press("enter", "l")
+            await pilot.press("enter")
             record = app.pane("record")
+            await until(pilot, lambda: record.stream is not None)  # listening, then stopped
+            await pilot.press("l")
             await until(pilot, lambda: record.stream is None)
+            await until(pilot, lambda: any("nothing recorded from no client" in n.message
+                                           for n in app._notifications))  # fmt: skip
             assert any("nothing recorded from no client" in n.message for n in app._notifications)
 
     asyncio.run(run())
