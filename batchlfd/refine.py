@@ -98,7 +98,7 @@ def refine(
 ) -> RefineResult:
     """Practise every dead end of `results` and of `scenario`, learn, and say what closed
     (module docstring). ``progress(stage, done, total)`` hears of the practice trials."""
-    from batchlfd.execute.practice import Scene, practise
+    from batchlfd.execute.practice import practise
     from batchlfd.learn.domain import build_domain
     from batchlfd.plan.planner import Planner
 
@@ -108,9 +108,7 @@ def refine(
         situations, already = _situations(scenario, results, base)
     finally:
         base.close()
-    practised = [s for s in situations if s.arrangement is not None]
-    scenes = [Scene(s.name, s.goal, s.arrangement.positions(names), s.arrangement.quats(names))
-              for s in practised]  # fmt: skip
+    scenes = [_scene(s, names) for s in situations if s.scene(names) is not None]
     report = (lambda d, t: progress("practice", d, t)) if progress else None
     trials = practise(scenes, schemas, names, scenario.edges_m, scenario.robot.base_m, device,
                       seed, settings, planner, dt_ms=dt_ms, progress=report,
@@ -120,6 +118,15 @@ def refine(
     closures = _closures(situations, refined, trials, schemas, names, planner)
     closures = _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     return RefineResult(refined, closures, trials, warnings, already)
+
+
+def _scene(s: Situation, names):
+    """The practice scene of a situation that has one (``Situation.scene``)."""
+    from batchlfd.execute.practice import Scene
+
+    pos, quat, observed = s.scene(names)
+    return Scene(s.name, s.goal, pos, quat, observed=observed,
+                 open_support="resting on nothing" in s.kinds, state=s.state)  # fmt: skip
 
 
 def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], list[Situation]]:
@@ -228,7 +235,7 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
             steps = tuple(st.text() for st in res.plan)
             by = tuple(sorted({st.action for st in res.plan if st.action in changed}))
             out.append(Closure(s, "closed", steps, by, **counts))
-        elif s.arrangement is None:
+        elif s.scene(names) is None:
             out.append(Closure(s, "not set up", why=unset_reason(s), **counts))
         elif not mine:
             out.append(Closure(s, "open", why="not practised", **counts))
@@ -242,10 +249,11 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
 
 def unset_reason(s: Situation) -> str:
     """Why no scene shows a situation."""
-    if any(a[0] == "is_grasped" for a in s.state):
-        return "a cube is in the gripper: no arrangement on the table shows it"
+    if any(a[0] == "is_grasped" for a in s.state) or s.held is not None:
+        return "a cube is in the gripper: no scene on the table shows it"
     if "resting on nothing" in s.kinds:
-        return "a cube rests on nothing (tilted, in a pile): no arrangement shows it"
+        return ("a cube rests on nothing (tilted, in a pile): no arrangement shows it, and the "
+                "results kept no poses of the stop")  # fmt: skip
     if "out of reach" in s.kinds:
         return "a cube is out of the robot's reach: no arrangement in its area shows it"
     return "no arrangement shows this state"
@@ -256,14 +264,13 @@ def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     perturbations, error handling on): how often the refined actions reach the goal."""
     from dataclasses import replace
 
-    from batchlfd.execute.practice import Scene, run_scenes
+    from batchlfd.execute.practice import run_scenes
 
-    todo = [c for c in closures if c.status == "closed" and c.situation.arrangement is not None]
+    names = scenario.cube_names
+    todo = [c for c in closures if c.status == "closed" and c.situation.scene(names) is not None]
     if not todo:
         return closures
-    names = scenario.cube_names
-    scenes = [Scene(c.situation.name, c.situation.goal, c.situation.arrangement.positions(names),
-                    c.situation.arrangement.quats(names)) for c in todo]  # fmt: skip
+    scenes = [replace(_scene(c.situation, names), open_support=False) for c in todo]
     report = (lambda d, t: progress("verify", d, t)) if progress else None
     reached = run_scenes(scenes, refined, names, scenario.edges_m, scenario.robot.base_m, device,
                          seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report,

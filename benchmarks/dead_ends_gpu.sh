@@ -5,14 +5,15 @@
 #   bash benchmarks/dead_ends_gpu.sh before   # default preset, demonstrated domain
 #   bash benchmarks/dead_ends_gpu.sh refine   # refine on its dead ends, then the default preset again
 #   bash benchmarks/dead_ends_gpu.sh harsh    # the harsh preset, before and after
-# W (default 8192) rollouts per goal and preset; DEVICE (default cuda:0).
+# W (default 8192) rollouts per goal and preset; GOALS (default goal1,goal2,goal3); DEVICE
+# (default cuda:0).
 set -uo pipefail
 dir=${DE_DIR:-/root/de}
 out=${OUT:-./de-out}
 mkdir -p "$dir" "$out"
 run() {
   timeout "${LIMIT:-560}" "${PYTHON:-python3}" -m batchlfd.bench.dead_ends --device "${DEVICE:-cuda:0}" \
-    --goals goal1,goal2,goal3 --out "$dir" "$@"
+    --goals "${GOALS:-goal1,goal2,goal3}" --out "$dir" "$@"
 }
 case "${1:?before, refine or harsh}" in
   before) run --worlds "${W:-8192}" --presets default --stage before ;;

@@ -265,6 +265,11 @@ def test_a_dead_end_after_a_plan_is_unsolvable_not_a_spent_replan_budget(setup):
     )
     assert logs[0].outcome == "unsolvable" and logs[0].replans == 1
     assert logs[0].events[-1]["seen_kinds"] == ["out of reach"]
+    # The stop keeps the true poses, for practice to set the very scene up.
+    poses = logs[0].events[-1]["poses"]
+    assert set(poses) == set(scenario.cube_names)
+    assert logs[0].events[-1]["held"] == "blue"  # this fake world pushed blue from the hand
+    assert poses["blue"][:3] == pytest.approx([0.95, 0.0, 0.025]) and len(poses["blue"]) == 7
 
 
 def test_a_world_waiting_on_a_dead_end_looks_again_while_others_act(setup):

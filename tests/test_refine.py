@@ -360,3 +360,80 @@ def test_the_benchmarks_and_the_tui_take_the_refined_domain(tmp_path, refined, c
     session = load_session(domain=tmp_path / "domain.pddl")
     practised = next(s for s in session.schemas if s.support_by_origin()["practice"])
     assert "practised" in schema_words(practised).plain
+
+
+# --- a cube resting on nothing, practised from the poses its stop kept -------------------
+
+# A stop's true poses (robot side; x, y, z, qx, qy, qz, qw), as MuJoCo C left them 3 s after
+# blue was dropped, turned 45 degrees, into a 5 cm gap between green and yellow: blue is
+# wedged between their top edges, resting on neither and not on the table.
+WEDGED = {
+    "red": [0.35, 0.25, 0.02489, 0.0, 0.0, 0.0, 1.0],
+    "green": [0.44979, -0.1, 0.02483, 0.0, -0.00159, 0.0, 1.0],
+    "blue": [0.49167, -0.1, 0.06819, 0.0, 0.29449, 0.0, 0.95566],
+    "yellow": [0.53468, -0.1, 0.02855, 0.0, 0.08454, 0.0, 0.99642],
+}
+
+
+def wedged_results(scenario):
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.symbols import atom_text, states_of
+
+    names = scenario.cube_names
+    poses = np.array([WEDGED[c] for c in names])
+    ev = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device="cpu")
+    state = states_of(ev.evaluate(poses[None, :, :3], poses[None, :, 3:]), names)[0]
+    stop = {"kind": "stop", "outcome": "unsolvable", "poses": WEDGED}
+    plan = {"kind": "plan", "status": "unsolvable", "plan": [], "state": sorted(map(atom_text, state))}
+    world = {"world": 7, "outcome": "unsolvable", "events": [plan, stop]}
+    return {"goals": {"goal1": {"error-handling": {"per_world": [world]}}}}, state
+
+
+def test_a_wedged_cube_is_seen_resting_on_nothing_and_set_up_from_its_poses():
+    from batchlfd.plan.situations import from_results
+
+    scenario = load_scenario("thesis")
+    results, state = wedged_results(scenario)
+    assert {k for k, _ in dead_end_situations(state, scenario.cube_names)} == {"resting on nothing", "side by side"}
+    goal = scenario_goal(scenario, "goal1")
+    (s,) = from_results(results, scenario, lambda g: goal, lambda g: robot_init_state(scenario))
+    assert s.arrangement is None  # no arrangement shows a wedged cube ...
+    pos, quat, observed = s.scene(scenario.cube_names)  # ... its observed poses do
+    assert observed and pos[2] == pytest.approx(WEDGED["blue"][:3]) and quat[2] == pytest.approx(WEDGED["blue"][3:])
+    held = {**results}
+    held["goals"]["goal1"]["error-handling"]["per_world"][0]["events"][1]["held"] = "blue"
+    (s,) = from_results(held, scenario, lambda g: goal, lambda g: robot_init_state(scenario))
+    assert s.scene(scenario.cube_names) is None  # a scene on the table cannot show a held cube
+
+
+def test_only_where_a_cube_rests_on_nothing_does_practice_open_the_support_of_a_pick(schemas):
+    from batchlfd.execute.practice import opened
+
+    scenario = load_scenario("thesis")
+    _, state = wedged_results(scenario)
+    plain, loose = relaxed(schemas), relaxed(schemas, support=True)
+    assert any(lit[0] == "is_on_table" and lit[2] for s in plain for lit in s.preconditions)
+    assert not any(lit[0] == "is_on_table" and lit[2] for s in loose for lit in s.preconditions)
+    assert [step.text() for step in opened(plain, loose, scenario.cube_names, state)] == ["pick(blue)"]
+    # Where every cube rests on something, opening the support opens nothing new to try.
+    assert opened(plain, loose, scenario.cube_names, robot_init_state(scenario)) == ()
+
+
+@pytest.mark.slow
+def test_practice_picks_a_wedged_cube_from_where_it_lies_and_plans_past_the_dead_end(schemas):
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.solve import solve
+    from batchlfd.refine import refine
+
+    scenario = load_scenario("thesis")
+    results, state = wedged_results(scenario)
+    goal, names = scenario_goal(scenario, "goal1"), scenario.cube_names
+    assert solve(build_domain(schemas), names, state, goal, planner="pyperplan").status == "unsolvable"
+    res = refine(schemas, scenario, results, settings=PracticeSettings())
+    (closure,) = res.closures
+    picks = [t for t in res.trials if t.text() == "pick(blue)" and ("is_on_table", ("blue", "table")) not in t.before]
+    assert sum(t.ok for t in picks) >= PracticeSettings().min_successes  # picked from the wedge
+    assert closure.status == "closed", closure.why
+    assert solve(build_domain(res.schemas), names, state, goal, planner="pyperplan").status == "solved"
+    new = [s for s in res.schemas if s.name not in {b.name for b in schemas}]
+    assert new and all(s.support_by_origin()["practice"] >= PracticeSettings().min_successes for s in new)

@@ -74,6 +74,9 @@ def cmd_refine(args) -> int:
         "warnings": res.warnings,
     }  # fmt: skip
     askable = [c.situation for c in res.open if c.situation.arrangement is not None]
+    # A scenario places cubes on the table or on each other: an observed scene of a leaning
+    # or held cube cannot be written as a request's start.
+    report["not_requested"] = [c.situation.name for c in res.open if c.situation.arrangement is None]
     requests_path = out / "requests.toml"
     if askable:
         atomic_write_text(requests_path, requests_toml(scenario, askable))
@@ -132,6 +135,9 @@ def _print_report(res, report: dict, before) -> None:
     console.print(f"{report['closed']} of {report['situations']} dead ends closed; "
                   f"{report['successful_trials']} of {report['trials']} trials succeeded "
                   f"physically")  # fmt: skip
+    if report["not_requested"]:
+        console.print(escape(f"not requested (no scenario form shows their scene): "
+                             f"{', '.join(report['not_requested'])}"))  # fmt: skip
     for w in res.warnings:
         console.print(f"[yellow]warning: {escape(w)}[/]")
 

@@ -98,6 +98,7 @@ class BatchExecutor:
         recorder=None,
         on_transition: Callable[[Transition], None] | None = None,
         confirm_checks: bool = True,
+        openings: Callable[[int], PlanStep | None] | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -131,6 +132,9 @@ class BatchExecutor:
         self.recorder = recorder
         # Called with each action's Transition as the action ends (practice learns from them).
         self.on_transition = on_transition
+        # Practice: `openings(rollout)` is the action a rollout tries first instead of its
+        # first plan (then it plans as any other), or None.
+        self.openings = openings
         self._before: dict[int, tuple] = {}  # world -> (state, poses) at its last command
         self.perturbation_log = None
         if perturber is not None:
@@ -496,6 +500,12 @@ class BatchExecutor:
                 if self._log(w).replans > self.max_replans:
                     self._finish(int(w), "replan-budget", replans=self._log(w).replans - 1)
                     continue
+            opening = self.openings(int(s.rollout[w])) if self.openings and s.plans[w] is None else None
+            if opening is not None:
+                self._log(w).add("plan", status="solved", plan=[opening.text()], cached=False,
+                                 reason="practice: the action tried first")  # fmt: skip
+                s.plans[w], s.step[w], s.need_plan[w] = (opening,), 0, False
+                continue
             to_plan.append(int(w))
         t_plan = time.perf_counter()
         outs = self.planner.plan_many([view.states[w] for w in to_plan], self._goal)
@@ -533,7 +543,20 @@ class BatchExecutor:
             kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
             self.dead_ends.update(kinds)
             self._finish(int(w), "unsolvable", reason=out.reason,
-                         seen=[t for _, t in seen], seen_kinds=kinds)  # fmt: skip
+                         seen=[t for _, t in seen], seen_kinds=kinds,
+                         **self._stop_poses(view.true, int(w)))  # fmt: skip
+
+    def _stop_poses(self, true, w: int) -> dict:
+        """The true poses at a dead end (``poses``: cube -> [x, y, z, qx, qy, qz, qw], m,
+        the robot's workspace frame; ``held``: the cube in the gripper, if any), so that the
+        robot can practise from the very scene (``batchlfd refine``)."""
+        names = self.planner.cube_names
+        poses = {
+            c: [round(float(v), 5) for v in (*true.cube_pos_m[w, i], *true.cube_quat_xyzw[w, i])]
+            for i, c in enumerate(names)
+        }  # fmt: skip
+        held = int(true.held[w])
+        return {"poses": poses, **({"held": names[held]} if 0 <= held < len(names) else {})}
 
     def _check_preconditions_and_command(self, ready, view: View) -> None:
         """Precondition checks, then the next action of every idle world that is ready."""

@@ -1,9 +1,10 @@
 """The robot's own trials: relaxed plans executed from dead-end scenes, in many worlds at once.
 
 Each scene (a dead end, set up in simulation) is tried in ``trials`` worlds, its cubes
-jittered per world by up to ``PracticeSettings.jitter_m``. Every world plans with the
-relaxed actions (:func:`batchlfd.learn.practice.relaxed`) towards the goal the robot was
-after and runs the Fig. 3 loop (no perturbations: the trials are of the skills themselves);
+jittered per world by up to ``PracticeSettings.jitter_m`` (a scene of observed poses, where
+cubes may lean on each other, is shifted as a whole). Every world plans with the relaxed
+actions (:func:`batchlfd.learn.practice.relaxed`; in a scene where a cube rests on nothing,
+also with where a cube rests left open) towards the goal the robot was after and runs the Fig. 3 loop (no perturbations: the trials are of the skills themselves);
 every action it executes becomes a :class:`~batchlfd.learn.practice.Trial` with the observed
 states before and after and its physical verdict. Scenes of one goal run as one batch, a
 world that stops taking the next trial.
@@ -11,6 +12,7 @@ world that stops taking the next trial.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -19,7 +21,9 @@ import numpy as np
 from batchlfd.config import DEFAULT_PRACTICE, PracticeSettings
 from batchlfd.learn.practice import Trial, physical_failure, relaxed
 from batchlfd.learn.schema import ActionSchema
-from batchlfd.symbols import Atom
+from batchlfd.learn.symbolic import applicable
+from batchlfd.plan.solve import PlanStep
+from batchlfd.symbols import Atom, State
 
 # A practice plan is short (a dead end a few moves from the goal): more actions than this, or
 # more replans, and the trial run stops (its transitions so far still count).
@@ -30,12 +34,17 @@ PRACTICE_MAX_REPLANS = 3
 @dataclass(frozen=True)
 class Scene:
     """A dead end set up in simulation: its name, the goal the robot was after, the cubes'
-    poses in the robot's workspace frame, (n, 3) [m] and (n, 4) (x, y, z, w)."""
+    poses in the robot's workspace frame, (n, 3) [m] and (n, 4) (x, y, z, w); whether they
+    were observed (not realised from an arrangement), and whether practice leaves the
+    support preconditions open there (:func:`batchlfd.learn.practice.relaxed`)."""
 
     name: str
     goal: frozenset[Atom]
     cube_pos_m: np.ndarray
     cube_quat_xyzw: np.ndarray
+    observed: bool = False  # poses seen at a dead end (cubes may lean): jittered as a whole
+    open_support: bool = False  # a cube rests on nothing: practise with its support left open
+    state: State | None = None  # the observed state of the dead end, where known
 
 
 def practise(
@@ -57,8 +66,8 @@ def practise(
     trials than the worlds simulated at once gets a few more); returns the trials in scene
     order. `max_worlds` caps the worlds simulated at once (default: the trials of the goal
     with the most scenes); `robot` the robot that practises (a name or a robot table)."""
-    loose = relaxed(schemas)
-    skill_of = {s.name: s.skill for s in loose}
+    domains = [relaxed(schemas), relaxed(schemas, support=True)]
+    skill_of = {s.name: s.skill for s in domains[0]}
     index = {c: i for i, c in enumerate(cube_names)}
     edges = np.asarray(edges_m, dtype=np.float64)
     out: dict[int, list[Trial]] = {k: [] for k in range(len(scenes))}
@@ -74,9 +83,32 @@ def practise(
         out[k].append(Trial(scenes[k].name, len(out[k]), skill, tuple(t.step.args), t.before,
                             t.after, failure))  # fmt: skip
 
-    _run(scenes, loose, cube_names, edges, base_m, device, seed, settings.trials, planner,
-         max_worlds, dt_ms, progress, settings.jitter_m, record, robot)  # fmt: skip
+    openings = [opened(domains[0], domains[1], cube_names, sc.state)
+                if sc.open_support and sc.state is not None else () for sc in scenes]  # fmt: skip
+    _run(scenes, domains, [int(sc.open_support) for sc in scenes], cube_names, edges, base_m,
+         device, seed, settings.trials, planner, max_worlds, dt_ms, progress, settings.jitter_m,
+         record, robot, openings)  # fmt: skip
     return [t for k in range(len(scenes)) for t in out[k]]
+
+
+def opened(
+    plain: Sequence[ActionSchema], loose: Sequence[ActionSchema], cube_names: Sequence[str],
+    state: State,
+) -> tuple[PlanStep, ...]:  # fmt: skip
+    """The ground actions on a cube resting on nothing in `state` that `loose` (the support
+    left open) allows there and `plain` does not: a scene's trials begin with these, one each
+    in turn (such a cube is what no plan of the plain relaxed actions touches)."""
+    from batchlfd.symbols import dead_end_situations
+
+    unsupported = {c for c in cube_names
+                   if (("resting on nothing", f"{c} is seen resting on nothing")
+                       in dead_end_situations(state, cube_names))}  # fmt: skip
+    out = []
+    for a, b in zip(plain, loose, strict=True):
+        for args in itertools.permutations(cube_names, len(b.parameters)):
+            if args[0] in unsupported and applicable(b, args, state) and not applicable(a, args, state):
+                out.append(PlanStep(b.name, args))
+    return tuple(out)
 
 
 def run_scenes(
@@ -97,14 +129,17 @@ def run_scenes(
     """Execute each scene's goal with `schemas` as they are (no relaxation, no
     perturbations, error handling on) in `worlds` worlds; whether each run reached it, by
     scene name."""
-    return _run(scenes, schemas, cube_names, np.asarray(edges_m, dtype=np.float64), base_m,
-                device, seed, worlds, planner, None, dt_ms, progress, jitter_m, None, robot)  # fmt: skip
+    return _run(scenes, [schemas], [0] * len(scenes), cube_names,
+                np.asarray(edges_m, dtype=np.float64), base_m, device, seed, worlds, planner, None,
+                dt_ms, progress, jitter_m, None, robot)  # fmt: skip
 
 
-def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, planner,
-         max_worlds, dt_ms, progress, jitter_m, record, robot) -> dict[str, list[bool]]:  # fmt: skip
-    """Each scene in `per_scene` worlds or more, scenes of one goal in one batch; `record(k,
-    transition)` hears of every executed action of scene k. Returns the runs' successes."""
+def _run(scenes, domains, domain_of, cube_names, edges, base_m, device, seed, per_scene, planner,
+         max_worlds, dt_ms, progress, jitter_m, record, robot, openings=None) -> dict[str, list[bool]]:  # fmt: skip
+    """Each scene in `per_scene` worlds or more, scenes of one goal and domain (the actions
+    ``domains[domain_of[k]]`` for scene k) in one batch; `record(k, transition)` hears of
+    every executed action of scene k; the i-th run of scene k begins with action
+    ``openings[k][i % len]`` where it has any. Returns the runs' successes."""
     from batchlfd.execute.execution import BatchExecutor
     from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
     from batchlfd.execute.stats import ACTION_BUDGET_S, SETTLE_S, rollout_uniform
@@ -115,9 +150,9 @@ def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, pl
     reached: dict[str, list[bool]] = {sc.name: [] for sc in scenes}
     if not scenes or per_scene < 1:
         return reached
-    by_goal: dict[frozenset, list[int]] = {}
+    by_goal: dict[tuple, list[int]] = {}
     for k, sc in enumerate(scenes):
-        by_goal.setdefault(sc.goal, []).append(k)
+        by_goal.setdefault((sc.goal, domain_of[k]), []).append(k)
     largest = max(len(v) for v in by_goal.values()) * per_scene
     slots = min(largest, max_worlds or largest)
     config = SimConfig.with_step(dt_ms / 1e3, robot=robot)
@@ -127,24 +162,35 @@ def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, pl
     # few more of its scenes'.
     total = sum(max(len(ks) * per_scene, slots) for ks in by_goal.values())
     done_before = 0
-    plan = Planner(build_domain(list(schemas)), cube_names, planner)
+    planners = {d: Planner(build_domain(list(domains[d])), cube_names, planner)
+                for d in sorted(set(domain_of))}  # fmt: skip
     try:
-        for goal, ks in by_goal.items():
+        for (goal, d), ks in by_goal.items():
+            schemas, plan = domains[d], planners[d]
             count = max(len(ks) * per_scene, slots)
             scene_of = np.array(ks)[np.arange(count) // per_scene % len(ks)]
             pos = np.stack([scenes[k].cube_pos_m for k in scene_of]).astype(np.float64)
             quat = np.stack([scenes[k].cube_quat_xyzw for k in scene_of]).astype(np.float64)
             u = rollout_uniform(seed, np.arange(done_before, done_before + count), 2 * len(edges))
-            pos[:, :, :2] += (2.0 * u.reshape(count, len(edges), 2) - 1.0) * jitter_m
+            shift = (2.0 * u.reshape(count, len(edges), 2) - 1.0) * jitter_m
+            whole = np.array([scenes[k].observed for k in scene_of])
+            shift[whole] = shift[whole][:, :1]  # an observed scene moves as one
+            pos[:, :, :2] += shift
             sim.reset(pos[:slots], quat[:slots])
             on_transition = None
             if record is not None:
                 on_transition = lambda t, scene_of=scene_of: record(int(scene_of[t.rollout]), t)  # noqa: E731
+            first = None
+            if openings is not None and any(openings[k] for k in ks):
+                def first(r, scene_of=scene_of):
+                    ways = openings[int(scene_of[r])]
+                    return ways[r % per_scene % len(ways)] if ways else None
             ex = BatchExecutor(
                 sim, plan, schemas, evaluator, None, error_handling=True,
                 max_replans=PRACTICE_MAX_REPLANS, max_actions=PRACTICE_MAX_ACTIONS,
                 steps_per_action=round(ACTION_BUDGET_S / config.dt_s),
                 settle_steps=round(SETTLE_S / config.dt_s), on_transition=on_transition,
+                openings=first,
             )  # fmt: skip
             report = None
             if progress is not None:
@@ -154,5 +200,6 @@ def _run(scenes, schemas, cube_names, edges, base_m, device, seed, per_scene, pl
                 reached[scenes[int(scene_of[r])].name].append(bool(log.success))
             done_before += count
     finally:
-        plan.close()
+        for p in planners.values():
+            p.close()
     return reached

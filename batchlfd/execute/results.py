@@ -35,7 +35,8 @@ EVENT_OPTIONAL: dict[str, dict[str, str]] = {
     "perturbation": {"action": "str", "magnitude_m": "num", "offset_m": "nums", "from": "nums",
                      "to": "nums", "wrong": "strs"},
     "stop": {"reason": "str", "goal_met": "int", "goal_held": "strs", "goal_unmet": "strs",
-             "seen": "strs", "seen_kinds": "strs", "replans": "int"},
+             "seen": "strs", "seen_kinds": "strs", "replans": "int", "poses": "dict",
+             "held": "str"},
 }  # fmt: skip
 MODE_FIELDS = {
     "mode": "str", "worlds": "int", "successes": "int", "wilson95": "nums",
@@ -169,4 +170,8 @@ def _check_worlds(path: Path, key: str, worlds) -> None:
             if kind not in EVENT_FIELDS:
                 raise ResultsError(f"{path}: {ev_at}.kind: expected one of {', '.join(EVENT_FIELDS)}")
             _check_fields(path, ev_at, ev, EVENT_FIELDS[kind], required=tuple(EVENT_FIELDS[kind]))
+            for cube, pose in ev.get("poses", {}).items() if kind == "stop" else ():
+                if not (_is(pose, "nums") and len(pose) == 7):
+                    raise ResultsError(f"{path}: {ev_at}.poses.{cube}: expected [x, y, z, qx, qy, "
+                                       f"qz, qw] (7 numbers), got {_shown(pose)}")  # fmt: skip
             _check_fields(path, ev_at, ev, {**EVENT_OPTIONAL[kind], "t_s": "num"})

@@ -14,6 +14,16 @@ ever saw absent, so Algorithm 1 cannot tell whether the skill needs them absent.
 relaxed actions drop them; everything else (what is held, what rests where, what is
 clear, what is in reach) stays, so a relaxed plan is made of the same skills on the same
 kinds of objects, and the trials say what those skills really do there.
+
+Where a cube rests on nothing (wedged between two cubes, leaning on one after a drop on a
+tower's edge), no learned action applies to it: the demonstrations only ever picked a cube
+from the table, so Algorithm 1 made ``is_on_table(?x)`` a precondition of Pick, and cannot
+tell whether the skill needs the table under the cube. In such a scene practice also leaves
+that open (``relaxed(..., support=True)`` drops the positive ``is_on_table`` preconditions):
+the robot tries to pick the cube from where it lies, and its trials say whether it can. What
+it learns there needs the trial's own evidence as any practised variant does, and the
+blocksworld check of :func:`batchlfd.refine.refine` keeps it from applying where a cube
+stands on another.
 """
 
 from __future__ import annotations
@@ -32,14 +42,16 @@ from batchlfd.symbols import Atom, State
 CUBE_PAIR_PREDICATES = ("is_in_touch", "is_above")
 
 
-def relaxed(schemas: Sequence[ActionSchema]) -> list[ActionSchema]:
-    """The actions with their negative preconditions over two cubes dropped (module
-    docstring): what practice plans with."""
+def relaxed(schemas: Sequence[ActionSchema], support: bool = False) -> list[ActionSchema]:
+    """The actions with their negative preconditions over two cubes dropped, and with
+    `support` their positive ``is_on_table`` ones too (module docstring): what practice
+    plans with."""
     out = []
     for sc in schemas:
         pre = frozenset(
             lit for lit in sc.preconditions
             if not (lit[0] in CUBE_PAIR_PREDICATES and not lit[2])
+            and not (support and lit[0] == "is_on_table" and lit[2])
         )  # fmt: skip
         out.append(replace(sc, preconditions=pre))
     return out

@@ -10,7 +10,9 @@ To practise in a situation it must be set up: the start arrangement it came from
 arrangement realised from the observed state alone (:func:`realise`: towers from the
 support relations, towers whose cubes touch side by side placed against each other), kept
 only when the predicates find the state it was made from. A state with a cube in the hand or
-resting on nothing has no arrangement.
+resting on nothing has no arrangement; where the results kept the true poses of the stop
+(``poses``), the scene is those poses (a cube wedged or leaning stays so), unless a cube is
+in the gripper: a scene on the table cannot show that.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import itertools
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from batchlfd.errors import ScenarioError
 from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario
@@ -36,7 +40,9 @@ class Situation:
     not plan; ``kinds`` and ``texts`` what :func:`batchlfd.symbols.dead_end_situations` sees
     in it; ``seen`` how many stops showed it, ``where`` which (``results goal3
     error-handling rollouts 4, 17`` or ``scenario start``); ``arrangement`` a scene that
-    shows it (robot side), or None."""
+    shows it (robot side), or None; ``poses`` the true cube poses of the first stop that
+    showed it ((n, 3) m and (n, 4) x, y, z, w, robot side, in the scenario's cube order), or
+    None, and ``held`` the cube then in the gripper."""
 
     name: str
     goal_name: str
@@ -47,6 +53,18 @@ class Situation:
     seen: int
     where: str
     arrangement: Arrangement | None = None
+    poses: tuple[np.ndarray, np.ndarray] | None = None
+    held: str | None = None
+
+    def scene(self, cube_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """Cube positions and orientations to practise in, and whether they were observed
+        (not arranged); None when no scene shows the situation (module docstring)."""
+        if self.arrangement is not None:
+            names = tuple(cube_names)
+            return self.arrangement.positions(names), self.arrangement.quats(names), False
+        if self.poses is not None and self.held is None:
+            return self.poses[0], self.poses[1], True
+        return None
 
 
 _ATOM = re.compile(r"^([a-z_]+)\(([^()]*)\)$")
@@ -69,6 +87,7 @@ def from_results(
     (goal, observed state), most often seen first. `goal_atoms(goal)` and
     `start_state(goal)` give a goal's atoms and the robot's start state."""
     found: dict[tuple[str, State], list[str]] = {}
+    stops: dict[tuple[str, State], dict] = {}
     for goal, modes in results.get("goals", {}).items():
         if goal not in scenario.goals:
             raise ScenarioError(f"results goal {goal!r} is not a goal of scenario "
@@ -81,6 +100,9 @@ def from_results(
                 if state is None:
                     state = start_state(goal)
                 found.setdefault((goal, state), []).append(f"{mode} {w.get('world')}")
+                stop = next((e for e in reversed(w.get("events", [])) if e.get("kind") == "stop"), {})
+                if "poses" in stop:
+                    stops.setdefault((goal, state), stop)
     out = []
     ranked = sorted(found.items(), key=lambda kv: (-len(kv[1]), kv[0][0], sorted(kv[0][1])))
     for k, ((goal, state), where) in enumerate(ranked, 1):
@@ -90,9 +112,26 @@ def from_results(
             name=f"dead-end-{k}", goal_name=goal, goal=goal_atoms(goal), state=state,
             kinds=tuple(sorted({kind for kind, _ in seen})), texts=tuple(t for _, t in seen),
             seen=len(where), where=f"results {goal}: rollouts {shown}",
-            arrangement=realise(state, scenario),
+            arrangement=realise(state, scenario), **_stop_poses(stops.get((goal, state)), scenario),
         ))  # fmt: skip
     return out
+
+
+def _stop_poses(stop: dict | None, scenario: Scenario) -> dict:
+    """A stop event's ``poses`` and ``held`` as Situation fields ({} when it has none or
+    they do not name the scenario's cubes as finite poses)."""
+    if not stop:
+        return {}
+    names = scenario.cube_names
+    poses = stop["poses"]
+    if set(poses) != set(names):
+        raise ScenarioError(f"results: a stop's poses name {sorted(poses)}, not the cubes of "
+                            f"scenario {scenario.name} ({', '.join(names)})")  # fmt: skip
+    arr = np.array([poses[c] for c in names], dtype=np.float64)  # load_results checked them
+    held = stop.get("held")
+    if held is not None and held not in names:
+        raise ScenarioError(f"results: a stop holds {held!r}, not a cube of scenario {scenario.name}")
+    return {"poses": (arr[:, :3], arr[:, 3:]), "held": held}
 
 
 def _last_planned_state(events: Sequence[dict]) -> State | None:

@@ -90,6 +90,10 @@ class SimConfig:
     # row sorting it also names are not implemented there yet, so whether a GPU then gives
     # the same result from run to run is for a measurement to say. MuJoCo C is deterministic.
     deterministic: bool = False
+    # Newton's default contact gap is 0.1 m: every shape pair closer than that is a contact
+    # and a constraint row in every step, though inactive. At the 4 ms step nothing here moves
+    # more than about 1 cm a step, so 1 cm of gap keeps every contact that can close.
+    contact_gap_m: float = 0.01
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
     constraint_count_max: int = 512  # per world (mujoco-warp njmax)
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)

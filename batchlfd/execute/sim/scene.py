@@ -31,6 +31,7 @@ def build_template(
     """One world: the robot `spec` at `home_q` (arm joints) [rad], the table, and a cube of
     each edge in `cube_edges_m` (cube_count,) [m] at `default_cube_pos`."""
     builder = newton.ModelBuilder()
+    builder.rigid_gap = config.contact_gap_m  # shapes whose description names no gap
     newton.solvers.SolverMuJoCo.register_custom_attributes(builder)
     layout = robot.add_robot(builder, spec, home_q, config.finger_open_m)
     table_cfg = newton.ModelBuilder.ShapeConfig(mu=config.cube_friction)
