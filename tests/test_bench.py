@@ -141,7 +141,7 @@ class _FakeSim:
 
     def __init__(self, samples, with_data=True):
         self.samples = list(samples)
-        data = SimpleNamespace(solver_niter=None, nefc=None, nacon=None)
+        data = SimpleNamespace(solver_niter=None, nefc=None, nacon=None, njmax=90)
         self.solver = SimpleNamespace(mjw_data=data) if with_data else None
         self.runs = 0
 
@@ -169,6 +169,8 @@ def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
         "iterations_histogram": {3: 1, 4: 1, 5: 1, 10: 1},
         "constraint_rows_mean": 70.0,
         "constraint_rows_max": 100,
+        "constraint_rows_allowed": 90,
+        "worlds_over_constraint_rows": 1,  # the world that wanted 100 rows lost 10
         "contacts_per_world_mean": 30.0,  # (40 + 80) / 2 contacts over 2 worlds
         "contacts_per_world_max": 40.0,
     }

@@ -45,6 +45,7 @@ def _rows_of(res, preset: str, goal: str, domain: str) -> dict:
         "unsolvable_rate": res.failures.get("unsolvable", 0) / res.worlds if res.worlds else 0.0,
         "rollouts_per_min": 60.0 * res.worlds / res.wall_s if res.wall_s else 0.0,
         "wall_s": round(res.wall_s, 1), "slots": res.slots,
+        "busy_fraction": None if res.busy_fraction is None else round(res.busy_fraction, 4),
     }  # fmt: skip
 
 

@@ -21,7 +21,7 @@ class SolverLoad:
         self.worlds = 0
         self.histogram: Counter = Counter()  # world-samples by main-solver iteration count
         self.slowest_sum = 0  # the slowest world's iterations, summed over samples
-        self.rows_sum = self.rows_max = 0
+        self.rows_sum = self.rows_max = self.rows_over = 0
         self.contacts_sum = self.contacts_max = 0
 
     def __enter__(self) -> SolverLoad:
@@ -52,6 +52,8 @@ class SolverLoad:
         self.slowest_sum += int(iterations.max())
         self.rows_sum += int(rows.sum())
         self.rows_max = max(self.rows_max, int(rows.max()))
+        # mujoco-warp counts the rows a world wanted; past njmax they were dropped.
+        self.rows_over += int((rows > self.data.njmax).sum())
         self.contacts_sum += contacts
         self.contacts_max = max(self.contacts_max, contacts)
 
@@ -71,6 +73,8 @@ class SolverLoad:
             "iterations_histogram": dict(sorted(self.histogram.items())),
             "constraint_rows_mean": round(self.rows_sum / world_samples, 2),
             "constraint_rows_max": self.rows_max,
+            "constraint_rows_allowed": int(self.data.njmax),
+            "worlds_over_constraint_rows": self.rows_over,
             "contacts_per_world_mean": round(self.contacts_sum / world_samples, 2),
             "contacts_per_world_max": round(self.contacts_max / self.worlds, 2),
         }
