@@ -451,6 +451,40 @@ def test_a_world_that_stops_takes_the_next_rollout_at_once(setup):
     assert ex.slot_rollout.tolist() == [4, 1]
 
 
+def test_the_last_busy_rollouts_are_left_for_a_batch_of_their_own(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [100, 300])
+    ex = BatchExecutor(worlds, planner, schemas, evaluator)
+    logs = ex.run(scenario_goal(scenario, "goal3"), starts=robot_starts(scenario, 5),
+                  rollout_ids=np.arange(10, 15), tail_worlds=1)  # fmt: skip
+    assert [log.world for log in logs] == [10, 11, 12, 13, 14]  # numbered by their ids
+    # Once all five have begun and one world is busy, the run stops: rollout 1 (on the slow
+    # world) finished, and the fast world's last one is left unfinished for another batch.
+    assert ex.unfinished == [4] and logs[4].outcome == ""
+    assert all(log.outcome == "success" for k, log in enumerate(logs) if k != 4)
+
+
+@pytest.mark.slow
+def test_the_tail_run_again_in_its_own_batch_gives_the_same_rollouts():
+    """MuJoCo C, the default perturbations: six goal1 rollouts on four worlds, the last ones
+    busy at two busy worlds run again in a batch of their own, are the rollouts of the run
+    without that, event for event."""
+    from batchlfd.bench.rollout_setup import _learned, preset_spec
+    from batchlfd.execute.stats import run_goal
+
+    scenario, schemas, planner = _learned("pyperplan")
+    spec = preset_spec(scenario, "default")
+    runs = [run_goal(scenario, "goal1", schemas, 6, spec, 3, "cpu", 5, planner, batch=4,
+                     modes=("error-handling",), tail_worlds=t)["error-handling"] for t in (0, 2)]  # fmt: skip
+    whole, tailed = runs
+    assert whole.tail_batches == [] and tailed.tail_batches and tailed.tail_batches[0]["worlds"] <= 2
+    def seen(log):  # the second run finds its plans in the planner's cache
+        return {**log.to_json(), "events": [{k: v for k, v in e.items() if k != "cached"} for e in log.events]}
+
+    assert [seen(log) for log in tailed.logs] == [seen(log) for log in whole.logs]
+    assert tailed.slot_steps > tailed.world_steps and tailed.busy_fraction < 1
+
+
 def test_a_refilled_world_starts_from_its_rollouts_start_pose(setup):
     scenario, schemas, planner, evaluator = setup
     goal = scenario_goal(scenario, "goal3")

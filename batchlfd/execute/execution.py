@@ -170,6 +170,8 @@ class BatchExecutor:
         progress: Callable[[int, int], None] | None = None,
         starts: tuple[np.ndarray, np.ndarray] | None = None,
         first_rollout: int = 0,
+        rollout_ids: np.ndarray | None = None,
+        tail_worlds: int = 0,
     ) -> list[WorldLog]:
         """Run every world until it stops; each world's next action starts as soon as its
         last one ends (worlds at different actions of different plans share each step).
@@ -179,7 +181,13 @@ class BatchExecutor:
         caller has reset it to starts[w]), and when a world stops it is reset to the next
         rollout not yet begun, so no world idles while rollouts remain. Returns one log per
         rollout, numbered from `first_rollout` (a shard of a larger run: the perturbations
-        are those rollouts'); `slot_rollout` then says which log each world ran last.
+        are those rollouts'), or numbered `rollout_ids` (one id per rollout); `slot_rollout`
+        then says which log each world ran last.
+
+        With `tail_worlds`, the run stops once every rollout has begun and at most that many
+        worlds are still busy: the logs of those rollouts are left unfinished and their
+        indices are in `unfinished` (the caller runs them again, from their start, in a
+        batch sized to them: a rollout's events do not depend on the batch).
 
         Every world keeps its own time: it is observed and decided for only when its action
         ends, its action's step budget is spent, its wait on a dead end is due for another
@@ -198,8 +206,13 @@ class BatchExecutor:
                 f"{r_count} rollouts for {w_count} worlds: need at least one per world"
             )
         first = int(first_rollout)
+        ids = first + np.arange(r_count) if rollout_ids is None else np.asarray(rollout_ids, np.int64)
+        if ids.shape != (r_count,):
+            raise ValueError(f"{len(ids)} rollout ids for {r_count} rollouts")
+        self._ids = ids
+        self.unfinished: list[int] = []
         self._goal = goal
-        self._logs = [WorldLog(first + r, listener=self.on_event) for r in range(r_count)]
+        self._logs = [WorldLog(int(ids[r]), listener=self.on_event) for r in range(r_count)]
         # Every simulate call starts and ends on the worlds' status-read grid (a fake
         # world without one reads every step).
         start_grid = getattr(self.worlds, "start_status_grid", None)
@@ -208,12 +221,10 @@ class BatchExecutor:
         self.slot_rollout = s.rollout
         for w in range(w_count):
             self._begin(w)
-        if first and self.perturber is not None:
-            self.perturber.restart(np.arange(w_count), first + np.arange(w_count))
+        if self.perturber is not None and (ids[:w_count] != np.arange(w_count)).any():
+            self.perturber.restart(np.arange(w_count), ids[:w_count])
         if self.recorder is not None:
-            self.recorder.start(
-                np.arange(w_count), first + np.arange(w_count), self.worlds.step_count
-            )
+            self.recorder.start(np.arange(w_count), ids[:w_count], self.worlds.step_count)
         begun = w_count  # rollouts started so far
         calls_before = self.planner.calls
         self.outcomes = Counter()  # rollouts stopped so far, by outcome
@@ -223,7 +234,7 @@ class BatchExecutor:
         stepped = False
         while True:
             if begun < r_count and not s.active.all():
-                begun = self._refill(begun, r_count, starts, first)
+                begun = self._refill(begun, r_count, starts)
             if s.due.any():
                 self._round(status)
                 if stepped and progress is not None:
@@ -233,9 +244,12 @@ class BatchExecutor:
                 continue
             if not s.active.any():
                 break
+            if tail_worlds and begun == r_count and s.active.sum() <= tail_worlds:
+                self.unfinished = sorted(int(r) for r in s.rollout[s.active])
+                break
             status = self._execute()
             stepped = True
-        if progress is not None:
+        if progress is not None and not self.unfinished:
             progress(r_count, r_count)
         self.planner_calls += self.planner.calls - calls_before
         for log in self._logs:
@@ -263,7 +277,7 @@ class BatchExecutor:
         log.add("stop", outcome=outcome, **data)
         log.clock = None  # a finished log holds no reference to the simulation
 
-    def _refill(self, begun: int, r_count: int, starts, first: int) -> int:
+    def _refill(self, begun: int, r_count: int, starts) -> int:
         """Each stopped world starts the next rollout from its start pose; returns the count
         of rollouts begun."""
         t0 = time.perf_counter()
@@ -272,12 +286,12 @@ class BatchExecutor:
         ids = np.arange(begun, begun + len(free))
         self.worlds.reset_worlds(free, starts[0][ids], starts[1][ids])
         if self.perturber is not None:
-            self.perturber.restart(free, first + ids)
+            self.perturber.restart(free, self._ids[ids])
         s.start(free, ids, self.worlds.step_count)
         for w in free:
             self._begin(int(w))
         if self.recorder is not None:
-            self.recorder.start(free, first + ids, self.worlds.step_count)
+            self.recorder.start(free, self._ids[ids], self.worlds.step_count)
         self.timing["reset"] += time.perf_counter() - t0
         return begun + len(free)
 

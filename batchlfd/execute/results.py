@@ -42,7 +42,7 @@ MODE_FIELDS = {
     "mode": "str", "worlds": "int", "successes": "int", "wilson95": "nums",
     "mean_replans": "num", "planner_calls": "int", "cache_hits": "int", "failures": "counts",
     "causes": "counts", "wall_s": "num", "slots": "int", "world_steps": "int", "busy_fraction": "num",
-    "world_steps_per_s": "num", "rollouts_per_min": "num", "timing_s": "times",
+    "world_steps_per_s": "num", "rollouts_per_min": "num", "timing_s": "times", "tail_batches": "list",
     "events_kept": "str", "per_world": "list",
 }  # fmt: skip
 WORLD_FIELDS = {

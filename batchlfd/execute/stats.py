@@ -56,6 +56,8 @@ class ModeResult:
     batch_steps: int = 0  # physics steps the batch took (every world stepped each of them)
     slot_steps: int = 0  # world-steps simulated: per batch, its worlds times its steps, summed
     replays: list = field(default_factory=list)  # batchlfd.execute.replay.Replay, kept ones
+    # The tail's batches (`run_goal`), in order: worlds and physics steps of each.
+    tail_batches: list = field(default_factory=list)
 
     def causes(self) -> dict[str, int]:
         """Failed rollouts by cause (`batchlfd.execute.explain`), most frequent first."""
@@ -99,6 +101,8 @@ class ModeResult:
         }
         if self.busy_fraction is not None:
             out["busy_fraction"] = round(self.busy_fraction, 4)
+        if self.tail_batches:
+            out["tail_batches"] = self.tail_batches
         if with_worlds:
             worlds = []
             causes: Counter = Counter()
@@ -215,6 +219,7 @@ def run_goal(
     rollouts: tuple[int, int] | None = None,
     replay=None,
     replay_every: int = 1,
+    tail_worlds: int | None = None,
 ) -> dict:
     """Both modes (or those in `modes`) for one goal; returns {"open-loop": ModeResult,
     "error-handling": ModeResult}. `on_event(mode, rollout, event)` sees each event as it
@@ -225,7 +230,13 @@ def run_goal(
     `progress(goal, mode, done, total, executor)` is called as rollouts stop; the
     BatchExecutor carries the live `timing` and `outcomes`. With `replay` (a
     `batchlfd.execute.replay.ReplayChoice`) the poses of the chosen rollouts are recorded
-    every `replay_every` control frames (`ModeResult.replays`)."""
+    every `replay_every` control frames (`ModeResult.replays`).
+
+    The tail: once every rollout has begun and at most `tail_worlds` worlds are still busy
+    (default `tail_limit`), those rollouts run again from their start in a batch sized to
+    them, and so on down (`ModeResult.tail_batches`); a rollout's events do not depend on its
+    batch, and a batch of few worlds steps several times faster on a GPU than a large one
+    with few busy. Off where events or poses are heard as they happen."""
     from batchlfd.execute.execution import BatchExecutor
     from batchlfd.execute.replay import PoseRecorder
     from batchlfd.execute.sim.perturbations import Perturber
@@ -248,48 +259,113 @@ def run_goal(
     evaluator = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device=device)
     pos, quat = start_poses(scenario, count, jitter_m, seed, first)
     results = {}
+    tail = tail_limit(sim, slots) if tail_worlds is None else int(tail_worlds)
+    if on_event is not None or replay is not None:
+        tail = 0  # events and poses are heard as they happen: no rollout runs twice
     for mode in modes:
         eh = {"open-loop": False, "error-handling": True}[mode]
-        sim.reset(pos[:slots], quat[:slots])
-        perturber = Perturber(sim, spec, seed=seed)
         hits0, calls0 = planner.cache.hits, planner.calls
-        steps0 = sim.step_count
         t0 = time.perf_counter()
         recorder = None
         if replay is not None:
             recorder = PoseRecorder(sim.world_count, sim.cube_count, sim.config.dt_s,
                                     replay_every, replay, frame_steps=sim.config.substeps)  # fmt: skip
-        ex = BatchExecutor(
-            sim, planner, schemas, evaluator, perturber, error_handling=eh, max_replans=max_replans,
-            steps_per_action=round(ACTION_BUDGET_S / sim.config.dt_s),
-            settle_steps=round(SETTLE_S / sim.config.dt_s),
-            on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
-            recorder=recorder,
-        )  # fmt: skip
-        logs = ex.run(
-            goal_atoms,
-            progress=(lambda done, total, m=mode, ex=ex: progress(goal, m, done, total, ex))
-            if progress
-            else None,
-            starts=(pos, quat) if slots < count else None,
-            first_rollout=first,
-        )
+
+        def executor(worlds, mode=mode, eh=eh, recorder=recorder):
+            return BatchExecutor(
+                worlds, planner, schemas, evaluator, Perturber(worlds, spec, seed=seed),
+                error_handling=eh, max_replans=max_replans,
+                steps_per_action=round(ACTION_BUDGET_S / worlds.config.dt_s),
+                settle_steps=round(SETTLE_S / worlds.config.dt_s),
+                on_event=(lambda w, ev, m=mode: on_event(m, w, ev)) if on_event else None,
+                recorder=recorder,
+            )  # fmt: skip
+
+        report = None
+        if progress:
+            report = lambda done, total, ex, m=mode: progress(goal, m, done, total, ex)  # noqa: E731
+        run = _run_rollouts(sim, executor, goal_atoms, pos, quat, first + np.arange(count),
+                            report, tail, 0)  # fmt: skip
         wall = time.perf_counter() - t0
         results[mode] = ModeResult(
             mode=mode,
-            **summarise(logs),
+            **summarise(run.logs),
             planner_calls=planner.calls - calls0,
             cache_hits=planner.cache.hits - hits0,
             wall_s=wall,
-            logs=logs,
-            timing={k: round(v, 3) for k, v in ex.timing.items()},
+            logs=run.logs,
+            timing={k: round(v, 3) for k, v in run.timing.items()},
             slots=slots,
-            slot_rollout=[int(r) for r in ex.slot_rollout],
-            batch_steps=sim.step_count - steps0,
-            slot_steps=(sim.step_count - steps0) * slots,
+            slot_rollout=[int(r) for r in run.slot_rollout],
+            batch_steps=run.batch_steps,
+            slot_steps=run.slot_steps,
             replays=recorder.kept if recorder is not None else [],
+            tail_batches=run.tail_batches,
         )
     return results
+
+
+# The tail of a batch (`run_goal`): on CUDA, once at most 1/TAIL_FRACTION of its worlds are
+# busy and no rollout is left to begin, the busy ones run again in a batch of their own; a
+# batch below TAIL_MIN_WORLDS is not split again (its step is launch-bound: H100, a PICK's
+# step at 1,024 worlds took about a third of one at 16,384).
+TAIL_FRACTION = 8
+TAIL_MIN_WORLDS = 512
+
+
+def tail_limit(sim, slots: int) -> int:
+    """Busy worlds at which a batch of `slots` hands its last rollouts to a smaller one (0:
+    never): CUDA batches of at least 2 * TAIL_MIN_WORLDS."""
+    if not getattr(sim, "is_cuda", False) or slots < 2 * TAIL_MIN_WORLDS:
+        return 0
+    return slots // TAIL_FRACTION
+
+
+@dataclass
+class _Run:
+    logs: list
+    timing: dict
+    slot_rollout: np.ndarray
+    batch_steps: int
+    slot_steps: int
+    tail_batches: list
+
+
+def _run_rollouts(sim, executor, goal_atoms, pos, quat, ids, report, tail: int, done0: int) -> _Run:
+    """Rollouts `ids` (their start poses `pos`, `quat`) on `sim`, refilled; the last ones
+    that are still busy at `tail` busy worlds run again in a batch of their own (`run_goal`).
+    `report(done, total, executor)` hears of stopped rollouts, `done0` already counted."""
+    from batchlfd.execute.sim.worlds import ArmWorlds
+
+    slots, count = sim.world_count, len(ids)
+    sim.reset(pos[:slots], quat[:slots])
+    ex = executor(sim)
+    steps0 = sim.step_count
+    total = done0 + count
+    logs = ex.run(
+        goal_atoms,
+        progress=(lambda d, _t: report(done0 + d, total, ex)) if report else None,
+        starts=(pos, quat) if slots < count else None,
+        rollout_ids=ids,
+        tail_worlds=tail if 0 < tail < slots else 0,
+    )
+    steps = sim.step_count - steps0
+    run = _Run(logs, dict(ex.timing), ex.slot_rollout, steps, steps * slots, [])
+    left = ex.unfinished
+    if left:
+        small = ArmWorlds(sim.cube_edges_m, len(left), device=sim.device, config=sim.config)
+        sub = _run_rollouts(small, executor, goal_atoms, pos[left], quat[left], ids[left], report,
+                            tail_limit(small, len(left)), total - len(left))  # fmt: skip
+        for k, r in enumerate(left):
+            run.logs[r] = sub.logs[k]
+        for k, v in sub.timing.items():
+            run.timing[k] = run.timing.get(k, 0.0) + v
+        run.batch_steps += sub.batch_steps
+        run.slot_steps += sub.slot_steps
+        run.tail_batches = [{"worlds": len(left), "steps": sub.batch_steps - sum(
+            t["steps"] for t in sub.tail_batches)}, *sub.tail_batches]  # fmt: skip
+        del small
+    return run
 
 
 def bar(rate: float, width: int = 30) -> str:
