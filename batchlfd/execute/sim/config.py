@@ -98,7 +98,7 @@ class SimConfig:
     # Per world (mujoco-warp njmax). Several solver kernels run over worlds x njmax threads
     # whatever a world uses; goal3 rollouts of the A0509 used at most 198 rows (H100, 7.5M
     # world samples), a Panda PICK 145. bench rows report the maximum and any world past it.
-    constraint_count_max: int = 256
+    constraint_count_max: int = 512
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
