@@ -95,9 +95,9 @@ class SimConfig:
     # more than about 1 cm a step, so 1 cm of gap keeps every contact that can close.
     contact_gap_m: float = 0.01
     contact_count_max: int = 128  # per world (mujoco-warp nconmax)
-    # Per world (mujoco-warp njmax). Several solver kernels run over worlds x njmax threads
-    # whatever a world uses; goal3 rollouts of the A0509 used at most 198 rows (H100, 7.5M
-    # world samples), a Panda PICK 145. bench rows report the maximum and any world past it.
+    # Per world (mujoco-warp njmax). 256 took under 1% off a PICK's step (H200, 16,384
+    # worlds), and goal3 rollouts overflowed it (mujoco-warp drops the rows past njmax):
+    # bench rows report the most rows a world used and how many worlds wanted more.
     constraint_count_max: int = 512
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
