@@ -355,14 +355,15 @@ def test_bad_replay_options_are_one_line_errors(tmp_path, capsys, extra, message
 def random_event(rng):
     kinds = ["plan", "check", "action", "perturbation", "stop"]
     values = [None, True, 3, -1.5, "x", "is_above(a, b) expected true", [], ["+is_on(a)"], [0.1, "y"],
-              [0.1, 0.2, 0.3], {"a": 1}]  # fmt: skip
+              [0.1, 0.2, 0.3], {"a": 1}, {"a": [0.4, 0.1, 0.025, 0.0, 0.0, 0.0, 1.0]}]  # fmt: skip
     kind = rng.choice(kinds)
     required = {"plan": {"status": "solved", "plan": []}, "check": {"check": "pre", "action": "pick(a)", "ok": False},
                 "action": {"action": "pick(a)"}, "perturbation": {"perturbation": rng.choice(
                     ["drop", "displace", "observation_noise", "grasp_failure", "placement_error", "?"]), "cube": "a"},
                 "stop": {"outcome": rng.choice(["unsolvable", "planner", "success"])}}[kind]  # fmt: skip
     extra = {k: rng.choice(values) for k in rng.sample(
-        ["failed", "to", "from", "magnitude_m", "t_s", "wrong", "goal_unmet", "seen", "action", "status", "reason"],
+        ["failed", "to", "from", "magnitude_m", "t_s", "wrong", "goal_unmet", "seen", "action", "status", "reason",
+         "poses", "held"],
         rng.randint(0, 5))}  # fmt: skip
     return {"kind": kind, **extra, **required}
 

@@ -437,3 +437,20 @@ def test_practice_picks_a_wedged_cube_from_where_it_lies_and_plans_past_the_dead
     assert solve(build_domain(res.schemas), names, state, goal, planner="pyperplan").status == "solved"
     new = [s for s in res.schemas if s.name not in {b.name for b in schemas}]
     assert new and all(s.support_by_origin()["practice"] >= PracticeSettings().min_successes for s in new)
+
+
+def test_a_stop_whose_poses_are_not_seven_numbers_is_named_in_one_line(tmp_path, capsys):
+    import json
+
+    from batchlfd.cli import main
+
+    stop = {"kind": "stop", "outcome": "unsolvable", "poses": {"red": [0.1, 0.2, 0.3]}}
+    world = {"world": 0, "outcome": "unsolvable", "events": [stop]}
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"goals": {"goal1": {"error-handling": {"success_rate": 0.0, "per_world": [world]}}}}))
+    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
+    capsys.readouterr()
+    assert main(["refine", "--domain", str(tmp_path / "base"), "--results", str(path), "-o", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].endswith("events[0].poses.red: expected [x, y, z, qx, qy, qz, qw] (7 numbers), got [0.1, 0.2, 0.3]")
+    assert str(path) in err[-1] and "Traceback" not in "\n".join(err)

@@ -170,8 +170,8 @@ def _check_worlds(path: Path, key: str, worlds) -> None:
             if kind not in EVENT_FIELDS:
                 raise ResultsError(f"{path}: {ev_at}.kind: expected one of {', '.join(EVENT_FIELDS)}")
             _check_fields(path, ev_at, ev, EVENT_FIELDS[kind], required=tuple(EVENT_FIELDS[kind]))
+            _check_fields(path, ev_at, ev, {**EVENT_OPTIONAL[kind], "t_s": "num"})
             for cube, pose in ev.get("poses", {}).items() if kind == "stop" else ():
                 if not (_is(pose, "nums") and len(pose) == 7):
                     raise ResultsError(f"{path}: {ev_at}.poses.{cube}: expected [x, y, z, qx, qy, "
                                        f"qz, qw] (7 numbers), got {_shown(pose)}")  # fmt: skip
-            _check_fields(path, ev_at, ev, {**EVENT_OPTIONAL[kind], "t_s": "num"})
