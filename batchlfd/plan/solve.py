@@ -243,15 +243,16 @@ def solve(
         ensure_java()
     problem = build_problem(domain, cube_names, init, goal)
     t0 = time.perf_counter()
-    result = _run_engine(problem, planner, timeout_s)
+    kind = problem.kind  # UP works it out anew at each access (milliseconds per action)
+    result = _run_engine(problem, kind, planner, timeout_s)
     elapsed = time.perf_counter() - t0
-    outcome = _outcome(result, problem, domain, init, goal, planner, timeout_s, elapsed)
+    outcome = _outcome(result, problem, kind, domain, init, goal, planner, timeout_s, elapsed)
     if cache is not None and outcome.status != "timeout":
         cache.entries[key] = outcome
     return outcome
 
 
-def _run_engine(problem: Problem, planner: str, timeout_s: float):
+def _run_engine(problem: Problem, kind, planner: str, timeout_s: float):
     """The engine's result for `problem`, its plan mapped back where negative conditions had
     to be compiled away; None when a NO_TIMEOUT_ENGINES engine was stopped at `timeout_s`."""
     deadline = _deadline(timeout_s) if planner in NO_TIMEOUT_ENGINES else nullcontext()
@@ -263,11 +264,11 @@ def _run_engine(problem: Problem, planner: str, timeout_s: float):
             warnings.filterwarnings(
                 "ignore", message=".*(does not support timeout|cannot establish whether).*"
             )
-            if engine.supports(problem.kind):
+            if engine.supports(kind):
                 return engine.solve(problem, timeout=timeout_s)
             # e.g. pyperplan has no negative preconditions: compile them away and map back.
             with Compiler(
-                problem_kind=problem.kind,
+                problem_kind=kind,
                 compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING,
             ) as compiler:
                 compiled = compiler.compile(problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
@@ -289,6 +290,7 @@ def _run_engine(problem: Problem, planner: str, timeout_s: float):
 def _outcome(
     result,
     problem: Problem,
+    kind,
     domain: Problem,
     init: State,
     goal: frozenset[Atom],
@@ -300,7 +302,7 @@ def _outcome(
     as "solved" once the validator accepts it."""
     status = Status.TIMEOUT if result is None else result.status
     if status in (Status.SOLVED_SATISFICING, Status.SOLVED_OPTIMALLY):
-        with PlanValidator(problem_kind=problem.kind, plan_kind=result.plan.kind) as validator:
+        with PlanValidator(problem_kind=kind, plan_kind=result.plan.kind) as validator:
             check = validator.validate(problem, result.plan)
         if check.status != ValidationResultStatus.VALID:
             return PlanOutcome(
