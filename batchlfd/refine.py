@@ -125,8 +125,7 @@ def _scene(s: Situation, names):
     from batchlfd.execute.practice import Scene
 
     pos, quat, observed = s.scene(names)
-    return Scene(s.name, s.goal, pos, quat, observed=observed,
-                 open_support="resting on nothing" in s.kinds, state=s.state)  # fmt: skip
+    return Scene(s.name, s.goal, pos, quat, observed=observed, state=s.state)
 
 
 def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], list[Situation]]:
@@ -270,7 +269,7 @@ def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     todo = [c for c in closures if c.status == "closed" and c.situation.scene(names) is not None]
     if not todo:
         return closures
-    scenes = [replace(_scene(c.situation, names), open_support=False) for c in todo]
+    scenes = [_scene(c.situation, names) for c in todo]
     report = (lambda d, t: progress("verify", d, t)) if progress else None
     reached = run_scenes(scenes, refined, names, scenario.edges_m, scenario.robot.base_m, device,
                          seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report,

@@ -91,6 +91,19 @@ def out_of_reach(state: State, cubes: Iterable[str]) -> list[str]:
     return [c for c in cubes if ("is_reachable", (c,)) not in state]
 
 
+def resting_on_nothing(state: State, cubes: Sequence[str]) -> list[str]:
+    """The cubes seen neither on the table, nor above and touching a cube, nor grasped."""
+    out = []
+    for c in cubes:
+        on_something = any(
+            ("is_above", (c, o)) in state and ("is_in_touch", (c, o)) in state
+            for o in cubes if o != c
+        )  # fmt: skip
+        if not (on_something or ("is_on_table", (c, TABLE)) in state or ("is_grasped", (c,)) in state):
+            out.append(c)
+    return out
+
+
 def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, str]]:
     """What in an observed state the demonstrations never showed, and so no learned action
     starts from: a cube seen resting on nothing (not on the table, not above and touching a
@@ -104,13 +117,8 @@ def dead_end_situations(state: State, cubes: Sequence[str]) -> list[tuple[str, s
         if ("is_grasped", (c,)) in state:
             out += [("held above a cube", f"{c} is held above {o}")
                     for o in cubes if o != c and ("is_above", (c, o)) in state]  # fmt: skip
-    for c in cubes:
-        on_something = any(
-            ("is_above", (c, o)) in state and ("is_in_touch", (c, o)) in state
-            for o in cubes if o != c
-        )  # fmt: skip
-        if not (on_something or ("is_on_table", (c, TABLE)) in state or ("is_grasped", (c,)) in state):
-            out.append(("resting on nothing", f"{c} is seen resting on nothing"))
+    out += [("resting on nothing", f"{c} is seen resting on nothing")
+            for c in resting_on_nothing(state, cubes)]  # fmt: skip
     out += [("out of reach", f"{c} is out of reach") for c in out_of_reach(state, cubes)]
     for i, a in enumerate(cubes):
         for b in cubes[i + 1 :]:

@@ -4,7 +4,8 @@ Each scene (a dead end, set up in simulation) is tried in ``trials`` worlds, its
 jittered per world by up to ``PracticeSettings.jitter_m`` (a scene of observed poses, where
 cubes may lean on each other, is shifted as a whole). Every world plans with the relaxed
 actions (:func:`batchlfd.learn.practice.relaxed`; in a scene where a cube rests on nothing,
-also with where a cube rests left open) towards the goal the robot was after and runs the Fig. 3 loop (no perturbations: the trials are of the skills themselves);
+also with where a cube rests left open) towards the goal the robot was after and runs the
+Fig. 3 loop (no perturbations: the trials are of the skills themselves);
 every action it executes becomes a :class:`~batchlfd.learn.practice.Trial` with the observed
 states before and after and its physical verdict. Scenes of one goal run as one batch, a
 world that stops taking the next trial.
@@ -23,7 +24,7 @@ from batchlfd.learn.practice import Trial, physical_failure, relaxed
 from batchlfd.learn.schema import ActionSchema
 from batchlfd.learn.symbolic import applicable
 from batchlfd.plan.solve import PlanStep
-from batchlfd.symbols import Atom, State
+from batchlfd.symbols import Atom, State, resting_on_nothing
 
 # A practice plan is short (a dead end a few moves from the goal): more actions than this, or
 # more replans, and the trial run stops (its transitions so far still count).
@@ -35,16 +36,16 @@ PRACTICE_MAX_REPLANS = 3
 class Scene:
     """A dead end set up in simulation: its name, the goal the robot was after, the cubes'
     poses in the robot's workspace frame, (n, 3) [m] and (n, 4) (x, y, z, w); whether they
-    were observed (not realised from an arrangement), and whether practice leaves the
-    support preconditions open there (:func:`batchlfd.learn.practice.relaxed`)."""
+    were observed (not realised from an arrangement), and the observed state of the dead
+    end, where known: where a cube rests on nothing in it, practice leaves the support
+    preconditions open (:func:`batchlfd.learn.practice.relaxed`)."""
 
     name: str
     goal: frozenset[Atom]
     cube_pos_m: np.ndarray
     cube_quat_xyzw: np.ndarray
     observed: bool = False  # poses seen at a dead end (cubes may lean): jittered as a whole
-    open_support: bool = False  # a cube rests on nothing: practise with its support left open
-    state: State | None = None  # the observed state of the dead end, where known
+    state: State | None = None
 
 
 def practise(
@@ -83,9 +84,10 @@ def practise(
         out[k].append(Trial(scenes[k].name, len(out[k]), skill, tuple(t.step.args), t.before,
                             t.after, failure))  # fmt: skip
 
-    openings = [opened(domains[0], domains[1], cube_names, sc.state)
-                if sc.open_support and sc.state is not None else () for sc in scenes]  # fmt: skip
-    _run(scenes, domains, [int(sc.open_support) for sc in scenes], cube_names, edges, base_m,
+    openings = [opened(domains[0], domains[1], cube_names, sc.state) if sc.state else ()
+                for sc in scenes]  # fmt: skip
+    support_open = [int(bool(sc.state and resting_on_nothing(sc.state, cube_names))) for sc in scenes]
+    _run(scenes, domains, support_open, cube_names, edges, base_m,
          device, seed, settings.trials, planner, max_worlds, dt_ms, progress, settings.jitter_m,
          record, robot, openings)  # fmt: skip
     return [t for k in range(len(scenes)) for t in out[k]]
@@ -98,11 +100,7 @@ def opened(
     """The ground actions on a cube resting on nothing in `state` that `loose` (the support
     left open) allows there and `plain` does not: a scene's trials begin with these, one each
     in turn (such a cube is what no plan of the plain relaxed actions touches)."""
-    from batchlfd.symbols import dead_end_situations
-
-    unsupported = {c for c in cube_names
-                   if (("resting on nothing", f"{c} is seen resting on nothing")
-                       in dead_end_situations(state, cube_names))}  # fmt: skip
+    unsupported = set(resting_on_nothing(state, cube_names))
     out = []
     for a, b in zip(plain, loose, strict=True):
         for args in itertools.permutations(cube_names, len(b.parameters)):

@@ -326,9 +326,19 @@ class _Run:
     logs: list
     timing: dict
     slot_rollout: np.ndarray
-    batch_steps: int
-    slot_steps: int
-    tail_batches: list
+    batches: list  # {"worlds", "steps"} of each batch, the first one first, then its tail's
+
+    @property
+    def batch_steps(self) -> int:
+        return sum(b["steps"] for b in self.batches)
+
+    @property
+    def slot_steps(self) -> int:
+        return sum(b["worlds"] * b["steps"] for b in self.batches)
+
+    @property
+    def tail_batches(self) -> list:
+        return self.batches[1:]
 
 
 def _run_rollouts(sim, executor, goal_atoms, pos, quat, ids, report, tail: int, done0: int) -> _Run:
@@ -349,8 +359,7 @@ def _run_rollouts(sim, executor, goal_atoms, pos, quat, ids, report, tail: int, 
         rollout_ids=ids,
         tail_worlds=tail if 0 < tail < slots else 0,
     )
-    steps = sim.step_count - steps0
-    run = _Run(logs, dict(ex.timing), ex.slot_rollout, steps, steps * slots, [])
+    run = _Run(logs, dict(ex.timing), ex.slot_rollout, [{"worlds": slots, "steps": sim.step_count - steps0}])
     left = ex.unfinished
     if left:
         small = ArmWorlds(sim.cube_edges_m, len(left), device=sim.device, config=sim.config)
@@ -360,10 +369,7 @@ def _run_rollouts(sim, executor, goal_atoms, pos, quat, ids, report, tail: int, 
             run.logs[r] = sub.logs[k]
         for k, v in sub.timing.items():
             run.timing[k] = run.timing.get(k, 0.0) + v
-        run.batch_steps += sub.batch_steps
-        run.slot_steps += sub.slot_steps
-        run.tail_batches = [{"worlds": len(left), "steps": sub.batch_steps - sum(
-            t["steps"] for t in sub.tail_batches)}, *sub.tail_batches]  # fmt: skip
+        run.batches += sub.batches
         del small
     return run
 

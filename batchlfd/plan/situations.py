@@ -118,8 +118,9 @@ def from_results(
 
 
 def _stop_poses(stop: dict | None, scenario: Scenario) -> dict:
-    """A stop event's ``poses`` and ``held`` as Situation fields ({} when it has none or
-    they do not name the scenario's cubes as finite poses)."""
+    """A stop event's ``poses`` and ``held`` as Situation fields ({} without a stop);
+    ScenarioError where they name other cubes than the scenario's (load_results has
+    checked each pose's seven numbers)."""
     if not stop:
         return {}
     names = scenario.cube_names
@@ -127,7 +128,7 @@ def _stop_poses(stop: dict | None, scenario: Scenario) -> dict:
     if set(poses) != set(names):
         raise ScenarioError(f"results: a stop's poses name {sorted(poses)}, not the cubes of "
                             f"scenario {scenario.name} ({', '.join(names)})")  # fmt: skip
-    arr = np.array([poses[c] for c in names], dtype=np.float64)  # load_results checked them
+    arr = np.array([poses[c] for c in names], dtype=np.float64)
     held = stop.get("held")
     if held is not None and held not in names:
         raise ScenarioError(f"results: a stop holds {held!r}, not a cube of scenario {scenario.name}")
