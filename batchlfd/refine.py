@@ -95,9 +95,11 @@ def refine(
     mode: str = "default",
     dt_ms: float = 4.0,
     progress: Callable[[str, int, int], None] | None = None,
+    results_name: str = "results",
 ) -> RefineResult:
     """Practise every dead end of `results` and of `scenario`, learn, and say what closed
-    (module docstring). ``progress(stage, done, total)`` hears of the practice trials."""
+    (module docstring). ``progress(stage, done, total)`` hears of the practice trials;
+    `results_name` (the file) is named in errors about the results."""
     from batchlfd.execute.practice import practise
     from batchlfd.learn.domain import build_domain
     from batchlfd.plan.planner import Planner
@@ -105,7 +107,7 @@ def refine(
     names = scenario.cube_names
     base = Planner(build_domain(list(schemas)), names, planner)
     try:
-        situations, already = _situations(scenario, results, base)
+        situations, already = _situations(scenario, results, base, results_name)
     finally:
         base.close()
     scenes = [_scene(s, names) for s in situations if s.scene(names) is not None]
@@ -128,7 +130,7 @@ def _scene(s: Situation, names):
     return Scene(s.name, s.goal, pos, quat, observed=observed, state=s.state)
 
 
-def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], list[Situation]]:
+def _situations(scenario: Scenario, results, base, results_name: str) -> tuple[list[Situation], list[Situation]]:
     """The dead ends for the base actions (results first, most often seen first, then the
     scenario's), and the results' stops that plan with them (another domain's dead ends)."""
     from batchlfd.pipeline import robot_init_state
@@ -136,7 +138,8 @@ def _situations(scenario: Scenario, results, base) -> tuple[list[Situation], lis
 
     goals = {g: scenario_goal(scenario, g) for g in scenario.goals}
     starts = {g: robot_init_state(scenario.for_goal(g)) for g in scenario.goals}
-    found = from_results(results, scenario, goals.__getitem__, starts.__getitem__) if results else []
+    found = (from_results(results, scenario, goals.__getitem__, starts.__getitem__, results_name)
+             if results else [])  # fmt: skip
     found += from_scenario(scenario, lambda st, g: base.plan(st, g).status == "unsolvable",
                            goals.__getitem__, starts.__getitem__)  # fmt: skip
     seen: set = set()

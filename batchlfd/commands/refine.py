@@ -58,7 +58,8 @@ def cmd_refine(args) -> int:
         progress = _progress()
     res = refine(schemas, scenario, results, device=device, seed=args.seed, settings=settings,
                  planner=args.planner, mode=args.mode, dt_ms=args.dt_ms,
-                 progress=progress.update if progress else None)  # fmt: skip
+                 progress=progress.update if progress else None,
+                 results_name=args.results or "results")  # fmt: skip
     if progress:
         progress.stop()
     domain_path, actions_file = write_domain(res.schemas, out)

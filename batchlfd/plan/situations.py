@@ -81,16 +81,17 @@ def parse_atom(text: str) -> Atom:
 
 def from_results(
     results: dict, scenario: Scenario, goal_atoms: Callable[[str], frozenset[Atom]],
-    start_state: Callable[[str], State],
+    start_state: Callable[[str], State], source: str = "results",
 ) -> list[Situation]:  # fmt: skip
     """The unsolvable stops of a results file (``stats --out``), one situation per distinct
     (goal, observed state), most often seen first. `goal_atoms(goal)` and
-    `start_state(goal)` give a goal's atoms and the robot's start state."""
+    `start_state(goal)` give a goal's atoms and the robot's start state; `source` names the
+    file in errors."""
     found: dict[tuple[str, State], list[str]] = {}
     stops: dict[tuple[str, State], dict] = {}
     for goal, modes in results.get("goals", {}).items():
         if goal not in scenario.goals:
-            raise ScenarioError(f"results goal {goal!r} is not a goal of scenario "
+            raise ScenarioError(f"{source}: goal {goal!r} is not a goal of scenario "
                                 f"{scenario.name} (known: {', '.join(scenario.goals)})")  # fmt: skip
         for mode, m in modes.items():
             for w in m.get("per_world", []):
@@ -112,26 +113,27 @@ def from_results(
             name=f"dead-end-{k}", goal_name=goal, goal=goal_atoms(goal), state=state,
             kinds=tuple(sorted({kind for kind, _ in seen})), texts=tuple(t for _, t in seen),
             seen=len(where), where=f"results {goal}: rollouts {shown}",
-            arrangement=realise(state, scenario), **_stop_poses(stops.get((goal, state)), scenario),
+            arrangement=realise(state, scenario),
+            **_stop_poses(stops.get((goal, state)), scenario, f"{source}: goals.{goal}"),
         ))  # fmt: skip
     return out
 
 
-def _stop_poses(stop: dict | None, scenario: Scenario) -> dict:
+def _stop_poses(stop: dict | None, scenario: Scenario, where: str) -> dict:
     """A stop event's ``poses`` and ``held`` as Situation fields ({} without a stop);
-    ScenarioError where they name other cubes than the scenario's (load_results has
-    checked each pose's seven numbers)."""
+    ScenarioError, naming `where`, where they name other cubes than the scenario's
+    (load_results has checked each pose's seven numbers)."""
     if not stop:
         return {}
     names = scenario.cube_names
     poses = stop["poses"]
     if set(poses) != set(names):
-        raise ScenarioError(f"results: a stop's poses name {sorted(poses)}, not the cubes of "
+        raise ScenarioError(f"{where}: a stop's poses name {sorted(poses)}, not the cubes of "
                             f"scenario {scenario.name} ({', '.join(names)})")  # fmt: skip
     arr = np.array([poses[c] for c in names], dtype=np.float64)
     held = stop.get("held")
     if held is not None and held not in names:
-        raise ScenarioError(f"results: a stop holds {held!r}, not a cube of scenario {scenario.name}")
+        raise ScenarioError(f"{where}: a stop holds {held!r}, not a cube of scenario {scenario.name}")
     return {"poses": (arr[:, :3], arr[:, 3:]), "held": held}
 
 
