@@ -5,12 +5,16 @@
 # beside the naive probe. Rows go to $OUT (default ./throughput-out).
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh steps
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh predicates
+#   PROBES=.../baselines bash benchmarks/throughput_gpu.sh profile    # goal3 kernels, probe beside
+#   DOMAIN=dir R=4 NAME=x SETS=plan_wait_s=0 bash benchmarks/throughput_gpu.sh rollouts
+# rollouts: goal3 error-handling (GOAL, PRESET), W worlds refilled to R rollouts each, with
+# DOMAIN's actions (default: the demonstrated ones) and SimConfig overrides SETS (a,b).
 set -uo pipefail
 out=${OUT:-./throughput-out}
 w=${W:-16384}
 dev=${DEVICE:-cuda:0}
 py=${PYTHON:-python3}
-probes=${PROBES:?PROBES=the folder of arm_mujoco_warp.py and naive_predicates_and_xpbd.py}
+probes=${PROBES:-}
 mkdir -p "$out"
 nvidia-smi --query-gpu=name --format=csv,noheader | tee "$out/gpu.txt"
 case "${1:?steps or predicates}" in
@@ -33,5 +37,20 @@ case "${1:?steps or predicates}" in
     timeout 300 "$py" -m batchlfd.bench.predicates --device "$dev" --batches 4000000 --cubes 4 8 \
       --no-python --numpy-max-batch 100000 --format json > "$out/predicates.json" 2> "$out/predicates.log"
     echo "predicates: exit $? $(tail -c 300 "$out/predicates.log" | tr '\n' ' ')" ;;
-  *) echo "usage: $0 steps|predicates" >&2; exit 2 ;;
+  profile)
+    timeout 300 "$py" "$probes/arm_mujoco_warp.py" "$w" > "$out/probe.txt" 2>&1
+    tail -3 "$out/probe.txt"
+    timeout 400 "$py" benchmarks/kernel_profile.py "$w" "$dev" "${WALL_S:-60}" 20 4 \
+      > "$out/kernel-profile.txt" 2> "$out/kernel-profile.log"
+    echo "profile: exit $? $(head -c 600 "$out/kernel-profile.txt")" ;;
+  rollouts)
+    sets=(); IFS=, read -ra kv <<< "${SETS:-}"
+    for x in "${kv[@]}"; do [ -n "$x" ] && sets+=(--set "$x"); done
+    name=${NAME:-rollouts}
+    timeout "${LIMIT:-560}" "$py" -m batchlfd.bench.rollouts --device "$dev" --dt-ms 4 --hold-s 0 \
+      --worlds "$w" --rollouts-per-world "${R:-3}" --goal "${GOAL:-goal3}" --preset "${PRESET:-default}" \
+      --modes error-handling --planner pyperplan ${DOMAIN:+--domain "$DOMAIN"} "${sets[@]}" \
+      > "$out/$name.out" 2> "$out/$name.json"
+    echo "$name: exit $? $(grep -v '"progress"' "$out/$name.json" | tail -c 1500)" ;;
+  *) echo "usage: $0 steps|predicates|profile|rollouts" >&2; exit 2 ;;
 esac

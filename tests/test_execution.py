@@ -315,6 +315,41 @@ def test_replan_budget_is_enforced(setup):
     assert logs[0].outcome == "replan-budget"
 
 
+class UndoesEachFirstStack(KinematicWorlds):
+    """Someone takes each cube off the one it was first stacked on and puts it aside: one
+    fault after another, each undoing one step of the tower."""
+
+    def __init__(self, scenario, world_count):
+        super().__init__(scenario, world_count)
+        self.undone = set()
+
+    def apply(self, w, kind, a, b, xy):
+        super().apply(w, kind, a, b, xy)
+        if SkillKind(int(kind)) == SkillKind.STACK and int(a) not in self.undone:
+            self.pos[w, a] = [0.6, -0.3 + 0.12 * len(self.undone), 0.025]
+            self.undone.add(int(a))
+
+
+def test_the_replan_budget_counts_replans_since_the_goal_last_came_closer(setup):
+    """Three faults, each recovered from with the tower one cube higher before the next: a
+    budget of two replans is not spent, as two replans in a row without progress are not."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = UndoesEachFirstStack(scenario, 1)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, max_replans=2).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "success" and logs[0].replans == len(worlds.undone) == 3
+
+
+def test_a_spent_replan_budget_says_how_close_the_goal_came(setup):
+    scenario, schemas, planner, evaluator = setup
+    faults = {(0, k): knock_top_cube_off for k in range(2, 40)}  # green never stays on yellow
+    logs = BatchExecutor(KinematicWorlds(scenario, 1, faults=faults), planner, schemas, evaluator,
+                         max_replans=2).run(scenario_goal(scenario, "goal3"))  # fmt: skip
+    stop = logs[0].events[-1]
+    assert logs[0].outcome == "replan-budget" and logs[0].replans == 3
+    goal = scenario_goal(scenario, "goal3")
+    assert stop["reason"].startswith("2 replans since the goal last came closer (") and f"of {len(goal)} goal atoms)" in stop["reason"]
+
+
 def test_unreachable_cube_makes_the_world_unsolvable(setup):
     scenario, schemas, planner, evaluator = setup
 
@@ -365,6 +400,39 @@ def test_each_world_starts_its_next_action_when_its_last_one_ends(setup):
     assert fast == [100 * k for k in range(6)]  # never waits for the slow world
     assert slow == [300 * k for k in range(6)]
     assert [e["steps"] for e in logs[0].events if e["kind"] == "action"] == [100] * 6
+
+
+def test_with_a_plan_wait_each_plan_is_taken_that_many_steps_after_it_was_asked_for(setup):
+    scenario, schemas, planner, evaluator = setup
+    worlds = TimedWorlds(scenario, [100, 300])
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, plan_wait_steps=40).run(scenario_goal(scenario, "goal3"))
+    assert [log.outcome for log in logs] == ["success", "success"]
+    assert [t for t, w in worlds.starts if w == 0] == [40 + 100 * k for k in range(6)]
+    assert [t for t, w in worlds.starts if w == 1] == [40 + 300 * k for k in range(6)]
+
+
+def test_plans_asked_for_ahead_in_worker_processes_change_no_event_and_no_neighbour_does(setup):
+    """A replan after a fault, with a plan wait: the worker processes plan while the worlds
+    step (prefetch), or this process plans when the plan is due; alone or beside another
+    world. The rollout's events are the same every time."""
+    scenario, schemas, _, evaluator = setup
+    goal = scenario_goal(scenario, "goal3")
+
+    def events(world_count, workers):
+        planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=workers)
+        try:
+            worlds = TimedWorlds(scenario, [100] * world_count, faults={(0, 2): knock_top_cube_off})
+            logs = BatchExecutor(worlds, planner, schemas, evaluator, plan_wait_steps=30).run(goal)
+            asked_ahead = planner._pool is not None
+        finally:
+            planner.close()
+        return [log.events for log in logs], asked_ahead
+
+    (alone,), _ = events(1, workers=1)
+    (first, second), asked_ahead = events(2, workers=2)
+    assert asked_ahead and first == alone
+    assert any(e["kind"] == "plan" and "state" in e for e in alone)  # it replanned
+    assert second[-1]["outcome"] == "success"
 
 
 def test_an_action_past_its_step_budget_is_judged_and_replanned(setup):

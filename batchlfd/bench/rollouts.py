@@ -144,7 +144,14 @@ def _mode_row(m, slots: int) -> dict:
         f"{e['check']} {lit}" for e in events if e["kind"] == "check" and not e["ok"]
         for lit in e["failed"]
     )  # fmt: skip
+    # Replans in all per rollout, by outcome: how many rollouts recovered past a budget that
+    # counted every replan.
+    replans = {}
+    for log in m.logs:
+        by = replans.setdefault(log.outcome, Counter())
+        by[log.replans] += 1
     return row | {
+        "replans_by_outcome": {o: dict(sorted(c.items())) for o, c in sorted(replans.items())},
         "physics_steps": m.batch_steps,
         "busy_fraction": m.busy_fraction,
         "mean_steps_per_rollout": sum(steps) / m.worlds,

@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from batchlfd.errors import BatchLfdError
+from batchlfd.execute.execution import REPLAN_BUDGET
 from batchlfd.execute.stats import ModeResult, run_goal
 from batchlfd.learn.learning import ActionSchema
 from batchlfd.scene import Scenario
@@ -120,6 +121,7 @@ def results_json(
         "seed": params.seed,
         "device": device,
         "max_replans": params.max_replans,
+        "replan_budget": REPLAN_BUDGET,
         "start_jitter_m": params.start_jitter_m,
         "dt_ms": params.dt_ms,
         "goals": {

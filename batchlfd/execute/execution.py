@@ -47,6 +47,11 @@ __all__ = ["OUTCOMES", "BatchExecutor", "Observer", "Transition", "View", "World
            "merge_views"]  # fmt: skip
 
 
+# What the replan budget counts, as results files name it (files without the name counted
+# every replan of a rollout).
+REPLAN_BUDGET = "since-goal-progress"
+
+
 @dataclass(frozen=True)
 class Poses:
     """One world's true poses: cube_pos_m (n, 3), cube_quat_xyzw (n, 4), held (cube index or
@@ -99,6 +104,7 @@ class BatchExecutor:
         on_transition: Callable[[Transition], None] | None = None,
         confirm_checks: bool = True,
         openings: Callable[[int], PlanStep | None] | None = None,
+        plan_wait_steps: int | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -110,10 +116,14 @@ class BatchExecutor:
         self.observer = Observer(evaluator, planner.cube_names)
         self.perturber = perturber
         self.error_handling = error_handling
+        # The replan budget counts the replans since the goal last came closer (an action
+        # whose postconditions held left more goal atoms holding than any observation of
+        # the rollout had shown): a loop spends it, a rollout that recovers from one fault
+        # after another while building its goal does not.
         self.max_replans = max_replans
         # The action limit stops a loop the replan budget cannot see (checks that pass while
-        # the goal never comes); it must not cut short a rollout within its budget: (budget +
-        # 1) plans of at most two actions per cube.
+        # the goal never comes) and bounds every rollout: (budget + 1) plans of at most two
+        # actions per cube.
         self.max_actions = (
             (max_replans + 1) * 2 * len(planner.cube_names) if max_actions is None else max_actions
         )
@@ -127,6 +137,10 @@ class BatchExecutor:
         # seen: a cube slid off a tower is in the air for a moment, a knocked tower settles.
         self.settle_steps = settle_steps
         self.look_steps = max(1, settle_steps // 10)  # a waiting world looks again this often
+        # Steps a world waits for each plan while the worker processes plan (None: what the
+        # worlds say, SimConfig.plan_wait_s on CUDA; 0: plans at once).
+        wait = getattr(worlds, "plan_wait_steps", None)
+        self.plan_wait_steps = (wait() if wait is not None else 0) if plan_wait_steps is None else plan_wait_steps
         self.on_event = on_event  # called with (world, event) as each event happens
         # A `batchlfd.execute.replay.PoseRecorder`: poses of chosen rollouts, frame by frame.
         self.recorder = recorder
@@ -308,10 +322,12 @@ class BatchExecutor:
         # A world that is neither acting nor stopped nor waiting on a dead end (its
         # precondition check failed) is decided for again now, from a new look.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
-        waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
+        asked = s.plan_due[idle] >= 0  # looks again when its plan is due
+        waits = ((s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)) & ~asked
         s.look_at[idle[waits]] = self.worlds.step_count + self.look_steps
+        s.look_at[idle[asked]] = s.plan_due[idle[asked]]
         s.due[:] = False
-        s.due[idle[~waits]] = True
+        s.due[idle[~waits & ~asked]] = True
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -426,6 +442,7 @@ class BatchExecutor:
                 if not ok:
                     s.need_plan[w] = True
                     continue
+                self._goal_seen(int(w), view.states[w])
             s.step[w] += 1
         s.busy[ended] = False
         self.timing["decide"] += time.perf_counter() - t0
@@ -477,6 +494,7 @@ class BatchExecutor:
         for w in doubted:
             ok = self._check(int(w), "post", s.plans[w][s.step[w]], view.states[w])
             if ok:
+                self._goal_seen(int(w), view.states[w])
                 s.step[w] += 1
             else:
                 s.need_plan[w] = True
@@ -504,15 +522,27 @@ class BatchExecutor:
                 self._finish(w, "goal-not-reached", reason="observed goal, true state differs")
 
     def _replan(self, need, view: View) -> None:
-        """Plan, one planner call per distinct observed state (the calls run in parallel)."""
+        """Plan, one planner call per distinct observed state (the calls run in parallel).
+        With a plan wait (CUDA), a world asks for its plan, the worker processes plan while
+        the worlds step, and the world takes the plan `plan_wait_steps` later."""
         s = self._s
-        to_plan = []
+        now = self.worlds.step_count
+        to_plan, states, asked = [], [], []
         for w in need:
+            if s.plan_due[w] >= 0:  # asked for `plan_wait_steps` ago: take it now
+                to_plan.append(int(w))
+                states.append(s.asked_state[w])
+                continue
+            if s.plans[w] is None:
+                self._goal_seen(int(w), view.states[w])
             # The looks of a world waiting on a dead end are one replan, logged once.
-            if s.plans[w] is not None and s.unsolvable_since[w] < 0:
+            elif s.unsolvable_since[w] < 0:
                 self._log(w).replans += 1
-                if self._log(w).replans > self.max_replans:
-                    self._finish(int(w), "replan-budget", replans=self._log(w).replans - 1)
+                s.stalled[w] += 1
+                if s.stalled[w] > self.max_replans:
+                    self._finish(int(w), "replan-budget", replans=self._log(w).replans - 1,
+                                 reason=f"{s.stalled[w] - 1} replans since the goal last came "
+                                        f"closer ({s.closest[w]} of {len(self._goal)} goal atoms)")  # fmt: skip
                     continue
             opening = self.openings(int(s.rollout[w])) if self.openings and s.plans[w] is None else None
             if opening is not None:
@@ -520,29 +550,41 @@ class BatchExecutor:
                                  reason="practice: the action tried first")  # fmt: skip
                 s.plans[w], s.step[w], s.need_plan[w] = (opening,), 0, False
                 continue
-            to_plan.append(int(w))
+            if self.plan_wait_steps:
+                s.plan_due[w], s.asked_state[w] = now + self.plan_wait_steps, view.states[w]
+                asked.append(view.states[w])
+            else:
+                to_plan.append(int(w))
+                states.append(view.states[w])
         t_plan = time.perf_counter()
-        outs = self.planner.plan_many([view.states[w] for w in to_plan], self._goal)
+        if asked:
+            self.planner.prefetch(asked, self._goal)
+        outs = self.planner.plan_many(states, self._goal) if to_plan else []
         self.timing["plan"] += time.perf_counter() - t_plan
-        for w, out in zip(to_plan, outs, strict=True):
+        for w, state, out in zip(to_plan, states, outs, strict=True):
+            s.plan_due[w], s.asked_state[w] = -1, None
             waiting = s.unsolvable_since[w] >= 0
             if not (waiting and out.status == "unsolvable"):
-                extra = (
-                    {"state": sorted(atom_text(a) for a in view.states[w])}
-                    if s.plans[w] is not None
-                    else {}
-                )
+                extra = {"state": sorted(atom_text(a) for a in state)} if s.plans[w] is not None else {}
                 self._log(w).add("plan", status=out.status, plan=[p.text() for p in out.plan],
                                  cached=out.cached, reason=out.reason, **extra)  # fmt: skip
             if out.status == "solved":
                 s.plans[w], s.step[w], s.need_plan[w] = out.plan, 0, False
                 s.unsolvable_seen[w], s.unsolvable_since[w] = 0, -1
             elif out.status == "unsolvable":
-                self._confirm_dead_end(w, out, view)
+                self._confirm_dead_end(w, out, state, view)
             elif out.status != "already-satisfied":
                 self._finish(int(w), "planner", reason=out.reason)
 
-    def _confirm_dead_end(self, w: int, out, view: View) -> None:
+    def _goal_seen(self, w: int, state) -> None:
+        """The replan budget's measure of progress: more goal atoms observed holding than
+        ever before in the rollout start its count of replans again."""
+        s = self._s
+        held = len(self._goal & state)
+        if held > s.closest[w]:
+            s.closest[w], s.stalled[w] = held, 0
+
+    def _confirm_dead_end(self, w: int, out, state: State, view: View) -> None:
         """A single noisy observation can show a state no action leads out of (a cube seen
         hovering over the one it rests on), and so can a moment of motion (a cube slid off a
         tower, still falling): look again, after the world has had time to settle, before
@@ -553,7 +595,7 @@ class BatchExecutor:
             s.unsolvable_since[w] = self.worlds.step_count
         settled = self.worlds.step_count - s.unsolvable_since[w] >= self.settle_steps
         if s.unsolvable_seen[w] >= self.unsolvable_confirmations and settled:
-            seen = dead_end_situations(view.states[w], self.planner.cube_names)
+            seen = dead_end_situations(state, self.planner.cube_names)
             kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
             self.dead_ends.update(kinds)
             self._finish(int(w), "unsolvable", reason=out.reason,

@@ -52,7 +52,7 @@ WORLD_FIELDS = {
 SUMMARY_FIELDS = {"events": "int", "perturbations": "counts", "failed_checks": "int", "plans": "int"}
 TOP_FIELDS = {
     "scenario": "str", "worlds": "int", "batch": "int", "perturb": "str", "seed": "int",
-    "device": "str", "max_replans": "int", "start_jitter_m": "num", "dt_ms": "num",
+    "device": "str", "max_replans": "int", "replan_budget": "str", "start_jitter_m": "num", "dt_ms": "num",
     "interrupted": "bool", "unfinished_goals": "strs", "deterministic": "bool", "robot": "dict",
 }  # fmt: skip
 ROBOT_FIELDS = {"name": "str", "model": "str", "table": "str", "description": "str"}

@@ -25,6 +25,7 @@ from itertools import pairwise
 from pathlib import Path
 
 from batchlfd.errors import BatchLfdError, UsageError
+from batchlfd.execute.execution import REPLAN_BUDGET
 from batchlfd.execute.stats import ModeResult, summarise
 from batchlfd.files import atomic_write_text
 
@@ -97,22 +98,25 @@ def scenario_digest(scenario) -> str:
 def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations: dict, seed: int,
                    worlds: int, max_replans: int, start_jitter_m: float, dt_ms: float,
                    solver: str, deterministic: bool = False,
-                   status_read_frames: int = 1) -> dict:  # fmt: skip
+                   status_read_frames: int = 1, plan_wait_steps: int = 0) -> dict:  # fmt: skip
     """The parameters that decide a run's results (as JSON values). How the run is split
     (batch, shards, actors, devices of one kind) does not change them, so it is not here.
     `deterministic` (mujoco-warp's deterministic mode) is named only when on, and
     `status_read_frames` (frames between skill status reads, 10 on CUDA) only when above
-    1, so that the directories of runs without them keep their digest."""
+    1, so that the directories of runs without them keep their digest; so is
+    `plan_wait_steps` (a world's wait for each plan, on CUDA), only when above 0."""
     params = {
         "scenario": scenario.name, "scenario_digest": scenario_digest(scenario),
         "domain_digest": domain_digest, "planner": planner, "perturbations": perturbations,
-        "seed": seed, "worlds": worlds, "max_replans": max_replans,
+        "seed": seed, "worlds": worlds, "max_replans": max_replans, "replan_budget": REPLAN_BUDGET,
         "start_jitter_m": start_jitter_m, "dt_ms": dt_ms, "solver": solver,
     }  # fmt: skip
     if deterministic:
         params["deterministic"] = True
     if status_read_frames > 1:
         params["status_read_frames"] = status_read_frames
+    if plan_wait_steps > 0:
+        params["plan_wait_steps"] = plan_wait_steps
     return json.loads(json.dumps(params))
 
 
