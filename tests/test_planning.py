@@ -149,6 +149,31 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     two.close()
 
 
+def test_states_planned_ahead_give_what_planning_them_when_needed_gives(schemas, scenario):
+    """prefetch hands more states to the workers than they take at once (the rest wait in
+    the pool's backlog); plan_many later, in any order and in parts, gives the outcomes
+    planning in turn gives, each state planned once."""
+    domain = build_domain(schemas)
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    inits = [init, *(init - {a} for a in sorted(init)[:11])]
+    one = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
+    two = Planner(domain, scenario.cube_names, "pyperplan", workers=2)
+    try:
+        two.prefetch(inits, goal)
+        assert len(two._pool._backlog) == len(inits) - 2 * Planner.PREFETCH_DEPTH
+        want = [one.plan(i, goal) for i in inits]
+        got = two.plan_many(inits[:5:-1], goal)[::-1] + two.plan_many(inits[:6], goal)  # 6-11, 0-5
+        assert [(o.status, o.plan, o.reason) for o in got[6:] + got[:6]] == [
+            (o.status, o.plan, o.reason) for o in want
+        ]  # fmt: skip
+        assert two.calls == len(inits) and not two._pool._answers and not two._pool._asked
+        two.prefetch(inits, goal)  # all cached: nothing asked
+        assert not two._pool._backlog and not two._pool._asked
+    finally:
+        two.close()
+
+
 def test_a_worker_that_dies_at_start_is_reported_with_the_last_line_it_printed(
     schemas, scenario, tmp_path, monkeypatch
 ):
