@@ -163,6 +163,12 @@ def test_states_planned_ahead_give_what_planning_them_when_needed_gives(schemas,
         two.prefetch(inits, goal)
         assert len(two._pool._backlog) == len(inits) - 2 * Planner.PREFETCH_DEPTH
         want = [one.plan(i, goal) for i in inits]
+        # Polled between rounds, the workers take the backlog and plan every state meanwhile.
+        deadline = time.monotonic() + 60
+        while (two._pool._backlog or any(two._pool._in_hand.values())) and time.monotonic() < deadline:
+            time.sleep(0.05)
+            two.poll()
+        assert len(two._pool._answers) == len(inits)
         got = two.plan_many(inits[:5:-1], goal)[::-1] + two.plan_many(inits[:6], goal)  # 6-11, 0-5
         assert [(o.status, o.plan, o.reason) for o in got[6:] + got[:6]] == [
             (o.status, o.plan, o.reason) for o in want

@@ -559,6 +559,8 @@ class BatchExecutor:
         t_plan = time.perf_counter()
         if asked:
             self.planner.prefetch(asked, self._goal)
+        elif self.plan_wait_steps:
+            self.planner.poll()
         outs = self.planner.plan_many(states, self._goal) if to_plan else []
         self.timing["plan"] += time.perf_counter() - t_plan
         for w, state, out in zip(to_plan, states, outs, strict=True):

@@ -133,12 +133,25 @@ class Planner:
         workers (`plan_many` then plans in this process) or a shared cache."""
         if self.workers < 2 or self.cache.shared is not None:
             return
+        # (A timeout is never cached: a state whose call timed out, asked for ahead and not
+        # taken, is answered with that timeout when a later world needs it; timeouts depend
+        # on the wall clock anyway.)
         goal = frozenset(goal)
         new = {frozenset(i) for i in inits}
         new = [i for i in new
                if not goal <= i and (self.digest, i, goal, self.planner) not in self.cache.entries]  # fmt: skip
         if new:
             self._workers_pool().submit(sorted(new, key=sorted), goal, depth=self.PREFETCH_DEPTH)
+
+    def poll(self) -> None:
+        """Between rounds: take the worker processes' answers that are in and hand them the
+        states still queued by :meth:`prefetch`, without waiting."""
+        if self._pool is not None:
+            try:
+                self._pool.poll(self.PREFETCH_DEPTH)
+            except PlanningError:
+                self.close()
+                raise
 
     def _publish(self, inits, goal: frozenset[Atom]) -> None:
         """Give the shared cache (if any) the outcomes planned here for `inits`."""

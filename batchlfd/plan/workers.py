@@ -145,8 +145,8 @@ class PlanWorkers:
             if key not in self._asked:
                 self._asked.add(key)
                 self._backlog.append(key)
-        self._pump(depth)
         self._receive(block=False)
+        self._pump(depth)
 
     def solve(self, inits: Sequence, goal: frozenset) -> list:
         """The outcome of each initial state, in order; the children plan in parallel (with
@@ -154,7 +154,10 @@ class PlanWorkers:
         self.submit(inits, goal)
         keys = [(init, goal) for init in inits]
         while any(k not in self._answers for k in keys):
-            self._receive(block=True)
+            if not self._receive(block=True) and not self._backlog:
+                # Asked for and neither queued nor in a child's hands (an interrupt cut
+                # the bookkeeping short): ask again rather than wait for nothing.
+                self._backlog.extend(k for k in keys if k not in self._answers)
             self._pump(1)
         outs = [self._answers[k] for k in keys]
         for k in keys:
@@ -179,20 +182,33 @@ class PlanWorkers:
         """Whether a request for (init, goal) is queued, being planned or answered."""
         return (init, goal) in self._asked
 
-    def _receive(self, block: bool) -> None:
-        """Take the answers that are in (with `block`, wait for at least one)."""
-        busy = [recv for recv, queue in self._in_hand.items() if queue]
-        if not busy:
-            return
-        for recv in wait(busy, timeout=None if block else 0):
-            try:
-                ok, out = recv.recv()
-            except (EOFError, OSError):
-                self._died(next(c for c, _, r in self._children if r is recv))
-            if not ok:
-                self.close()
-                raise PlanningError(out)
-            self._answers[self._in_hand[recv].popleft()] = out
+    def poll(self, depth: int) -> None:
+        """Take every answer that is in and hand the children queued requests, up to `depth`
+        each, without waiting: between a caller's requests the children keep planning."""
+        self._receive(block=False)
+        self._pump(depth)
+
+    def _receive(self, block: bool) -> bool:
+        """Take every answer that is in (with `block`, wait for at least one); False when no
+        child has a request in hand."""
+        timeout = None if block else 0
+        while True:
+            busy = [recv for recv, queue in self._in_hand.items() if queue]
+            if not busy:
+                return False
+            ready = wait(busy, timeout=timeout)
+            if not ready:
+                return True
+            for recv in ready:
+                try:
+                    ok, out = recv.recv()
+                except (EOFError, OSError):
+                    self._died(next(c for c, _, r in self._children if r is recv))
+                if not ok:
+                    self.close()
+                    raise PlanningError(out)
+                self._answers[self._in_hand[recv].popleft()] = out
+            timeout = 0  # then take whatever else is in, without waiting
 
     def terminate(self) -> None:
         """SIGTERM every child: each ends its planner processes, then itself. Safe while
