@@ -439,29 +439,13 @@ def test_practice_picks_a_wedged_cube_from_where_it_lies_and_plans_past_the_dead
     assert new and all(s.support_by_origin()["practice"] >= PracticeSettings().min_successes for s in new)
 
 
-def test_a_stop_whose_poses_are_not_seven_numbers_is_named_in_one_line(tmp_path, capsys):
+def refine_errors_on_a_stop(tmp_path, capsys, poses):
+    """`batchlfd refine` on a results file whose one unsolvable stop has `poses`: the path
+    of that file and the lines refine printed to stderr (it must exit 1)."""
     import json
 
     from batchlfd.cli import main
 
-    stop = {"kind": "stop", "outcome": "unsolvable", "poses": {"red": [0.1, 0.2, 0.3]}}
-    world = {"world": 0, "outcome": "unsolvable", "events": [stop]}
-    path = tmp_path / "r.json"
-    path.write_text(json.dumps({"goals": {"goal1": {"error-handling": {"success_rate": 0.0, "per_world": [world]}}}}))
-    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
-    capsys.readouterr()
-    assert main(["refine", "--domain", str(tmp_path / "base"), "--results", str(path), "-o", str(tmp_path / "o")]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].endswith("events[0].poses.red: expected [x, y, z, qx, qy, qz, qw] (7 numbers), got [0.1, 0.2, 0.3]")
-    assert str(path) in err[-1] and "Traceback" not in "\n".join(err)
-
-
-def test_a_stop_whose_poses_name_an_unknown_cube_names_the_results_file(tmp_path, capsys):
-    import json
-
-    from batchlfd.cli import main
-
-    poses = {**{c: v for c, v in WEDGED.items() if c != "blue"}, "purple": WEDGED["blue"]}
     stop = {"kind": "stop", "outcome": "unsolvable", "poses": poses}
     world = {"world": 0, "outcome": "unsolvable", "events": [stop]}
     path = tmp_path / "r.json"
@@ -469,5 +453,16 @@ def test_a_stop_whose_poses_name_an_unknown_cube_names_the_results_file(tmp_path
     assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
     capsys.readouterr()
     assert main(["refine", "--domain", str(tmp_path / "base"), "--results", str(path), "-o", str(tmp_path / "o")]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
+    return path, capsys.readouterr().err.strip().splitlines()
+
+
+def test_a_stop_whose_poses_are_not_seven_numbers_is_named_in_one_line(tmp_path, capsys):
+    path, err = refine_errors_on_a_stop(tmp_path, capsys, {"red": [0.1, 0.2, 0.3]})
+    assert err[-1].endswith("events[0].poses.red: expected [x, y, z, qx, qy, qz, qw] (7 numbers), got [0.1, 0.2, 0.3]")
+    assert str(path) in err[-1] and "Traceback" not in "\n".join(err)
+
+
+def test_a_stop_whose_poses_name_an_unknown_cube_names_the_results_file(tmp_path, capsys):
+    poses = {**{c: v for c, v in WEDGED.items() if c != "blue"}, "purple": WEDGED["blue"]}
+    path, err = refine_errors_on_a_stop(tmp_path, capsys, poses)
     assert len(err) == 1 and f"{path}: goals.goal1: a stop's poses name" in err[0] and "purple" in err[0]
