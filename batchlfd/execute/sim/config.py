@@ -101,14 +101,15 @@ class SimConfig:
     # bench rows report the most rows a world used and how many worlds wanted more.
     constraint_count_max: int = 512
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
-    # On CUDA a world waits this long (simulated, the arm still) for each plan, cached or
-    # not, while the planner worker processes plan on the CPU and the GPU steps the other
-    # worlds: planning took 21% of a refined goal3 run's wall time (H200, 16,384 worlds
-    # refilled) with the GPU idle meanwhile. The same wait for every plan keeps a rollout's
-    # timeline independent of what the cache held. Rounded up to the status grid (10 frames,
-    # 0.2 s at the default frame), so one status period. Off on the CPU, where the planner and
-    # the physics share the cores.
-    plan_wait_s: float = 0.2
+    # On CUDA, a world may wait this long (simulated, the arm still) for each plan, cached or
+    # not, while the planner worker processes plan ahead and the GPU steps the other worlds;
+    # the same wait for every plan keeps a rollout's timeline independent of what the cache
+    # held (rounded up to the status grid: 0.2 s at the default frame). Off by default: with
+    # 0.2 s, one batch of 16,384 refined goal3 rollouts on an H100 planned no less (23.5 s
+    # against 20.9 s of the first ~14,250 rollouts' time with the main loop waiting on the
+    # planner) and ran slower (16,142 rollouts done at 128.9 s against 122.4 s), the calls
+    # outlasting the wait. Never on the CPU, where the planner and the physics share the cores.
+    plan_wait_s: float = 0.0
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
     robot: str = "a0509"
