@@ -6,7 +6,7 @@
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh steps
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh predicates
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh profile    # goal3 kernels, probe beside
-#   DOMAIN=dir R=4 NAME=x SETS=plan_wait_s=0.2 bash benchmarks/throughput_gpu.sh rollouts
+#   DOMAIN=dir R=4 NAME=x SETS=ik_iterations=4 bash benchmarks/throughput_gpu.sh rollouts
 # rollouts: goal3 error-handling (GOAL, PRESET), W worlds refilled to R rollouts each, with
 # DOMAIN's actions (default: the demonstrated ones) and SimConfig overrides SETS (a,b).
 set -uo pipefail

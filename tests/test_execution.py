@@ -402,39 +402,6 @@ def test_each_world_starts_its_next_action_when_its_last_one_ends(setup):
     assert [e["steps"] for e in logs[0].events if e["kind"] == "action"] == [100] * 6
 
 
-def test_with_a_plan_wait_each_plan_is_taken_that_many_steps_after_it_was_asked_for(setup):
-    scenario, schemas, planner, evaluator = setup
-    worlds = TimedWorlds(scenario, [100, 300])
-    logs = BatchExecutor(worlds, planner, schemas, evaluator, plan_wait_steps=40).run(scenario_goal(scenario, "goal3"))
-    assert [log.outcome for log in logs] == ["success", "success"]
-    assert [t for t, w in worlds.starts if w == 0] == [40 + 100 * k for k in range(6)]
-    assert [t for t, w in worlds.starts if w == 1] == [40 + 300 * k for k in range(6)]
-
-
-def test_plans_asked_for_ahead_in_worker_processes_change_no_event_and_no_neighbour_does(setup):
-    """A replan after a fault, with a plan wait: the worker processes plan while the worlds
-    step (prefetch), or this process plans when the plan is due; alone or beside another
-    world. The rollout's events are the same every time."""
-    scenario, schemas, _, evaluator = setup
-    goal = scenario_goal(scenario, "goal3")
-
-    def events(world_count, workers):
-        planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=workers)
-        try:
-            worlds = TimedWorlds(scenario, [100] * world_count, faults={(0, 2): knock_top_cube_off})
-            logs = BatchExecutor(worlds, planner, schemas, evaluator, plan_wait_steps=30).run(goal)
-            asked_ahead = planner._pool is not None
-        finally:
-            planner.close()
-        return [log.events for log in logs], asked_ahead
-
-    (alone,), _ = events(1, workers=1)
-    (first, second), asked_ahead = events(2, workers=2)
-    assert asked_ahead and first == alone
-    assert any(e["kind"] == "plan" and "state" in e for e in alone)  # it replanned
-    assert second[-1]["outcome"] == "success"
-
-
 def test_an_action_past_its_step_budget_is_judged_and_replanned(setup):
     scenario, schemas, planner, evaluator = setup
     worlds = TimedWorlds(scenario, [None, 100])

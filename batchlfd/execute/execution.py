@@ -104,7 +104,6 @@ class BatchExecutor:
         on_transition: Callable[[Transition], None] | None = None,
         confirm_checks: bool = True,
         openings: Callable[[int], PlanStep | None] | None = None,
-        plan_wait_steps: int | None = None,
     ) -> None:
         from batchlfd.kernels.skills import SkillKind, SkillStatus
 
@@ -137,10 +136,6 @@ class BatchExecutor:
         # seen: a cube slid off a tower is in the air for a moment, a knocked tower settles.
         self.settle_steps = settle_steps
         self.look_steps = max(1, settle_steps // 10)  # a waiting world looks again this often
-        # Steps a world waits for each plan while the worker processes plan (None: what the
-        # worlds say, SimConfig.plan_wait_s on CUDA; 0: plans at once).
-        wait = getattr(worlds, "plan_wait_steps", None)
-        self.plan_wait_steps = (wait() if wait is not None else 0) if plan_wait_steps is None else plan_wait_steps
         self.on_event = on_event  # called with (world, event) as each event happens
         # A `batchlfd.execute.replay.PoseRecorder`: poses of chosen rollouts, frame by frame.
         self.recorder = recorder
@@ -322,12 +317,10 @@ class BatchExecutor:
         # A world that is neither acting nor stopped nor waiting on a dead end (its
         # precondition check failed) is decided for again now, from a new look.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
-        asked = s.plan_due[idle] >= 0  # looks again when its plan is due
-        waits = ((s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)) & ~asked
+        waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
         s.look_at[idle[waits]] = self.worlds.step_count + self.look_steps
-        s.look_at[idle[asked]] = s.plan_due[idle[asked]]
         s.due[:] = False
-        s.due[idle[~waits & ~asked]] = True
+        s.due[idle[~waits]] = True
 
     def _observe(self, which) -> View:
         t0 = time.perf_counter()
@@ -522,17 +515,10 @@ class BatchExecutor:
                 self._finish(w, "goal-not-reached", reason="observed goal, true state differs")
 
     def _replan(self, need, view: View) -> None:
-        """Plan, one planner call per distinct observed state (the calls run in parallel).
-        With a plan wait (CUDA), a world asks for its plan, the worker processes plan while
-        the worlds step, and the world takes the plan `plan_wait_steps` later."""
+        """Plan, one planner call per distinct observed state (the calls run in parallel)."""
         s = self._s
-        now = self.worlds.step_count
-        to_plan, states, asked = [], [], []
+        to_plan = []
         for w in need:
-            if s.plan_due[w] >= 0:  # asked for `plan_wait_steps` ago: take it now
-                to_plan.append(int(w))
-                states.append(s.asked_state[w])
-                continue
             if s.plans[w] is None:
                 self._goal_seen(int(w), view.states[w])
             # The looks of a world waiting on a dead end are one replan, logged once.
@@ -550,31 +536,21 @@ class BatchExecutor:
                                  reason="practice: the action tried first")  # fmt: skip
                 s.plans[w], s.step[w], s.need_plan[w] = (opening,), 0, False
                 continue
-            if self.plan_wait_steps:
-                s.plan_due[w], s.asked_state[w] = now + self.plan_wait_steps, view.states[w]
-                asked.append(view.states[w])
-            else:
-                to_plan.append(int(w))
-                states.append(view.states[w])
+            to_plan.append(int(w))
         t_plan = time.perf_counter()
-        if asked:
-            self.planner.prefetch(asked, self._goal)
-        elif self.plan_wait_steps:
-            self.planner.poll()
-        outs = self.planner.plan_many(states, self._goal) if to_plan else []
+        outs = self.planner.plan_many([view.states[w] for w in to_plan], self._goal)
         self.timing["plan"] += time.perf_counter() - t_plan
-        for w, state, out in zip(to_plan, states, outs, strict=True):
-            s.plan_due[w], s.asked_state[w] = -1, None
+        for w, out in zip(to_plan, outs, strict=True):
             waiting = s.unsolvable_since[w] >= 0
             if not (waiting and out.status == "unsolvable"):
-                extra = {"state": sorted(atom_text(a) for a in state)} if s.plans[w] is not None else {}
+                extra = {"state": sorted(atom_text(a) for a in view.states[w])} if s.plans[w] is not None else {}
                 self._log(w).add("plan", status=out.status, plan=[p.text() for p in out.plan],
                                  cached=out.cached, reason=out.reason, **extra)  # fmt: skip
             if out.status == "solved":
                 s.plans[w], s.step[w], s.need_plan[w] = out.plan, 0, False
                 s.unsolvable_seen[w], s.unsolvable_since[w] = 0, -1
             elif out.status == "unsolvable":
-                self._confirm_dead_end(w, out, state, view)
+                self._confirm_dead_end(w, out, view)
             elif out.status != "already-satisfied":
                 self._finish(int(w), "planner", reason=out.reason)
 
@@ -586,7 +562,7 @@ class BatchExecutor:
         if held > s.closest[w]:
             s.closest[w], s.stalled[w] = held, 0
 
-    def _confirm_dead_end(self, w: int, out, state: State, view: View) -> None:
+    def _confirm_dead_end(self, w: int, out, view: View) -> None:
         """A single noisy observation can show a state no action leads out of (a cube seen
         hovering over the one it rests on), and so can a moment of motion (a cube slid off a
         tower, still falling): look again, after the world has had time to settle, before
@@ -597,7 +573,7 @@ class BatchExecutor:
             s.unsolvable_since[w] = self.worlds.step_count
         settled = self.worlds.step_count - s.unsolvable_since[w] >= self.settle_steps
         if s.unsolvable_seen[w] >= self.unsolvable_confirmations and settled:
-            seen = dead_end_situations(state, self.planner.cube_names)
+            seen = dead_end_situations(view.states[w], self.planner.cube_names)
             kinds = sorted({kind for kind, _ in seen}) or ["none of these"]
             self.dead_ends.update(kinds)
             self._finish(int(w), "unsolvable", reason=out.reason,

@@ -98,13 +98,12 @@ def scenario_digest(scenario) -> str:
 def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations: dict, seed: int,
                    worlds: int, max_replans: int, start_jitter_m: float, dt_ms: float,
                    solver: str, deterministic: bool = False,
-                   status_read_frames: int = 1, plan_wait_steps: int = 0) -> dict:  # fmt: skip
+                   status_read_frames: int = 1) -> dict:  # fmt: skip
     """The parameters that decide a run's results (as JSON values). How the run is split
     (batch, shards, actors, devices of one kind) does not change them, so it is not here.
     `deterministic` (mujoco-warp's deterministic mode) is named only when on, and
     `status_read_frames` (frames between skill status reads, 10 on CUDA) only when above
-    1, so that the directories of runs without them keep their digest; so is
-    `plan_wait_steps` (a world's wait for each plan, on CUDA), only when above 0."""
+    1, so that the directories of runs without them keep their digest."""
     params = {
         "scenario": scenario.name, "scenario_digest": scenario_digest(scenario),
         "domain_digest": domain_digest, "planner": planner, "perturbations": perturbations,
@@ -115,8 +114,6 @@ def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations:
         params["deterministic"] = True
     if status_read_frames > 1:
         params["status_read_frames"] = status_read_frames
-    if plan_wait_steps > 0:
-        params["plan_wait_steps"] = plan_wait_steps
     return json.loads(json.dumps(params))
 
 

@@ -44,10 +44,6 @@ class Slots:
         # atoms an observation has shown since the rollout began (-1: not looked yet).
         self.stalled = np.zeros(w_count, int)
         self.closest = np.full(w_count, -1)
-        # A plan asked for and not yet taken: the step count it is due at (-1: none) and
-        # the observed state it was asked for.
-        self.plan_due = np.full(w_count, -1, np.int64)
-        self.asked_state: list[frozenset | None] = [None] * w_count
         self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
         self.look_at = np.full(w_count, -1, np.int64)  # a waiting world's next look (step count)
         # A check that failed on one look and waits for a second before it is believed:
@@ -71,12 +67,10 @@ class Slots:
         self.need_plan[worlds], self.due[worlds] = True, True
         self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
         self.doubt[worlds], self.stalled[worlds], self.closest[worlds] = 0, 0, -1
-        self.plan_due[worlds] = -1
         self.look_at[worlds], self.born[worlds] = -1, step_count
         for w in worlds:
             self.plans[w] = None
             self.armed[w] = []
-            self.asked_state[w] = None
 
     def clear_commands(self) -> None:
         self.kind[:], self.cube_a[:], self.cube_b[:], self.place[:] = 0, 0, 0, 0

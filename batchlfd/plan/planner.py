@@ -98,8 +98,7 @@ class Planner:
             found = shared.get_many([(self.digest, init, goal, self.planner) for init in new])
             self.cache.entries.update(found)
             new = {i: w for i, w in new.items() if (self.digest, i, goal, self.planner) not in found}
-        asked = self._pool is not None and any(self._pool.asked(i, goal) for i in new)
-        if self.workers < 2 or (len(new) < 2 and not asked):
+        if self.workers < 2 or len(new) < 2:
             outs = [self.plan(init, goal) for init in inits]
             self._publish(new, goal)
             return outs
@@ -121,37 +120,6 @@ class Planner:
                 outs[i] = replace(out, cached=True) if out.status != "timeout" else out
         self._publish(new, goal)
         return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
-
-    # Requests a worker process holds at once when they are asked for ahead (prefetch): the
-    # caller is simulating meanwhile and cannot hand out the next one as each ends.
-    PREFETCH_DEPTH = 4
-
-    def prefetch(self, inits: Sequence[State], goal: Iterable[Atom]) -> None:
-        """Start planning the new states among `inits` in the worker processes and return at
-        once: a later :meth:`plan_many` of them waits only for what is still being planned,
-        and gives the same outcomes as without this call. Nothing to do with fewer than two
-        workers (`plan_many` then plans in this process) or a shared cache."""
-        if self.workers < 2 or self.cache.shared is not None:
-            return
-        # (A timeout is never cached: a state whose call timed out, asked for ahead and not
-        # taken, is answered with that timeout when a later world needs it; timeouts depend
-        # on the wall clock anyway.)
-        goal = frozenset(goal)
-        new = {frozenset(i) for i in inits}
-        new = [i for i in new
-               if not goal <= i and (self.digest, i, goal, self.planner) not in self.cache.entries]  # fmt: skip
-        if new:
-            self._workers_pool().submit(sorted(new, key=sorted), goal, depth=self.PREFETCH_DEPTH)
-
-    def poll(self) -> None:
-        """Between rounds: take the worker processes' answers that are in and hand them the
-        states still queued by :meth:`prefetch`, without waiting."""
-        if self._pool is not None:
-            try:
-                self._pool.poll(self.PREFETCH_DEPTH)
-            except PlanningError:
-                self.close()
-                raise
 
     def _publish(self, inits, goal: frozenset[Atom]) -> None:
         """Give the shared cache (if any) the outcomes planned here for `inits`."""

@@ -29,7 +29,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections import deque
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -58,12 +57,6 @@ class PlanWorkers:
         self._setup = (domain_pddl, tuple(cube_names), planner, timeout_s)
         self._children: list[tuple[subprocess.Popen, Connection, Connection]] = []
         self._output: dict[int, object] = {}  # child pid -> the file it prints to
-        # Requests (init, goal): asked for and not yet taken by solve(), waiting to be sent,
-        # sent to each child (its answers come back in that order), and answered.
-        self._asked: set = set()
-        self._backlog: deque = deque()
-        self._in_hand: dict[Connection, deque] = {}
-        self._answers: dict = {}
 
     def __len__(self) -> int:
         return len(self._children)
@@ -135,71 +128,21 @@ class PlanWorkers:
             return ""
         return next((line.strip() for line in reversed(lines) if line.strip()), "")
 
-    def submit(self, inits: Sequence, goal: frozenset, depth: int = 1) -> None:
-        """Queue a request for each initial state not already asked for; each child is given
-        up to `depth` at a time (the rest wait here and go out as answers come back), so a
-        caller that goes on with other work meanwhile keeps the children planning."""
-        self.start(self.count if depth > 1 else len(inits))
-        for init in inits:
-            key = (init, goal)
-            if key not in self._asked:
-                self._asked.add(key)
-                self._backlog.append(key)
-        self._receive(block=False)
-        self._pump(depth)
-
     def solve(self, inits: Sequence, goal: frozenset) -> list:
-        """The outcome of each initial state, in order; the children plan in parallel (with
-        what :meth:`submit` queued earlier: an answer already in is not asked again)."""
-        self.submit(inits, goal)
-        keys = [(init, goal) for init in inits]
-        while any(k not in self._answers for k in keys):
-            if not self._receive(block=True) and not self._backlog:
-                # Asked for and neither queued nor in a child's hands (an interrupt cut
-                # the bookkeeping short): ask again rather than wait for nothing.
-                self._backlog.extend(k for k in keys if k not in self._answers)
-            self._pump(1)
-        outs = [self._answers[k] for k in keys]
-        for k in keys:
-            self._answers.pop(k, None)
-            self._asked.discard(k)
-        return outs
-
-    def _pump(self, depth: int) -> None:
-        """Send queued requests to the children with fewer than `depth` in hand."""
-        for _, _, recv in self._children:
-            self._in_hand.setdefault(recv, deque())
+        """The outcome of each initial state, in order; the children plan in parallel."""
+        self.start(len(inits))
+        outs: list = [None] * len(inits)
+        todo = list(range(len(inits)))[::-1]
+        working: dict[Connection, int] = {}
         senders = {recv: send for _, send, recv in self._children}
-        while self._backlog:
-            recv = min(self._in_hand, key=lambda r: len(self._in_hand[r]))
-            if len(self._in_hand[recv]) >= depth:
-                return
-            key = self._backlog.popleft()
-            self._send(senders[recv], key)
-            self._in_hand[recv].append(key)
-
-    def asked(self, init, goal: frozenset) -> bool:
-        """Whether a request for (init, goal) is queued, being planned or answered."""
-        return (init, goal) in self._asked
-
-    def poll(self, depth: int) -> None:
-        """Take every answer that is in and hand the children queued requests, up to `depth`
-        each, without waiting: between a caller's requests the children keep planning."""
-        self._receive(block=False)
-        self._pump(depth)
-
-    def _receive(self, block: bool) -> bool:
-        """Take every answer that is in (with `block`, wait for at least one); False when no
-        child has a request in hand."""
-        timeout = None if block else 0
-        while True:
-            busy = [recv for recv, queue in self._in_hand.items() if queue]
-            if not busy:
-                return False
-            ready = wait(busy, timeout=timeout)
-            if not ready:
-                return True
-            for recv in ready:
+        for recv, send in senders.items():
+            if todo:
+                i = todo.pop()
+                self._send(send, (inits[i], goal))
+                working[recv] = i
+        while working:
+            for recv in wait(list(working)):
+                i = working.pop(recv)
                 try:
                     ok, out = recv.recv()
                 except (EOFError, OSError):
@@ -207,8 +150,12 @@ class PlanWorkers:
                 if not ok:
                     self.close()
                     raise PlanningError(out)
-                self._answers[self._in_hand[recv].popleft()] = out
-            timeout = 0  # then take whatever else is in, without waiting
+                outs[i] = out
+                if todo:
+                    j = todo.pop()
+                    self._send(senders[recv], (inits[j], goal))
+                    working[recv] = j
+        return outs
 
     def terminate(self) -> None:
         """SIGTERM every child: each ends its planner processes, then itself. Safe while
@@ -240,7 +187,6 @@ class PlanWorkers:
                 child.kill()
                 child.wait()
         self._children = []
-        self._asked, self._backlog, self._in_hand, self._answers = set(), deque(), {}, {}
         for output in self._output.values():
             output.close()
         self._output = {}

@@ -20,7 +20,6 @@ broke the Unstack of about 30% of goal3 rollouts without perturbations (4,096 wo
 H100: 85.1% open-loop; 17 of 24 on mujoco-warp's CPU device, 88 of 88 after).
 """
 
-import math
 from dataclasses import dataclass
 
 SOLVERS = ("auto", "mujoco_warp", "mujoco_cpu")
@@ -101,15 +100,6 @@ class SimConfig:
     # bench rows report the most rows a world used and how many worlds wanted more.
     constraint_count_max: int = 512
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
-    # On CUDA, a world may wait this long (simulated, the arm still) for each plan, cached or
-    # not, while the planner worker processes plan ahead and the GPU steps the other worlds;
-    # the same wait for every plan keeps a rollout's timeline independent of what the cache
-    # held (rounded up to the status grid: 0.2 s at the default frame). Off by default: with
-    # 0.2 s, one batch of 16,384 refined goal3 rollouts on an H100 planned no less (23.5 s
-    # against 20.9 s of the first ~14,250 rollouts' time with the main loop waiting on the
-    # planner) and ran slower (16,142 rollouts done at 128.9 s against 122.4 s), the calls
-    # outlasting the wait. Never on the CPU, where the planner and the physics share the cores.
-    plan_wait_s: float = 0.0
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
     robot: str = "a0509"
@@ -138,14 +128,6 @@ class SimConfig:
         since each read is a host sync). An action's end is seen at the first read after
         it, so this decides a rollout's timeline."""
         return max(self.status_check_frames, 10) if cuda else self.status_check_frames
-
-    def plan_wait_steps(self, cuda: bool) -> int:
-        """Physics steps a world waits for each plan: `plan_wait_s` rounded up to the status
-        grid on CUDA, 0 (plans at once) on the CPU."""
-        if not cuda or self.plan_wait_s <= 0:
-            return 0
-        grid = self.status_read_frames(cuda) * self.substeps
-        return grid * math.ceil(self.plan_wait_s / (self.dt_s * grid) - 1e-9)
 
     @classmethod
     def with_step(cls, dt_s: float, **changes) -> "SimConfig":

@@ -29,10 +29,6 @@ class FrameStepping:
         frames; on CUDA at least 10, since each read is a host sync)."""
         return self.config.status_read_frames(self.is_cuda) * self.config.substeps
 
-    def plan_wait_steps(self) -> int:
-        """Physics steps a world waits for each plan (SimConfig.plan_wait_steps)."""
-        return self.config.plan_wait_steps(self.is_cuda)
-
     def start_status_grid(self) -> int:
         """From now on `run` reads the skill status only at step counts a whole number of
         `status_period_steps` from the current one (and at the end of each call); returns
