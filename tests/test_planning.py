@@ -100,6 +100,32 @@ def test_already_satisfied_and_cache(schemas, scenario):
     assert planner.cache.hits == 1 and planner.calls == 1
 
 
+def test_kinds_kept_across_calls_are_the_kinds_of_each_problem(schemas, scenario):
+    """A Planner keeps its problems' kinds (and their compiled forms') from call to call: they
+    are what unified-planning works out anew for each problem, whatever its initial state,
+    and the plans are what planning without them gives."""
+    from unified_planning.engines import CompilationKind
+    from unified_planning.shortcuts import Compiler
+
+    from batchlfd.plan.problem import build_problem
+
+    domain = build_domain(schemas)
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    inits = [init, *(init - {a} for a in sorted(init)[:3])]
+    planner = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
+    outs = [planner.plan(i, goal) for i in inits]
+    assert set(planner.kinds) == {(scenario.cube_names, goal), (scenario.cube_names, goal, "compiled")}
+    for i, out in zip(inits, outs, strict=True):
+        problem = build_problem(domain, scenario.cube_names, i, goal)
+        assert problem.kind == planner.kinds[(scenario.cube_names, goal)]
+        with Compiler(problem_kind=problem.kind, compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING) as c:
+            compiled = c.compile(problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING).problem
+        assert compiled.kind == planner.kinds[(scenario.cube_names, goal, "compiled")]
+        alone = solve(domain, scenario.cube_names, i, goal, "pyperplan")
+        assert (out.status, out.plan) == (alone.status, alone.plan)
+
+
 def test_worker_children_import_from_the_working_directory_only_when_pythonpath_names_it(
     tmp_path, monkeypatch
 ):
@@ -147,37 +173,6 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     assert [o.status for o in two.plan_many(again, goal)] == [one.plan(i, goal).status for i in again]
     assert len(two._pool) == 2
     two.close()
-
-
-def test_states_planned_ahead_give_what_planning_them_when_needed_gives(schemas, scenario):
-    """prefetch hands more states to the workers than they take at once (the rest wait in
-    the pool's backlog); plan_many later, in any order and in parts, gives the outcomes
-    planning in turn gives, each state planned once."""
-    domain = build_domain(schemas)
-    goal = scenario_goal(scenario, "goal3")
-    init = robot_init_state(scenario)
-    inits = [init, *(init - {a} for a in sorted(init)[:11])]
-    one = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
-    two = Planner(domain, scenario.cube_names, "pyperplan", workers=2)
-    try:
-        two.prefetch(inits, goal)
-        assert len(two._pool._backlog) == len(inits) - 2 * Planner.PREFETCH_DEPTH
-        want = [one.plan(i, goal) for i in inits]
-        # Polled between rounds, the workers take the backlog and plan every state meanwhile.
-        deadline = time.monotonic() + 60
-        while (two._pool._backlog or any(two._pool._in_hand.values())) and time.monotonic() < deadline:
-            time.sleep(0.05)
-            two.poll()
-        assert len(two._pool._answers) == len(inits)
-        got = two.plan_many(inits[:5:-1], goal)[::-1] + two.plan_many(inits[:6], goal)  # 6-11, 0-5
-        assert [(o.status, o.plan, o.reason) for o in got[6:] + got[:6]] == [
-            (o.status, o.plan, o.reason) for o in want
-        ]  # fmt: skip
-        assert two.calls == len(inits) and not two._pool._answers and not two._pool._asked
-        two.prefetch(inits, goal)  # all cached: nothing asked
-        assert not two._pool._backlog and not two._pool._asked
-    finally:
-        two.close()
 
 
 def test_a_worker_that_dies_at_start_is_reported_with_the_last_line_it_printed(

@@ -357,6 +357,8 @@ def test_the_benchmarks_and_the_tui_take_the_refined_domain(tmp_path, refined, c
     rows = domain_times({"refined": schemas}, planners=("pyperplan",), runs=1)
     assert {r["goal"] for r in rows} == {"goal1", "goal2", "goal3"}
     assert all(r["status"] == "solved" and r["actions"] == len(schemas) for r in rows)
+    goal3 = next(r for r in rows if r["goal"] == "goal3")  # its replans, with kinds kept and without
+    assert goal3["replan_states"] > 0 and goal3["replan_same_plans"] and goal3["replan_s"] > 0
     session = load_session(domain=tmp_path / "domain.pddl")
     practised = next(s for s in session.schemas if s.support_by_origin()["practice"])
     assert "practised" in schema_words(practised).plain

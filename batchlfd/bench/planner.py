@@ -1,5 +1,5 @@
 """Planner benchmarks: the thesis's Fig. 7 (planning time against domain size), goal size,
-and the plan cache's effect on a large batch.
+the plan cache's effect on a large batch, and the cost of a rollout's replans.
 
 Fig. 7 padding: an ungeneralised learner keeps a separate action for every demonstration that
 differs in an irrelevant detail (here: a bystander cube that happened to be within reach).
@@ -97,23 +97,17 @@ def goal_sizes(planners=("enhsp", "fast-downward", "pyperplan"), cube_counts=(4,
     return rows
 
 
-def cache_effect(worlds: int = 10_000, planner: str = "pyperplan", seed: int = 0) -> dict:
-    """Planner calls for a batch of perturbed observed states, with the (domain, state, goal) cache.
-
-    Each world is at a random step of the goal3 plan and, with probability 0.3, a fault
-    happened there: the held cube fell onto the table, or a tower's top cube was knocked onto
-    the table. The batch is planned once per world through one cached Planner."""
-    from batchlfd.learn.soundness import atoms_of, successors
+def perturbed_goal3_states(scenario, domain, worlds: int, seed: int = 0) -> list[tuple]:
+    """Observed states of `worlds` goal3 rollouts, as (cube, what it rests on) pairs: each at a
+    random step of the goal3 plan (planned with `domain` from the robot's start) and, with
+    probability 0.3, just after a fault: the held cube fell onto the table, or a tower's top
+    cube was knocked onto the table."""
+    from batchlfd.learn.soundness import successors
     from batchlfd.pipeline import robot_init_state
     from batchlfd.plan.problem import scenario_goal
-    from batchlfd.scenario import load_scenario
 
-    scenario = load_scenario("thesis")
-    cubes = scenario.cube_names
-    domain = build_domain(learned_schemas())
-    goal = scenario_goal(scenario, "goal3")
-    p = Planner(domain, cubes, planner, cache=PlanCache())
-    first = p.plan(robot_init_state(scenario), goal)
+    first = solve(domain, scenario.cube_names, robot_init_state(scenario), scenario_goal(scenario, "goal3"),
+                  planner="pyperplan")  # fmt: skip
     start = tuple(sorted((pl.cube, pl.on) for pl in scenario.robot_start.placements))
     path = [start]
     for step in first.plan:
@@ -129,6 +123,25 @@ def cache_effect(worlds: int = 10_000, planner: str = "pyperplan", seed: int = 0
             if victim is not None:
                 st[victim] = "table"
         states.append(tuple(sorted(st.items())))
+    return states
+
+
+def cache_effect(worlds: int = 10_000, planner: str = "pyperplan", seed: int = 0) -> dict:
+    """Planner calls for a batch of perturbed observed states (:func:`perturbed_goal3_states`),
+    with the (domain, state, goal) cache: the batch is planned once per world through one
+    cached Planner."""
+    from batchlfd.learn.soundness import atoms_of
+    from batchlfd.pipeline import robot_init_state
+    from batchlfd.plan.problem import scenario_goal
+    from batchlfd.scenario import load_scenario
+
+    scenario = load_scenario("thesis")
+    cubes = scenario.cube_names
+    domain = build_domain(learned_schemas())
+    goal = scenario_goal(scenario, "goal3")
+    p = Planner(domain, cubes, planner, cache=PlanCache())
+    p.plan(robot_init_state(scenario), goal)
+    states = perturbed_goal3_states(scenario, domain, worlds, seed)
     distinct = sorted(set(states))
     atoms = dict(zip(distinct, atoms_of(distinct, cubes), strict=True))
     calls0 = p.calls
@@ -138,6 +151,31 @@ def cache_effect(worlds: int = 10_000, planner: str = "pyperplan", seed: int = 0
     return {"worlds": worlds, "distinct_states": len(distinct), "planner_calls": p.calls - calls0,
             "cache_hits": p.cache.hits, "solved": sum(o.ok for o in outcomes), "wall_s": wall,
             "planner": planner}
+
+
+def replan_times(domain, planner: str, states: int = 200, seed: int = 0) -> dict:
+    """A rollout's replans: the distinct states among `states` perturbed goal3 observations,
+    each planned once through one Planner (its problems' kinds kept from call to call, as in a
+    batch), against planning each with nothing kept; mean s a call."""
+    from batchlfd.learn.soundness import atoms_of
+    from batchlfd.plan.problem import scenario_goal
+    from batchlfd.scenario import load_scenario
+
+    scenario = load_scenario("thesis")
+    cubes, goal = scenario.cube_names, scenario_goal(scenario, "goal3")
+    distinct = sorted(set(perturbed_goal3_states(scenario, domain, states, seed)))
+    inits = [i for i in atoms_of(distinct, cubes) if not goal <= i]
+    p = Planner(domain, cubes, planner, workers=1)
+    p.plan(inits[0], goal)  # its kinds worked out, as after a batch's first plan
+    p.cache.entries.clear()
+    t0 = time.perf_counter()
+    kept = [p.plan(i, goal) for i in inits]
+    kept_s = (time.perf_counter() - t0) / len(inits)
+    t0 = time.perf_counter()
+    fresh = [solve(domain, cubes, i, goal, planner=planner) for i in inits]
+    fresh_s = (time.perf_counter() - t0) / len(inits)
+    return {"replan_states": len(inits), "replan_s": kept_s, "replan_nothing_kept_s": fresh_s,
+            "replan_same_plans": [o.plan for o in kept] == [o.plan for o in fresh]}
 
 
 def domain_times(domains: dict, planners=("enhsp", "fast-downward", "pyperplan"), runs: int = 5,
@@ -165,6 +203,8 @@ def domain_times(domains: dict, planners=("enhsp", "fast-downward", "pyperplan")
                              "goal": goal, "status": out.status, "plan_length": len(out.plan),
                              "mean_s": statistics.mean(times),
                              "std_s": statistics.stdev(times) if runs > 1 else 0.0})  # fmt: skip
+                if goal == "goal3":
+                    rows[-1] |= replan_times(domain, planner)
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 

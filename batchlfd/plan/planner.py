@@ -62,6 +62,7 @@ class Planner:
         self.digest = domain_digest(domain)
         self.workers = default_workers() if workers is None else max(1, workers)
         self.calls = 0
+        self.kinds: dict = {}  # the kinds of this domain's problems (see `solve`)
         self._pool = None  # PlanWorkers, started by the first round that needs two calls
 
     def plan(self, init: State, goal: Iterable[Atom]) -> PlanOutcome:
@@ -75,6 +76,7 @@ class Planner:
             self.timeout_s,
             self.cache,
             self.digest,
+            self.kinds,
         )
         self.calls += self.cache.misses - misses
         return out

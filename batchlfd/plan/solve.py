@@ -171,6 +171,35 @@ def _plan_steps(plan) -> tuple[PlanStep, ...]:
     )
 
 
+class _Built(Problem):
+    """A planning problem nothing changes once it is built, its kind worked out once.
+
+    unified-planning works a problem's kind out anew at each access, walking every action's
+    expressions (about 20 ms for a 10-action domain on a 2-core CPU), and one planner call
+    asks for it seven times: this module, the engine, the compiler, the validator and its
+    simulator. The kind is kept in a dict that the problems of one domain and goal can share
+    (see `solve`); each access gets a copy of its own (the validator changes the one it gets)."""
+
+    _kinds: dict
+    _kind_key: object
+
+    @property
+    def kind(self):
+        kind = self._kinds.get(self._kind_key)
+        if kind is None:
+            kind = self._kinds[self._kind_key] = Problem.kind.fget(self)
+        return kind.clone()
+
+
+def _built(problem: Problem, kinds: dict, key) -> _Built:
+    """`problem` (which its caller no longer changes) as a :class:`_Built` with the same
+    parts, its kind kept in `kinds` under `key`."""
+    out = _Built.__new__(_Built)
+    out.__dict__.update(problem.__dict__)
+    out._kinds, out._kind_key = kinds, key
+    return out
+
+
 # Engines that run in this process and ignore unified-planning's timeout argument.
 NO_TIMEOUT_ENGINES = frozenset({"pyperplan"})
 
@@ -221,8 +250,14 @@ def solve(
     timeout_s: float = 60.0,
     cache: PlanCache | None = None,
     digest: str | None = None,
+    kinds: dict | None = None,
 ) -> PlanOutcome:
-    """Plan from ``init`` to ``goal`` with the learned ``domain``; validated; cached."""
+    """Plan from ``init`` to ``goal`` with the learned ``domain``; validated; cached.
+
+    `kinds`, if given, keeps the kinds of the problems planned (and of their compiled forms)
+    for later calls with the same ``domain``, under (cubes, goal): a problem's kind depends on
+    its actions, objects and goal, and on which initial values are undefined (none: the
+    domain's predicates default to false), not on the initial state."""
     goal = frozenset(goal)
     init = frozenset(init)
     if planner not in PLANNERS:
@@ -241,10 +276,12 @@ def solve(
         cache.misses += 1
     if planner == "enhsp":
         ensure_java()
-    problem = build_problem(domain, cube_names, init, goal)
+    kinds = {} if kinds is None else kinds
+    kind_key = (tuple(cube_names), goal)
+    problem = _built(build_problem(domain, cube_names, init, goal), kinds, kind_key)
     t0 = time.perf_counter()
-    kind = problem.kind  # UP works it out anew at each access (milliseconds per action)
-    result = _run_engine(problem, kind, planner, timeout_s)
+    kind = problem.kind
+    result = _run_engine(problem, kind, planner, timeout_s, kinds, kind_key)
     elapsed = time.perf_counter() - t0
     outcome = _outcome(result, problem, kind, domain, init, goal, planner, timeout_s, elapsed)
     if cache is not None and outcome.status != "timeout":
@@ -252,7 +289,7 @@ def solve(
     return outcome
 
 
-def _run_engine(problem: Problem, kind, planner: str, timeout_s: float):
+def _run_engine(problem: Problem, kind, planner: str, timeout_s: float, kinds: dict, kind_key):
     """The engine's result for `problem`, its plan mapped back where negative conditions had
     to be compiled away; None when a NO_TIMEOUT_ENGINES engine was stopped at `timeout_s`."""
     deadline = _deadline(timeout_s) if planner in NO_TIMEOUT_ENGINES else nullcontext()
@@ -272,7 +309,8 @@ def _run_engine(problem: Problem, kind, planner: str, timeout_s: float):
                 compilation_kind=CompilationKind.NEGATIVE_CONDITIONS_REMOVING,
             ) as compiler:
                 compiled = compiler.compile(problem, CompilationKind.NEGATIVE_CONDITIONS_REMOVING)
-            result = engine.solve(compiled.problem, timeout=timeout_s)
+            result = engine.solve(_built(compiled.problem, kinds, (*kind_key, "compiled")),
+                                  timeout=timeout_s)
             if result.plan is not None:
                 result = replace(
                     result,

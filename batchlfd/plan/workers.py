@@ -220,6 +220,7 @@ def _serve(req_fd: int, ans_fd: int) -> None:
         from batchlfd.plan.solve import solve
 
         domain, broken = PDDLReader().parse_problem_string(domain_pddl), ""
+        kinds: dict = {}  # the kinds of its problems, worked out once (see `solve`)
     except Exception as exc:  # answered to every request: the caller raises it as one line
         domain, broken = None, f"a {planner} worker process cannot read the domain ({exc})"
     while True:
@@ -231,7 +232,7 @@ def _serve(req_fd: int, ans_fd: int) -> None:
             answer = (False, broken.splitlines()[0])
         else:
             try:
-                answer = (True, solve(domain, cube_names, init, goal, planner, timeout_s))
+                answer = (True, solve(domain, cube_names, init, goal, planner, timeout_s, kinds=kinds))
             except Exception as exc:  # PlanningError and what else a planner raises, as one line
                 answer = (False, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
         try:
