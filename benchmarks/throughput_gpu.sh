@@ -2,7 +2,8 @@
 # The GPU rows of BENCHMARKS.md, "Throughput": a PICK's physics step at W worlds (default
 # 16384) against the bare-arm probe in the same command, with our contact gap and constraint
 # rows beside Newton's defaults; and the predicate kernel at 4M configurations and 4 cubes
-# beside the naive probe. Rows go to $OUT (default ./throughput-out).
+# beside the naive probe, and the per-configuration kernel's launch settings
+# (benchmarks/predicate_launch_sweep.py). Rows go to $OUT (default ./throughput-out).
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh steps
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh predicates
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh profile    # goal3 kernels, probe beside
@@ -36,7 +37,9 @@ case "${1:?steps or predicates}" in
     tail -5 "$out/naive.txt"
     timeout 300 "$py" -m batchlfd.bench.predicates --device "$dev" --batches 4000000 --cubes 4 8 \
       --no-python --numpy-max-batch 100000 --format json > "$out/predicates.json" 2> "$out/predicates.log"
-    echo "predicates: exit $? $(tail -c 300 "$out/predicates.log" | tr '\n' ' ')" ;;
+    echo "predicates: exit $? $(tail -c 300 "$out/predicates.log" | tr '\n' ' ')"
+    timeout 300 "$py" benchmarks/predicate_launch_sweep.py "$dev" > "$out/launch-sweep.jsonl" 2> "$out/launch-sweep.log"
+    echo "launch sweep: exit $?"; tail -n +2 "$out/launch-sweep.jsonl" | cut -c 1-160 ;;
   profile)
     timeout 300 "$py" "$probes/arm_mujoco_warp.py" "$w" > "$out/probe.txt" 2>&1
     tail -3 "$out/probe.txt"

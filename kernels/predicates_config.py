@@ -13,7 +13,7 @@ from batchlfd.kernels.predicates import HELD_UNKNOWN, aabb_half_extent, unary_bi
 CONFIG_CAPACITIES = (4, 8, 16)
 
 
-def _config_kernel(capacity: int):
+def _config_kernel(capacity: int, max_registers: int | None = None):
     """The packed-layout kernel with one thread per configuration, for up to `capacity`
     cubes: each cube's pose is read once and its AABB computed once (the per-cube kernel
     computes the AABB of cube j in every thread i), every unordered pair is tested once,
@@ -21,11 +21,12 @@ def _config_kernel(capacity: int):
     bottom_a >= top_b - tol, above(i, j) = C(i, j), z_i > z_j and no k (not i, j) with
     C(i, k) and C(k, j), which is the per-cube kernel's third-cube test term for term.
     Loops run to `capacity` (unrolled, so the cube data stays in registers) and skip
-    indices >= cube_count."""
+    indices >= cube_count. `max_registers` caps the registers a thread may use on CUDA (None:
+    the compiler's choice); `benchmarks/predicate_launch_sweep.py` times the caps."""
     vf = wp.types.vector(length=capacity, dtype=wp.float32)
     vu = wp.types.vector(length=capacity, dtype=wp.uint32)
 
-    @wp.kernel(enable_backward=False, module="unique")
+    @wp.kernel(enable_backward=False, module="unique", cuda_max_registers=max_registers)
     def evaluate_predicates_per_config(
         # Model:
         cube_half_edge: wp.array(dtype=float),
