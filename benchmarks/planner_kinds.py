@@ -2,7 +2,8 @@
 observations (the goal3 plan's steps, a fault after 30% of them: the held cube, or a tower's
 top cube, onto the table), each planned with pyperplan through `solve`, keeping the problems'
 kinds from call to call where `solve` can (its `kinds`), five rounds; the states are made
-here, so the same script times a commit from before `kinds` too.
+here (as `batchlfd.bench.planner.perturbed_goal3_states` makes them, which older commits
+lack), so the same script times a commit from before `kinds` too.
 
 Usage (repo root, or a worktree of another commit): python benchmarks/planner_kinds.py [DOMAIN]
 DOMAIN: a domain.pddl (default: the one learned from the shipped demonstrations). Prints one
