@@ -216,3 +216,40 @@ def test_person_like_motion(goal: str, seed: int) -> None:
     d = np.linalg.norm(clean.hand_pos_m[held] - clean.cube_pos_m[held, clean.held[held]], axis=1)
     assert d.min() >= 0.01
     assert d.max() <= 0.02
+
+
+BESIDE_GOALS = '''
+[goals.beside]
+red = { on = "table", xy_m = [0.40, -0.25] }
+green = { on = "table", beside = "red", side = "+y" }
+yellow = { on = "table", xy_m = [0.40, 0.25] }
+blue = { on = "yellow" }
+
+[goals.beside_under]
+yellow = { on = "table", xy_m = [0.40, 0.25] }
+blue = { on = "table", beside = "yellow", side = "-x" }
+green = { on = "blue" }
+red = { on = "table", xy_m = [0.40, -0.25] }
+'''
+
+
+@pytest.mark.parametrize("goal", ["beside", "beside_under"])
+@pytest.mark.parametrize("seed", range(4))
+def test_the_person_puts_a_cube_against_another_where_the_goal_says(tmp_path, goal, seed) -> None:
+    """A goal that puts a cube against another (``beside``): the recording ends with the two
+    touching, and every relation of the goal arrangement holds, whatever the seed."""
+    from batchlfd.scenario import DEFAULT_SCENARIO
+
+    text = (resources.files("batchlfd.scenarios") / f"{DEFAULT_SCENARIO}.toml").read_text()
+    path = tmp_path / "beside.toml"
+    path.write_text(text.replace("[perturbations]", BESIDE_GOALS + "\n[perturbations]"))
+    sc = load_scenario(path)
+    demo = synthesise(sc, goal, seed=seed, rate_hz=90.0, noise_mm=1.0)
+    names, edges = sc.cube_names, demo.edges_m
+    last = evaluate(edges, demo.cube_pos_m[-1:], demo.cube_quat_xyzw[-1:], demo.hand_pos_m[-1:],
+                    np.zeros(1, np.int32), np.full(1, HELD_NONE, np.int32))  # fmt: skip
+    target = arrangement_tables(sc.goals[goal], names, edges)
+    placed = next(p for p in sc.goals[goal].placements if p.beside)
+    i, j = names.index(placed.cube), names.index(placed.beside)
+    assert last.in_touch[0, i, j] and relations_equal(last, target)
+    assert f"release {placed.cube}" in demo.meta["skills"]

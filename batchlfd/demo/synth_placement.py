@@ -78,10 +78,24 @@ def put_down_pose(
     centre xy (2,), the height of its support's top and the cube's yaw when let go.
 
     A cube put on the table takes the yaw its goal gives it at that spot (else 0); one put
-    on a cube takes that cube's yaw.
+    on a cube takes that cube's yaw. A cube put against another (its goal's ``beside``, at
+    ``dst_xy``) is let go with its face 0.2-0.8 mm from that cube's, aligned with it, at most
+    1 mm off along the face and 0.5 degrees turned: a person pushes it against the other.
     """
     rng = rec.rng
     i = rec.idx[cube]
+    against = next((p.beside for p in goal.placements if p.cube == cube and p.beside), None)
+    if dst == TABLE and against is not None:
+        j = rec.idx[against]
+        out = np.asarray(dst_xy, float) - rec.pos[j, :2]
+        dist = float(np.linalg.norm(out))
+        touching = rec.half[i] + rec.half[j]  # centre to centre, faces touching
+        if dist < 1.5 * touching:  # the spot against it, not one aside
+            out /= dist
+            gap = rng.uniform(0.0002, 0.0008)
+            along = np.array([-out[1], out[0]]) * rng.uniform(-0.001, 0.001)
+            xy = rec.pos[j, :2] + out * (touching + gap) + along
+            return xy, 0.0, float(rec.yaw[j]) + rng.uniform(-1.0, 1.0) * math.radians(0.5)
     err_r = rng.uniform(*PLACE_ERR_M)
     err_a = rng.uniform(0.0, 2 * math.pi)
     err = err_r * np.array([math.cos(err_a), math.sin(err_a)])

@@ -16,7 +16,8 @@ import numpy as np
 
 from batchlfd.demo.synth_placement import FREE_SPOT_GAP_M, free_spot
 from batchlfd.errors import ScenarioError
-from batchlfd.scene import TABLE, Arrangement, Scenario
+from batchlfd.scenario import BESIDE_GAP_M
+from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario
 
 
 @dataclass(frozen=True)
@@ -89,19 +90,33 @@ def plan_moves(
     w = _World(scenario, start)
     goal_on = {p.cube: p.on for p in goal.placements}
     goal_xy = {p.cube: p.xy_m for p in goal.placements if p.on == TABLE}
+    goal_beside = {p.cube: p for p in goal.placements if p.beside is not None}
     order = [c for tower in goal.stacks() for c in tower]  # bottom-up, tower by tower
     moves: list[Move] = []
+
+    def beside_xy(c: str) -> tuple[float, float]:
+        """Where `c` stands against its goal neighbour, wherever that neighbour stands now."""
+        p = goal_beside[c]
+        dx, dy = BESIDE_SIDES[p.side]  # type: ignore[index]
+        dist = (w.edges[c] + w.edges[p.beside]) / 2 + BESIDE_GAP_M  # type: ignore[index]
+        ox, oy = w.xy[p.beside]  # type: ignore[index]
+        return (ox + dx * dist, oy + dy * dist)
 
     def in_place(c: str) -> bool:
         if w.support[c] != goal_on[c]:
             return False
+        if c in goal_beside:  # on the table against its neighbour, which is in place
+            near = math.dist(w.xy[c], beside_xy(c)) < BESIDE_GAP_M
+            return near and in_place(goal_beside[c].beside)  # type: ignore[arg-type]
         return goal_on[c] == TABLE or in_place(goal_on[c])
 
     def sound_tower(base: str) -> bool:
         return all(in_place(c) for c in w.tower(base))
 
     def blockers(xy, cube: str) -> list[str]:
-        return [b for b in w.bases() if b != cube and math.dist(w.xy[b], xy) < FREE_SPOT_GAP_M]
+        near = goal_beside[cube].beside if cube in goal_beside else None
+        return [b for b in w.bases()
+                if b not in (cube, near) and math.dist(w.xy[b], xy) < FREE_SPOT_GAP_M]  # fmt: skip
 
     def spot_aside(cube: str) -> tuple[float, float]:
         others = [w.xy[b] for b in w.bases() if b != cube]
@@ -118,7 +133,7 @@ def plan_moves(
                 continue
             tgt = goal_on[c]
             if tgt == TABLE:
-                xy = goal_xy[c]
+                xy = beside_xy(c) if c in goal_beside else goal_xy[c]
                 blocked = blockers(xy, c)
                 if not blocked:
                     move = Move(c, w.support[c], TABLE, tuple(xy))
