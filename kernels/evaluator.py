@@ -99,6 +99,7 @@ class PredicateEvaluator:
     ) -> None:
         self.device = resolve_device(device)
         self.cube_count = len(edges_m)
+        self.edges_m = np.asarray(edges_m, np.float64)  # each cube's edge [m]
         if layout == "auto":
             layout = "packed" if self.cube_count <= 32 else "bytes"
         if layout not in LAYOUTS or (layout == "packed" and self.cube_count > 32):

@@ -18,6 +18,7 @@ class SkillParams:
     lift_height_m: float
     retract_height_m: float
     place_clearance_m: float
+    beside_gap_m: float
     grasp_depth_m: float
     position_tolerance_m: float
     timeout_s: float
@@ -238,6 +239,7 @@ def descend_duration(duration: float, start_pos: wp.vec3, target: wp.vec3, p: Sk
 def place_pose(
     p: SkillParams,
     onto_b: bool,
+    against_b: bool,
     body_q: wp.array[wp.transform],
     first_cube: int,
     b: int,
@@ -250,21 +252,40 @@ def place_pose(
     place_offset: wp.vec2,
 ) -> tuple[wp.vec3, wp.quat]:
     """Where the held cube's centre goes [m] and the hand's orientation there: on cube `b`
-    (`onto_b`, Stack) shifted by `place_offset` [m], or on the table at `place_xy` +
-    `place_offset` (Release) with the hand as it was when the phase began (`start_rot`)."""
+    (`onto_b`, Stack) shifted by `place_offset` [m]; on the table against cube `b`
+    (`against_b`, a Release that leaves its cube touching b), on the face of b that looks
+    towards `place_xy`, `beside_gap_m` from it, the held cube turned to b's faces and the
+    fingers (tool x) closing along that face, so that neither finger comes between the
+    cubes; or on the table at `place_xy` + `place_offset` (Release) with the hand as it was
+    when the phase began (`start_rot`)."""
     dxy = place_xy + place_offset
     place = wp.vec3(dxy[0], dxy[1], 0.5 * edge_a + p.place_clearance_m)
     place_rot = start_rot
-    if onto_b:
+    if onto_b or against_b:
         cube_b = body_q[first_cube + b]
         pos_b = wp.transform_get_translation(cube_b)
         yaw_b = yaw_of(wp.transform_get_rotation(cube_b))
-        lift = 0.5 * (edge_a + cube_edge_m[b]) + p.place_clearance_m
-        place = pos_b + wp.vec3(place_offset[0], place_offset[1], lift)
         # The held cube's yaw relative to the hand is fixed; turn the hand so it matches b.
         cube_in_hand = yaw_a - hand_yaw(hand_rot)
         start_yaw = hand_yaw(start_rot)
-        place_rot = hand_down(start_yaw + wrap_quarter(yaw_b - cube_in_hand - start_yaw))
+        if onto_b:
+            lift = 0.5 * (edge_a + cube_edge_m[b]) + p.place_clearance_m
+            place = pos_b + wp.vec3(place_offset[0], place_offset[1], lift)
+            place_rot = hand_down(start_yaw + wrap_quarter(yaw_b - cube_in_hand - start_yaw))
+        else:
+            # b's face normal nearest the direction of place_xy; the fingers close across it.
+            toward = wp.atan2(place_xy[1] - pos_b[1], place_xy[0] - pos_b[0])
+            normal = yaw_b + wrap_quarter(toward - yaw_b)
+            fingers = normal + 0.5 * wp.pi
+            fingers = fingers + wp.pi * wp.floor((start_yaw - fingers) / wp.pi + 0.5)
+            yaw = fingers + wrap_quarter(yaw_b - cube_in_hand - fingers)
+            place_rot = hand_down(yaw)
+            reach = 0.5 * (edge_a + cube_edge_m[b]) + p.beside_gap_m
+            place = wp.vec3(
+                pos_b[0] + wp.cos(normal) * reach + place_offset[0],
+                pos_b[1] + wp.sin(normal) * reach + place_offset[1],
+                0.5 * edge_a + p.place_clearance_m,
+            )
     return place, place_rot
 
 

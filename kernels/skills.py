@@ -325,8 +325,10 @@ def skill_step_kernel(
     place = wp.vec3(0.0)
     place_rot = start_rot
     if holds:
+        against = kind == SkillKind.RELEASE and b >= 0 and b < cube_count and b != a
         place, place_rot = place_pose(
-            params, kind == SkillKind.STACK, body_q_in, first_cube, b, cube_edge_m, edge_a, yaw_a,
+            params, kind == SkillKind.STACK, against, body_q_in, first_cube, b, cube_edge_m,
+            edge_a, yaw_a,
             wp.transform_get_rotation(tool), start_rot, place_xy_in[world], place_offset_in[world],
         )  # fmt: skip
     target, target_rot = phase_target(

@@ -468,3 +468,58 @@ def test_a_stop_whose_poses_name_an_unknown_cube_names_the_results_file(tmp_path
     poses = {**{c: v for c, v in WEDGED.items() if c != "blue"}, "purple": WEDGED["blue"]}
     path, err = refine_errors_on_a_stop(tmp_path, capsys, poses)
     assert len(err) == 1 and f"{path}: goals.goal1: a stop's poses name" in err[0] and "purple" in err[0]
+
+
+# --- a goal that puts a cube against another ---------------------------------------------
+
+BESIDE_GOAL = '''[goals.beside]
+red = { on = "table", xy_m = [0.40, -0.25] }
+green = { on = "table", beside = "red", side = "+y" }
+yellow = { on = "table", xy_m = [0.40, 0.25] }
+blue = { on = "yellow" }
+
+'''
+
+
+def test_a_release_that_leaves_its_cube_against_another_is_commanded_against_it(schemas):
+    from batchlfd.execute.slots import against_spot, release_against
+
+    assert [release_against(s) for s in schemas] == [None] * len(schemas)
+    release = next(s for s in schemas if s.skill == "release")
+    x, y = "?x", "?y"
+    against = ActionSchema(
+        "release_2", "release", ((x, "cube"), (y, "cube")),
+        release.preconditions | {("is_on_table", (y, "table"), True)},
+        release.effects | {("is_in_touch", (x, y), True), ("is_in_touch", (y, x), True)}, 1, (),
+    )  # fmt: skip
+    assert release_against(against) == 1
+    # Cube 1 stands turned 90 degrees at (0.5, 0); cube 2 is 8 cm to its +y: cube 0 goes to
+    # another face, the one towards the most room, 1.5 mm from it.
+    xy = np.array([[0.2, 0.2], [0.5, 0.0], [0.5, 0.08]])
+    quat = np.array([[0, 0, 0, 1], [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)], [0, 0, 0, 1.0]])
+    spot = against_spot(xy, quat, np.full(3, 0.05), 0, 1)
+    assert np.allclose(np.abs(spot - xy[1]).max(), 0.0515) and spot[1] < 0.0
+
+
+@pytest.mark.slow
+def test_a_goal_with_a_cube_against_another_is_reached_after_learning_a_demonstration_of_it(tmp_path):
+    """The demonstrated domain cannot reach it; `synth` performs it, and with that recording
+    learned beside the others a Release variant leaves a cube against another, which the
+    arm does (MuJoCo C): the goal is reached."""
+    from batchlfd.cli import main
+    from batchlfd.execute.slots import release_against
+    from batchlfd.learn.domain import load_actions
+
+    scen = tmp_path / "beside.toml"
+    scen.write_text(THESIS.replace("# Perturbation presets", BESIDE_GOAL + "# Perturbation presets"))
+    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
+    assert main(["plan", "--domain", str(tmp_path / "base" / "domain.pddl"), "--scenario", str(scen),
+                 "--goal", "beside", "--planner", "pyperplan"]) == 2  # fmt: skip
+    demo = tmp_path / "shown.jsonl"
+    assert main(["synth", str(scen), "--goal", "beside", "-o", str(demo)]) == 0
+    assert main(["learn", *map(str, DEMOS), str(demo), "-o", str(tmp_path / "taught")]) == 0
+    taught = load_actions(tmp_path / "taught" / "actions.json")
+    assert [s.name for s in taught if release_against(s) is not None] == ["release_2"]
+    assert main(["run", "--scenario", str(scen), "--goal", "beside", "--domain",
+                 str(tmp_path / "taught" / "actions.json"), "--perturb", "none",
+                 "--planner", "pyperplan"]) == 0  # fmt: skip

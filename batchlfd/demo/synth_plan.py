@@ -92,6 +92,8 @@ def plan_moves(
     goal_xy = {p.cube: p.xy_m for p in goal.placements if p.on == TABLE}
     goal_beside = {p.cube: p for p in goal.placements if p.beside is not None}
     order = [c for tower in goal.stacks() for c in tower]  # bottom-up, tower by tower
+    # A cube goes against another last, once the rest of the scene is built around it.
+    order.sort(key=lambda c: c in goal_beside)
     moves: list[Move] = []
 
     def beside_xy(c: str) -> tuple[float, float]:

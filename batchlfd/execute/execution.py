@@ -35,7 +35,15 @@ import numpy as np
 
 from batchlfd.execute.monitor import Observer, View, check_result, merge_views
 from batchlfd.execute.perturbation_log import PerturbationLog, xyz
-from batchlfd.execute.slots import DOUBT_POST, DOUBT_PRE, Slots, free_spot, release_spots
+from batchlfd.execute.slots import (
+    DOUBT_POST,
+    DOUBT_PRE,
+    Slots,
+    against_spot,
+    free_spot,
+    release_against,
+    release_spots,
+)
 from batchlfd.execute.worldlog import OUTCOMES, WorldLog
 from batchlfd.learn.learning import ActionSchema
 from batchlfd.learn.symbolic import effects, preconditions
@@ -152,6 +160,9 @@ class BatchExecutor:
             )
         self.index = {c: i for i, c in enumerate(planner.cube_names)}
         self.spots = release_spots(len(planner.cube_names))
+        # A learned Release that leaves its cube against another (release_against) is
+        # commanded with that cube and the spot in front of its freest face.
+        self.against = {s.name: release_against(s) for s in schemas}
         self.planner_calls = 0
         # Wall seconds by part: simulate (skills, IK, physics), observe (observation,
         # noise, predicate launch, symbolic states), plan (planner calls, cache included),
@@ -612,7 +623,14 @@ class BatchExecutor:
             s.cube_a[w] = self.index[step.args[0]]
             s.cube_b[w] = self.index[step.args[1]] if len(step.args) > 1 else -1
             if schema.skill == "release":
-                s.place[w] = free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
+                against = self.against[step.action]
+                s.cube_b[w] = -1 if against is None else self.index[step.args[against]]
+                s.place[w] = (
+                    free_spot(self.spots, view.seen.cube_pos_m[w, :, :2], 0.1)
+                    if against is None
+                    else against_spot(view.seen.cube_pos_m[w, :, :2], view.seen.cube_quat_xyzw[w],
+                                      self.observer.evaluator.edges_m, s.cube_a[w], s.cube_b[w])
+                )  # fmt: skip
             s.busy[w] = True
             s.started[w] = self.worlds.step_count
             if self.on_transition is not None:

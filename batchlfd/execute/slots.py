@@ -22,6 +22,37 @@ def free_spot(spots: np.ndarray, cube_xy: np.ndarray, clearance_m: float) -> np.
     return spots[ok[0]] if len(ok) else spots[int(np.argmax(d))]
 
 
+def release_against(schema) -> int | None:
+    """Which parameter of a learned Release its cube ends against: the first cube ``p`` whose
+    contact with the released cube (``is_in_touch(?x, p)``) the action adds while ``p`` rests
+    on the table; None for a Release that puts its cube on a free spot."""
+    if schema.skill != "release":
+        return None
+    x = schema.parameters[0][0]
+    on_table = {args[0] for pred, args, value in schema.preconditions if pred == "is_on_table" and value}
+    for k, (name, _) in enumerate(schema.parameters[1:], 1):
+        if ("is_in_touch", (x, name), True) in schema.effects and name in on_table:
+            return k
+    return None
+
+
+def against_spot(cube_xy: np.ndarray, cube_quat_xyzw: np.ndarray, edges_m: np.ndarray, a: int, b: int,
+                 gap_m: float = 0.0015, area_m=(0.3, 0.65, -0.35, 0.35)) -> np.ndarray:  # fmt: skip
+    """Where cube `a` stands on the table against cube `b`: in front of the face of b (one
+    of four, b's yaw from its quaternion) whose spot is in `area_m` and farthest from every
+    other cube, `gap_m` from that face. The arm's Release takes the face from it and puts the
+    cube against b's true pose, `SimConfig.beside_gap_m` from it."""
+    x, y, z, w = (float(v) for v in cube_quat_xyzw[b])
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    normals = yaw + np.arange(4) * np.pi / 2
+    reach = (edges_m[a] + edges_m[b]) / 2 + gap_m
+    spots = cube_xy[b] + reach * np.stack([np.cos(normals), np.sin(normals)], axis=1)
+    others = np.delete(cube_xy, [a, b], axis=0)
+    room = np.linalg.norm(spots[:, None] - others[None], axis=2).min(axis=1) if len(others) else np.ones(4)
+    inside = (spots[:, 0] >= area_m[0]) & (spots[:, 0] <= area_m[1]) & (spots[:, 1] >= area_m[2]) & (spots[:, 1] <= area_m[3])
+    return spots[int(np.argmax(room + 10.0 * inside))]
+
+
 DOUBT_PRE = 1
 DOUBT_POST = 2
 

@@ -44,6 +44,9 @@ class SimConfig:
     lift_height_m: float = 0.20
     retract_height_m: float = 0.08
     place_clearance_m: float = 0.004
+    # A Release that leaves its cube against another lets it go this far from the other's
+    # face: clear of it on the way down, touching by the predicates (contact within 4 mm).
+    beside_gap_m: float = 0.0015
     grasp_depth_m: float = 0.0
     position_tolerance_m: float = 0.006
     timeout_s: float = 2.0

@@ -63,7 +63,7 @@ def skill_params(config: SimConfig, layout: robot.ArmLayout) -> skills.SkillPara
     robot's geometry and reach (`layout`)."""
     p = skills.SkillParams()
     for name in (
-        "approach_height_m", "lift_height_m", "retract_height_m", "place_clearance_m",
+        "approach_height_m", "lift_height_m", "retract_height_m", "place_clearance_m", "beside_gap_m",
         "grasp_depth_m", "position_tolerance_m", "timeout_s", "approach_s", "descend_s",
         "close_s", "lift_s", "move_s", "place_s", "open_s", "retract_s", "finger_open_m",
         "finger_closed_m",
