@@ -54,8 +54,12 @@ def main(argv) -> None:
                             device=device, block_dim=block, record_cmd=True)  # fmt: skip
             for a in outputs:
                 a.zero_()
-            cmd.launch()
-            wp.synchronize_device(device)
+            try:
+                cmd.launch()
+                wp.synchronize_device(device)
+            except RuntimeError as exc:  # e.g. more registers than a block of this size may have
+                print(json.dumps({"max_registers": cap, "block_dim": block, "error": str(exc)[:200]}), flush=True)
+                continue
             same = all(np.array_equal(a.numpy(), w) for a, w in zip(outputs, want, strict=True))
             single = []
             for _ in range(REPEAT):

@@ -51,6 +51,13 @@ def resolve_device(device: str | None) -> str:
         ) from None
 
 
+# Threads a block of the per-configuration kernel on CUDA: at 4M configurations and 4 cubes
+# on an H200, 128 took 0.306 ms a launch back to back against 0.357 ms for Warp's default 256
+# (64: 0.307, 512: 0.425); capping its 86 registers did not help
+# (benchmarks/predicate_launch_sweep.py).
+CONFIG_BLOCK = 128
+
+
 def auto_threads(cube_count: int, layout: str, on_gpu: bool, tile_rows: int = TILE_ROWS) -> str:
     """The kernel that "auto" picks. Measured (BENCHMARKS.md): one thread per configuration
     is 2.8-4.4x faster than one per cube on the CPU up to 16 cubes; on CUDA it is the fastest
@@ -185,9 +192,11 @@ class PredicateEvaluator:
             return [launch_tiled_packed((self._half, *self._params), inputs, self.out_packed,
                                         self.device, self.tile_rows, self.block_dim,
                                         record_cmd=True)]  # fmt: skip
+        block = None
         if self.threads == "config":
             kernel, outputs = per_config_kernel(self.cube_count), list(self.out_packed)
             dim = inputs[0].shape[0]
+            block = self.block_dim or CONFIG_BLOCK
         elif self.layout == "packed":
             kernel, outputs = evaluate_predicates_packed, list(self.out_packed)
             dim = (inputs[0].shape[0], self.cube_count)
@@ -196,7 +205,7 @@ class PredicateEvaluator:
             outputs = [*(self.out_unary[f] for f in ("interactable", "grasped", "reachable", "on_table")),
                        self.out_pair["above"], self.out_pair["in_touch"], self.out_empty]  # fmt: skip
         return [wp.launch(kernel, dim=dim, inputs=[self._half, *self._params, *inputs],
-                          outputs=outputs, device=self.device, record_cmd=True)]  # fmt: skip
+                          outputs=outputs, device=self.device, block_dim=block or 0, record_cmd=True)]  # fmt: skip
 
     def kernels(self) -> list[tuple[str, object, int | None]]:
         """(name, Warp kernel, block_dim or None for the module default) of each launch
@@ -205,7 +214,7 @@ class PredicateEvaluator:
             block = self.tile_rows if self.block_dim is None else self.block_dim
             return [("tile", tiled_kernel(self.tile_rows), block)]
         if self.threads == "config":
-            return [("config", per_config_kernel(self.cube_count), None)]
+            return [("config", per_config_kernel(self.cube_count), self.block_dim or CONFIG_BLOCK)]
         if self.layout == "packed":
             return [("cube", evaluate_predicates_packed, None)]
         return [("cube", evaluate_predicates, None)]
