@@ -275,7 +275,7 @@ def place_pose(
         else:
             # b's face normal nearest the direction of place_xy; the fingers close across it.
             toward = wp.atan2(place_xy[1] - pos_b[1], place_xy[0] - pos_b[0])
-            normal = yaw_b + wrap_quarter(toward - yaw_b)
+            normal = toward + wrap_quarter(yaw_b - toward)
             fingers = normal + 0.5 * wp.pi
             fingers = fingers + wp.pi * wp.floor((start_yaw - fingers) / wp.pi + 0.5)
             yaw = fingers + wrap_quarter(yaw_b - cube_in_hand - fingers)

@@ -7,10 +7,12 @@ import mujoco
 import mujoco_warp as mjw
 import numpy as np
 import pytest
+import warp as wp
 
 from batchlfd.execute.sim import ArmWorlds, SimError, SkillKind, SkillStatus
 from batchlfd.execute.sim.perturbations import PerturbationSpec, Perturber
 from batchlfd.execute.sim.robot import home_joint_q, load_robot
+from batchlfd.kernels.skill_phases import SkillParams, place_pose
 
 EDGE_M = 0.05
 RED, BLUE, GREEN, YELLOW = range(4)
@@ -610,3 +612,42 @@ def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
             outputs=outs,
         )  # fmt: skip
         assert outs[2].numpy()[0] == held
+
+
+@wp.kernel
+def _place_against(p: SkillParams, body_q: wp.array[wp.transform], edges: wp.array[float],
+                   yaw_a: float, hand_rot: wp.quat, place_xy: wp.vec2,
+                   out_pos: wp.array[wp.vec3], out_rot: wp.array[wp.quat]):  # fmt: skip
+    place, rot = place_pose(p, False, True, body_q, 0, 1, edges, edges[0], yaw_a, hand_rot, hand_rot,
+                            place_xy, wp.vec2(0.0, 0.0))  # fmt: skip
+    out_pos[0] = place
+    out_rot[0] = rot
+
+
+@pytest.mark.parametrize("yaw_b", [0.0, 0.3, -1.2])
+@pytest.mark.parametrize("face", range(4))
+def test_a_release_against_a_cube_takes_the_face_asked_for_with_the_fingers_along_it(yaw_b, face):
+    """Cube 1 stands turned by yaw_b; a spot in front of each of its faces gives that face,
+    the gap from it, the held cube (turned 10 degrees in the hand) turned to its faces, and
+    the fingers (tool x) closing along the face, not across the gap."""
+    p = SkillParams()
+    p.beside_gap_m, p.place_clearance_m = 0.0015, 0.004
+    normal = yaw_b + face * np.pi / 2
+    pos_b = np.array([0.5, 0.0, 0.025])
+    spot = pos_b[:2] + 0.0515 * np.array([np.cos(normal), np.sin(normal)])
+    turn = lambda y: wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(y))  # noqa: E731
+    body_q = wp.array([wp.transform(wp.vec3(0.3, 0.2, 0.2), turn(0.1)), wp.transform(wp.vec3(*pos_b), turn(yaw_b))],
+                      dtype=wp.transform, device="cpu")  # fmt: skip
+    out_pos, out_rot = wp.zeros(1, dtype=wp.vec3, device="cpu"), wp.zeros(1, dtype=wp.quat, device="cpu")
+    down = wp.quat(0.0, 1.0, 0.0, 0.0)  # the hand pointing down, yaw 0
+    wp.launch(_place_against, 1, inputs=[p, body_q, wp.array([0.05, 0.05], dtype=float, device="cpu"), 0.1,
+                                         down, wp.vec2(*spot), out_pos, out_rot], device="cpu")  # fmt: skip
+    d = out_pos.numpy()[0, :2] - pos_b[:2]
+    assert np.allclose(d, 0.0515 * np.array([np.cos(normal), np.sin(normal)]), atol=1e-5)
+    x, y, z, w = out_rot.numpy()[0]
+    tool_x = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])  # the closing axis
+    # Level, and along the face up to the cube's turn in the hand (across the gap would be 1).
+    assert abs(tool_x[2]) < 1e-5 and abs(tool_x[:2] @ d) / np.linalg.norm(d) <= np.sin(0.1) + 1e-4
+    hand = np.arctan2(-tool_x[1], -tool_x[0])  # hand_down(yaw) turns tool x to -(cos, sin) yaw
+    cube = hand + 0.1  # the held cube's yaw once the hand has turned (0.1 in the hand)
+    assert abs(np.remainder(cube - yaw_b + np.pi / 4, np.pi / 2) - np.pi / 4) < 1e-5

@@ -230,17 +230,34 @@ yellow = { on = "table", xy_m = [0.40, 0.25] }
 blue = { on = "table", beside = "yellow", side = "-x" }
 green = { on = "blue" }
 red = { on = "table", xy_m = [0.40, -0.25] }
+
+[goals.beside_both]
+red = { on = "table", xy_m = [0.45, 0.0] }
+green = { on = "table", beside = "red", side = "+y" }
+yellow = { on = "table", beside = "red", side = "-y" }
+blue = { on = "table", xy_m = [0.40, 0.30] }
+
+[goals.beside_chain]
+red = { on = "table", xy_m = [0.45, -0.1] }
+green = { on = "table", beside = "red", side = "+y" }
+yellow = { on = "table", beside = "green", side = "+y" }
+blue = { on = "red" }
 '''
+TURNED_RED = 'red = { on = "table", xy_m = [0.40, -0.25], yaw_deg = 30 }'
 
 
-@pytest.mark.parametrize("goal", ["beside", "beside_under"])
+@pytest.mark.parametrize("goal", ["beside", "beside_under", "beside_both", "beside_chain", "beside turned"])
 @pytest.mark.parametrize("seed", range(4))
 def test_the_person_puts_a_cube_against_another_where_the_goal_says(tmp_path, goal, seed) -> None:
     """A goal that puts a cube against another (``beside``): the recording ends with the two
-    touching, and every relation of the goal arrangement holds, whatever the seed."""
+    touching, and every relation of the goal arrangement holds, whatever the seed: two cubes
+    against one, a chain, and (``turned``) against a cube that starts turned by 30 degrees."""
     from batchlfd.scenario import DEFAULT_SCENARIO
 
     text = (resources.files("batchlfd.scenarios") / f"{DEFAULT_SCENARIO}.toml").read_text()
+    goal, _, turned = goal.partition(" ")
+    if turned:  # red starts turned on the human side (the first red of the file)
+        text = text.replace('red = { on = "table", xy_m = [0.40, -0.25] }', TURNED_RED, 1)
     path = tmp_path / "beside.toml"
     path.write_text(text.replace("[perturbations]", BESIDE_GOALS + "\n[perturbations]"))
     sc = load_scenario(path)
@@ -249,7 +266,16 @@ def test_the_person_puts_a_cube_against_another_where_the_goal_says(tmp_path, go
     last = evaluate(edges, demo.cube_pos_m[-1:], demo.cube_quat_xyzw[-1:], demo.hand_pos_m[-1:],
                     np.zeros(1, np.int32), np.full(1, HELD_NONE, np.int32))  # fmt: skip
     target = arrangement_tables(sc.goals[goal], names, edges)
-    placed = next(p for p in sc.goals[goal].placements if p.beside)
-    i, j = names.index(placed.cube), names.index(placed.beside)
-    assert last.in_touch[0, i, j] and relations_equal(last, target)
-    assert f"release {placed.cube}" in demo.meta["skills"]
+    for placed in (p for p in sc.goals[goal].placements if p.beside):
+        i, j = names.index(placed.cube), names.index(placed.beside)
+        assert last.in_touch[0, i, j]
+        assert f"release {placed.cube}" in demo.meta["skills"]
+        # Face to face, not into each other (without tracking noise): in j's frame (its
+        # yaw) the centres are a cube's width apart along one axis.
+        exact = synthesise(sc, goal, seed=seed, rate_hz=90.0, noise_mm=0.0)
+        x, y, z, w = exact.cube_quat_xyzw[-1, j]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        d = exact.cube_pos_m[-1, i, :2] - exact.cube_pos_m[-1, j, :2]
+        along = np.abs([d @ [np.cos(yaw), np.sin(yaw)], d @ [-np.sin(yaw), np.cos(yaw)]]).max()
+        assert along >= (edges[i] + edges[j]) / 2 - 5e-4
+    assert relations_equal(last, target)

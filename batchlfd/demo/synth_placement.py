@@ -91,7 +91,9 @@ def put_down_pose(
         dist = float(np.linalg.norm(out))
         touching = rec.half[i] + rec.half[j]  # centre to centre, faces touching
         if dist < 1.5 * touching:  # the spot against it, not one aside
-            out /= dist
+            # The face of the other cube that looks that way (it may stand turned).
+            face = float(rec.yaw[j]) + round((math.atan2(out[1], out[0]) - float(rec.yaw[j])) / (math.pi / 2)) * (math.pi / 2)
+            out = np.array([math.cos(face), math.sin(face)])
             gap = rng.uniform(0.0002, 0.0008)
             along = np.array([-out[1], out[0]]) * rng.uniform(-0.001, 0.001)
             xy = rec.pos[j, :2] + out * (touching + gap) + along

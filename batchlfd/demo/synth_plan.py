@@ -16,7 +16,7 @@ import numpy as np
 
 from batchlfd.demo.synth_placement import FREE_SPOT_GAP_M, free_spot
 from batchlfd.errors import ScenarioError
-from batchlfd.scenario import BESIDE_GAP_M
+from batchlfd.scenario import BESIDE_GAP_M, MIN_GAP_M
 from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario
 
 
@@ -116,9 +116,11 @@ def plan_moves(
         return all(in_place(c) for c in w.tower(base))
 
     def blockers(xy, cube: str) -> list[str]:
-        near = goal_beside[cube].beside if cube in goal_beside else None
-        return [b for b in w.bases()
-                if b not in (cube, near) and math.dist(w.xy[b], xy) < FREE_SPOT_GAP_M]  # fmt: skip
+        if cube in goal_beside:  # the spot against another: only a cube standing on it blocks
+            near = goal_beside[cube].beside
+            return [b for b in w.bases() if b not in (cube, near)
+                    and math.dist(w.xy[b], xy) < (w.edges[cube] + w.edges[b]) / 2 + MIN_GAP_M]  # fmt: skip
+        return [b for b in w.bases() if b != cube and math.dist(w.xy[b], xy) < FREE_SPOT_GAP_M]
 
     def spot_aside(cube: str) -> tuple[float, float]:
         others = [w.xy[b] for b in w.bases() if b != cube]
