@@ -6,10 +6,11 @@ import numpy as np
 
 from batchlfd.plan.solve import PlanStep
 
+# Where a Release may put a cube on the table (robot frame: xmin, xmax, ymin, ymax) [m].
+RELEASE_AREA_M = (0.3, 0.65, -0.35, 0.35)
 
-def release_spots(
-    cube_count: int, area_m=(0.3, 0.65, -0.35, 0.35), spacing_m: float = 0.1
-) -> np.ndarray:
+
+def release_spots(cube_count: int, area_m=RELEASE_AREA_M, spacing_m: float = 0.1) -> np.ndarray:
     xs = np.arange(area_m[0], area_m[1] + 1e-9, spacing_m)
     ys = np.arange(area_m[2], area_m[3] + 1e-9, spacing_m)
     return np.array([(x, y) for x in xs for y in ys])
@@ -37,7 +38,7 @@ def release_against(schema) -> int | None:
 
 
 def against_spot(cube_xy: np.ndarray, cube_quat_xyzw: np.ndarray, edges_m: np.ndarray, a: int, b: int,
-                 gap_m: float = 0.0015, area_m=(0.3, 0.65, -0.35, 0.35)) -> np.ndarray:  # fmt: skip
+                 gap_m: float = 0.0015, area_m=RELEASE_AREA_M) -> np.ndarray:  # fmt: skip
     """Where cube `a` stands on the table against cube `b`: in front of the face of b (one
     of four, b's yaw from its quaternion) whose spot is in `area_m` and farthest from every
     other cube, `gap_m` from that face. The arm's Release takes the face from it and puts the
