@@ -146,6 +146,15 @@ class Arrangement:
         return np.array([self.poses[n].quat_xyzw for n in cube_names], dtype=np.float64)
 
 
+def cube_yaw_rad(q) -> float:
+    """A cube's yaw about z from its quaternion (x, y, z, w), folded into [-45, 45) degrees:
+    a cube looks the same every quarter turn."""
+    x, y, z, w = (float(v) for v in q)
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    quarter = math.pi / 2
+    return (yaw + quarter / 2) % quarter - quarter / 2
+
+
 def yaw_quat(yaw_rad: float) -> np.ndarray:
     return np.array([0.0, 0.0, math.sin(yaw_rad / 2), math.cos(yaw_rad / 2)])
 

@@ -67,6 +67,11 @@ def free_spot(
     return (round(float(x), 4), round(float(y), 4))
 
 
+def nearest_quarter(angle: float, to: float) -> float:
+    """`angle` turned by the whole number of quarter turns that brings it nearest `to` [rad]."""
+    return angle + round((to - angle) / (math.pi / 2)) * (math.pi / 2)
+
+
 def put_down_pose(
     rec: Recorder,
     goal: Arrangement,
@@ -92,7 +97,7 @@ def put_down_pose(
         touching = rec.half[i] + rec.half[j]  # centre to centre, faces touching
         if dist < 1.5 * touching:  # the spot against it, not one aside
             # The face of the other cube that looks that way (it may stand turned).
-            face = float(rec.yaw[j]) + round((math.atan2(out[1], out[0]) - float(rec.yaw[j])) / (math.pi / 2)) * (math.pi / 2)
+            face = nearest_quarter(float(rec.yaw[j]), math.atan2(out[1], out[0]))
             out = np.array([math.cos(face), math.sin(face)])
             gap = rng.uniform(0.0002, 0.0008)
             along = np.array([-out[1], out[0]]) * rng.uniform(-0.001, 0.001)
@@ -120,6 +125,5 @@ def put_down_pose(
         dst_top = rec.top(j)
         base_yaw = float(rec.yaw[j])
     # Nearest multiple of 90 deg to the cube's yaw, so the wrist turns little.
-    yaw_now = float(rec.yaw[i])
-    base_yaw += round((yaw_now - base_yaw) / (math.pi / 2)) * (math.pi / 2)
+    base_yaw = nearest_quarter(base_yaw, float(rec.yaw[i]))
     return xy, dst_top, base_yaw + yaw_err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from batchlfd.plan.solve import PlanStep
+from batchlfd.scene import cube_yaw_rad
 
 # Where a Release may put a cube on the table (robot frame: xmin, xmax, ymin, ymax) [m].
 RELEASE_AREA_M = (0.3, 0.65, -0.35, 0.35)
@@ -43,9 +44,7 @@ def against_spot(cube_xy: np.ndarray, cube_quat_xyzw: np.ndarray, edges_m: np.nd
     of four, b's yaw from its quaternion) whose spot is in `area_m` and farthest from every
     other cube, `gap_m` from that face. The arm's Release takes the face from it and puts the
     cube against b's true pose, `SimConfig.beside_gap_m` from it."""
-    x, y, z, w = (float(v) for v in cube_quat_xyzw[b])
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    normals = yaw + np.arange(4) * np.pi / 2
+    normals = cube_yaw_rad(cube_quat_xyzw[b]) + np.arange(4) * np.pi / 2
     reach = (edges_m[a] + edges_m[b]) / 2 + gap_m
     spots = cube_xy[b] + reach * np.stack([np.cos(normals), np.sin(normals)], axis=1)
     others = np.delete(cube_xy, [a, b], axis=0)

@@ -27,7 +27,7 @@ from batchlfd.demo.analysis import DemoAnalysis, analyse
 from batchlfd.demo.recording import Demonstration, load_demonstration
 from batchlfd.errors import ScenarioError
 from batchlfd.reference import aabb_half_extent
-from batchlfd.scene import TABLE, Arrangement, Placement, Pose, Scenario, yaw_quat
+from batchlfd.scene import TABLE, Arrangement, Placement, Pose, Scenario, cube_yaw_rad, yaw_quat
 
 
 class GoalSceneError(ScenarioError):
@@ -43,15 +43,6 @@ def scene_frame(demo: Demonstration, at_s: float | None = None) -> int:
         raise GoalSceneError(f"{demo.path}: --goal-at: {at_s:g} s is outside the recording "
                              f"({t0:g} to {t1:g} s)")  # fmt: skip
     return int(np.searchsorted(demo.t_s, at_s + 1e-9, side="right")) - 1
-
-
-def _cube_yaw_rad(q: np.ndarray) -> float:
-    """A cube's yaw about z from its quaternion (x, y, z, w), folded into [-45, 45) degrees:
-    a cube looks the same every quarter turn."""
-    x, y, z, w = (float(v) for v in q)
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    quarter = math.pi / 2
-    return (yaw + quarter / 2) % quarter - quarter / 2
 
 
 def goal_from_recording(
@@ -111,7 +102,7 @@ def goal_from_recording(
     for c in order:
         i = index[c]
         xy = (float(pos[i, 0]), float(pos[i, 1])) if support[c] == TABLE else None
-        placements[c] = Placement(c, support[c], xy, _cube_yaw_rad(quat[i]))
+        placements[c] = Placement(c, support[c], xy, cube_yaw_rad(quat[i]))
     poses: dict[str, Pose] = {}
 
     def resolve(c: str) -> Pose:
