@@ -61,6 +61,8 @@ def main() -> None:
     ap.add_argument("--deterministic", action="store_true", help="mujoco-warp's deterministic mode")
     ap.add_argument("--status-check-frames", type=int, default=None,
                     help="frames between skill status reads (default: 1 on the CPU, 10 on CUDA)")  # fmt: skip
+    ap.add_argument("--decide-while-stepping", type=int, default=-1, choices=(-1, 0, 1),
+                    help="the worlds step on while the host decides (default: on CUDA only)")  # fmt: skip
     args = ap.parse_args()
     from batchlfd.streams import native_prints_to_stderr
 
@@ -76,7 +78,8 @@ def main() -> None:
 
     if args.status_check_frames is not None:
         config = replace(config, status_check_frames=args.status_check_frames)
-    config = replace(config, deterministic=args.deterministic)
+    config = replace(config, deterministic=args.deterministic,
+                     decide_while_stepping=args.decide_while_stepping)  # fmt: skip
     n, half = args.worlds, args.worlds // 2
 
     def run(worlds: int, span: tuple[int, int], sim) -> tuple[list, float]:
@@ -109,6 +112,7 @@ def main() -> None:
         "mode": args.mode, "perturb": args.perturb, "dt_ms": args.dt_ms,
         "solver": whole.solver_name, "deterministic": config.deterministic,
         "status_read_frames": config.status_read_frames(whole.is_cuda),
+        "decide_while_stepping": whole.decides_while_stepping,
         "first": {"success_rate": sum(g.success for g in first) / n, "wall_s": round(t_first, 1)},
         "again": {**compare(again), "wall_s": round(t_again, 1)},
         "two_shards": {**compare(a + b), "wall_s": round(t_a + t_b, 1)},

@@ -147,6 +147,9 @@ class _FakeSim:
 
     def run(self, max_steps, until="all"):
         self.runs += 1
+        return self.read_status()  # as ArmWorlds.run ends
+
+    def read_status(self):
         if self.solver is not None and self.samples:
             niter, nefc, nacon = self.samples.pop(0)
             data = self.solver.mjw_data
@@ -154,13 +157,13 @@ class _FakeSim:
         return np.zeros(2, np.int32)
 
 
-def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
+def test_solver_load_samples_at_each_status_read_and_keeps_the_slowest_world():
     from batchlfd.bench.rollouts import SolverLoad
 
     sim = _FakeSim([([3, 5], [50, 70], 40), ([4, 10], [60, 100], 80), ([9, 9], [1, 1], 2)])
     with SolverLoad(sim) as load:
         sim.run(10)
-        sim.run(10, until="any")
+        sim.read_status()  # deciding while stepping: the read after the queued steps
     assert load.summary() == {
         "samples": 2,
         "iterations_mean": 5.5,
@@ -175,7 +178,7 @@ def test_solver_load_samples_after_each_run_and_keeps_the_slowest_world():
         "contacts_per_world_max": 40.0,
     }
     sim.run(10)  # outside the block: the plain method again, no sample
-    assert sim.runs == 3 and load.summary()["samples"] == 2
+    assert sim.runs == 2 and load.summary()["samples"] == 2
 
 
 def test_solver_load_is_empty_without_mujoco_warp_data():

@@ -454,6 +454,34 @@ def test_newton_world_reaches_goal2_in_both_modes():
     assert res["open-loop"].successes == 1 and res["error-handling"].successes == 1
 
 
+@pytest.mark.slow
+def test_a_newton_world_that_steps_while_the_host_decides_takes_the_same_actions():
+    """`SimConfig.decide_while_stepping` (on CUDA by default), here on MuJoCo C: each
+    command comes one status period after the look it was decided on, the world steps
+    on meanwhile, and the rollout takes the same actions to goal2 as one that waits."""
+    from batchlfd.execute.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+    from batchlfd.execute.stats import run_goal
+
+    scenario = load_scenario("thesis")
+    schemas = learn_from_files(DEMOS)[0].schemas
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
+    runs = {}
+    for stepping in (False, True):
+        sim = ArmWorlds(scenario.edges_m, 1, config=SimConfig(decide_while_stepping=int(stepping)))
+        assert sim.decides_while_stepping is stepping
+        res = run_goal(scenario, "goal2", schemas, 1, PerturbationSpec(), 0, "cpu", 5, planner,
+                       sim_worlds=sim, modes=("error-handling",))["error-handling"]  # fmt: skip
+        assert res.successes == 1
+        runs[stepping] = res.logs[0]
+    actions = {k: [e["action"] for e in log.events if e["kind"] == "action"] for k, log in runs.items()}
+    assert actions[True] == actions[False] and actions[True]
+    # One control frame (the status period on the CPU) later each command, and the stop.
+    frame = SimConfig().substeps
+    assert runs[True].steps - runs[False].steps == (len(actions[True]) + 1) * frame
+    assert ArmWorlds(scenario.edges_m, 1).decides_while_stepping is False  # CPU default
+
+
 def test_events_are_reported_as_they_happen(setup):
     scenario, schemas, planner, evaluator = setup
     seen = []

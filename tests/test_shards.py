@@ -185,6 +185,10 @@ def test_the_status_read_period_is_a_run_parameter_above_one_frame():
     assert "status_read_frames" not in run_parameters(**common, status_read_frames=1)
     cuda = run_parameters(**common, status_read_frames=config.status_read_frames(cuda=True))
     assert cuda == {**run_parameters(**common), "status_read_frames": 10}
+    # ... and there each command comes one status period after its look.
+    assert (config.decides_while_stepping(cuda=False), config.decides_while_stepping(cuda=True)) == (False, True)
+    assert "decide_while_stepping" not in run_parameters(**common, decide_while_stepping=False)
+    assert run_parameters(**common, decide_while_stepping=True)["decide_while_stepping"] is True
 
 
 def test_the_cli_refuses_to_resume_another_runs_directory_with_one_line(tmp_path, capsys):
@@ -294,6 +298,20 @@ class GridRolloutWorlds(RolloutWorlds):
         return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
 
 
+class SteppingRolloutWorlds(GridRolloutWorlds):
+    """`GridRolloutWorlds` whose executor decides while they step (as `ArmWorlds` on CUDA):
+    `advance` queues steps, and commands given meanwhile take effect after them."""
+
+    decides_while_stepping = True
+
+    def advance(self, max_steps, on_frame=None):
+        self.run(max_steps, until="steps")
+
+    def read_status(self):
+        status = np.where(self.remaining > 0, SkillStatus.RUNNING, SkillStatus.DONE)
+        return np.where([c is not None for c in self.current], status, SkillStatus.IDLE)
+
+
 class RolloutPerturber:
     """Faults of each rollout, as `Perturber` draws them, by the rollout and its own counts:
     `knocks[(r, k)]` takes blue off red after rollout r's k-th action (the next action's
@@ -342,16 +360,18 @@ def setup():
     return scenario, schemas, planner, PredicateEvaluator(scenario.edges_m)
 
 
-def rollouts(setup, slots, first, count, period=None):
+def rollouts(setup, slots, first, count, period=None, stepping=False):
     """(rollout, outcome, replans, actions, world-steps, events, its commands' steps since its
     start) of rollouts first..first+count-1 run on `slots` worlds, refilled; with `period`,
-    worlds that read the skill status every `period` steps."""
+    worlds that read the skill status every `period` steps (and, `stepping`, step on while
+    the executor decides)."""
     scenario, schemas, planner, evaluator = setup
     durations = [100, 300, 170, 230, 90, 410]
     if period is None:
         worlds = RolloutWorlds(scenario, slots, durations)
     else:
-        worlds = GridRolloutWorlds(scenario, slots, durations, period)
+        kind = SteppingRolloutWorlds if stepping else GridRolloutWorlds
+        worlds = kind(scenario, slots, durations, period)
     # Rollout 0 loses blue while rollout 1 is mid-action; rollout 3 starts on a dead end.
     perturber = RolloutPerturber(worlds, knocks={(0, 2), (2, 2), (4, 2)}, glitches={3: 4, 5: 2})
     pos = np.repeat(scenario.robot_start.positions(scenario.cube_names)[None], count, 0)
@@ -401,6 +421,25 @@ def test_with_the_status_read_every_few_steps_a_rollout_still_does_not_depend_on
     for slots in (2, 3, 6):
         assert rollouts(setup, slots, 0, 6, period=40) == alone, f"{slots} worlds"
     assert rollouts(setup, 2, 0, 3, period=40) + rollouts(setup, 1, 3, 3, period=40) == alone
+
+
+def test_deciding_while_the_worlds_step_each_command_comes_one_period_after_its_look(setup):
+    """On CUDA the worlds step through the next status period while the host observes,
+    checks and plans, and the commands decided take effect at its end: each rollout's
+    command comes exactly one period after the look it was decided on, whatever the host
+    took, so a rollout's events still do not depend on the worlds beside it."""
+    alone = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40, stepping=True)]
+    assert [r[1] for r in alone] == ["success"] * 6
+    assert all(t % 40 == 0 for r in alone for t in r[6])  # every command on the grid
+    # The first plan is decided on the look at 0 and commanded at 40; the 100-step action
+    # ends at 140, is seen at 160 and the next command comes at 200.
+    assert alone[0][6][:2] == [40, 200]
+    waited = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40)]
+    assert [r[1:4] for r in alone] == [r[1:4] for r in waited]  # the same decisions
+    for slots in (2, 3, 6):
+        assert rollouts(setup, slots, 0, 6, period=40, stepping=True) == alone, f"{slots} worlds"
+    assert rollouts(setup, 2, 0, 3, period=40, stepping=True) + rollouts(
+        setup, 1, 3, 3, period=40, stepping=True) == alone
 
 
 # --- Newton: a sharded, interrupted and resumed run equals the reference -------------------

@@ -105,7 +105,8 @@ def run_rollout_bench(
         warmup_s = time.perf_counter() - t0
         common = {
             "part": "rollouts", "robot": sim.robot.name, "slots": w,
-            "graph": graph and sim.is_cuda, "goal": goal,
+            "graph": graph and sim.is_cuda, "decide_while_stepping": sim.decides_while_stepping,
+            "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
             **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,
             "build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),

@@ -7,8 +7,9 @@ from collections import Counter
 
 
 class SolverLoad:
-    """Samples of mujoco-warp's load, read after each `sim.run` call while installed (a
-    `with` block), or whenever `sample()` is called: the main solver's iterations in the last
+    """Samples of mujoco-warp's load, read at each skill status read of the executor
+    (`sim.read_status`, which ends each `sim.run` too) while installed (a `with` block), or
+    whenever `sample()` is called: the main solver's iterations in the last
     physics step (`solver_niter`, per world), the constraint rows per world (`nefc`) and the
     contacts of all worlds (`nacon`). A no-op for solvers without mujoco-warp data (MuJoCo
     C). One sample costs three small device-to-host copies, once per executor round (every
@@ -26,18 +27,18 @@ class SolverLoad:
 
     def __enter__(self) -> SolverLoad:
         if self.data is not None:
-            plain = self.sim.run
+            plain = self.sim.read_status
 
-            def sampled_run(*args, **kwargs):
-                status = plain(*args, **kwargs)
+            def sampled_read():
+                status = plain()
                 self.sample()
                 return status
 
-            self.sim.run = sampled_run
+            self.sim.read_status = sampled_read
         return self
 
     def __exit__(self, *exc) -> None:
-        self.sim.__dict__.pop("run", None)  # back to the class's method
+        self.sim.__dict__.pop("read_status", None)  # back to the class's method
 
     def sample(self) -> None:
         import numpy as np

@@ -237,6 +237,7 @@ class BatchExecutor:
         # world without one reads every step).
         start_grid = getattr(self.worlds, "start_status_grid", None)
         self._status_period = start_grid() if start_grid is not None else 1
+        self._overlap = bool(getattr(self.worlds, "decides_while_stepping", False))
         s = self._s = Slots(w_count, self.worlds.step_count)
         self.slot_rollout = s.rollout
         for w in range(w_count):
@@ -256,7 +257,9 @@ class BatchExecutor:
             if begun < r_count and not s.active.all():
                 begun = self._refill(begun, r_count, starts)
             if s.due.any():
-                self._round(status)
+                stepped_status = self._round(status)
+                if stepped_status is not None:
+                    status, stepped = stepped_status, True
                 if stepped and progress is not None:
                     progress(begun - int(s.active.sum()), r_count)
                 stepped = False
@@ -315,37 +318,55 @@ class BatchExecutor:
         self.timing["reset"] += time.perf_counter() - t0
         return begun + len(free)
 
-    def _round(self, status) -> None:
+    def _round(self, status) -> np.ndarray | None:
         """Observe the due worlds, check the effects of the actions that just ended, and
-        decide for each; then mark which worlds are due again at once."""
+        decide for each; then mark which worlds are due again at once.
+
+        Deciding while stepping (`ArmWorlds.decides_while_stepping`), every world steps on
+        through the next status period while the host decides, and the commands take
+        effect at its end: one period after the observation they were decided on, whatever
+        the host took, so a rollout's timeline still depends on it alone. Returns the skill
+        status read at the end of that period, or None when the round did not step."""
         s = self._s
         which = np.flatnonzero(s.due)
         view = self._observe(which)
         if s.ended.any():
             view = self._check_effects(np.flatnonzero(s.ended), view, status)
+        overlap = self._overlap and s.active.any()
+        if overlap:
+            self._simulate(self._status_period, "steps", wait=False)
         self._decide(which, view)
         s.ended[:] = False
         # A world that is neither acting nor stopped nor waiting on a dead end (its
-        # precondition check failed) is decided for again now, from a new look.
+        # precondition check failed) is decided for again at its next look: now, or at
+        # the end of the period it steps through.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
         waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
         s.look_at[idle[waits]] = self.worlds.step_count + self.look_steps
         s.due[:] = False
         s.due[idle[~waits]] = True
+        if not overlap:
+            return None
+        waiting = s.active & ~s.busy & (s.look_at >= 0)
+        t0 = time.perf_counter()
+        self._send_commands()  # (their faults are read back once the period has run)
+        status = self.worlds.read_status()
+        self.timing["simulate"] += time.perf_counter() - t0
+        self._mark_due(status, waiting)
+        return status
 
     def _observe(self, which) -> View:
+        """The worlds' observation, with the monitor's states and the true states of the
+        worlds in `which` (both evaluated now: deciding while stepping, a later predicate
+        launch would wait for the steps)."""
         t0 = time.perf_counter()
         obs_true = self.worlds.observe()
         obs = self.perturber.noisy(obs_true, which) if self.perturber is not None else obs_true
-        view = View(obs_true, obs, self.observer.states(obs, which))
+        states = self.observer.states(obs, which)
+        true_states = states if obs is obs_true else self.observer.states(obs_true, which)
+        view = View(obs_true, obs, states, true_states)
         self.timing["observe"] += time.perf_counter() - t0
         return view
-
-    def _true_states(self, view: View, which: list[int]) -> list[State | None]:
-        """The true (noise-free) states of the worlds in `which`, from the same observation."""
-        if view.seen is view.true:
-            return view.states
-        return self.observer.states(view.true, which)
 
     def _check(self, w: int, which: str, step: PlanStep, state: State) -> bool | None:
         """Check a step's pre- or postconditions on world `w`'s observed state. True or False:
@@ -380,16 +401,8 @@ class BatchExecutor:
         """Send the commands decided this round and simulate until some world's action ends,
         the oldest action's budget is spent, or a waiting world's next look is due; marks
         those worlds due. Returns the skill status of every world."""
-        from batchlfd.kernels.skills import SkillStatus
-
         s = self._s
-        new = s.kind != 0
-        if new.any():
-            if self.perturber is not None:
-                self.perturber.before_action(s.kind)
-                self.perturbation_log.action_faults(np.flatnonzero(new), s)
-            self.worlds.command(s.kind, s.cube_a, s.cube_b, s.place)
-            s.clear_commands()
+        self._send_commands()
         waiting = s.active & ~s.busy & (s.look_at >= 0)
         steps = None
         if s.busy.any():
@@ -400,18 +413,44 @@ class BatchExecutor:
             steps = to_look if steps is None else min(steps, to_look)
         period = self._status_period
         steps = -(-steps // period) * period  # to the next status read: see run()
+        status = self._simulate(steps, "any" if s.busy.any() else "steps")
+        self._mark_due(status, waiting)
+        return status
+
+    def _send_commands(self) -> None:
+        """The commands decided since the last ones were sent, with their controller faults."""
+        s = self._s
+        new = s.kind != 0
+        if new.any():
+            if self.perturber is not None:
+                self.perturber.before_action(s.kind)
+                self.perturbation_log.action_faults(np.flatnonzero(new), s)
+            self.worlds.command(s.kind, s.cube_a, s.cube_b, s.place)
+            s.clear_commands()
+
+    def _simulate(self, steps: int, until: str, wait: bool = True) -> np.ndarray | None:
+        """`steps` physics steps (`ArmWorlds.run`), returning the skill status; with
+        `wait=False` they are only queued (`ArmWorlds.advance`). The simulate time is the
+        host's wait for the worlds."""
         t0 = time.perf_counter()
-        until = "any" if s.busy.any() else "steps"
-        if self.recorder is not None:
-            status = self.worlds.run(steps, until=until, on_frame=self._record_frame)
+        on_frame = {} if self.recorder is None else {"on_frame": self._record_frame}
+        if wait:
+            status = self.worlds.run(steps, until=until, **on_frame)
         else:
-            status = self.worlds.run(steps, until=until)
+            status = self.worlds.advance(steps, **on_frame)
         self.timing["simulate"] += time.perf_counter() - t0
+        return status
+
+    def _mark_due(self, status: np.ndarray, waiting: np.ndarray) -> None:
+        """After a simulate call: the busy worlds whose action ended (or whose step budget
+        is spent), and the `waiting` worlds whose next look has come, are due."""
+        from batchlfd.kernels.skills import SkillStatus
+
+        s = self._s
         elapsed = self.worlds.step_count - s.started
         s.ended[:] = s.busy & ((status != SkillStatus.RUNNING) | (elapsed >= self.steps_per_action))
-        s.due[:] = s.ended | (waiting & (self.worlds.step_count >= s.look_at))
+        s.due |= s.ended | (waiting & (self.worlds.step_count >= s.look_at))
         s.look_at[s.due] = -1
-        return status
 
     def _record_frame(self) -> None:
         # Each rollout keeps every `every_frames`-th frame of its own; observe only if one is due.
@@ -490,7 +529,7 @@ class BatchExecutor:
         used = [int(w) for w in idle if self.error_handling or s.plans[w] is None
                 or s.step[w] >= len(s.plans[w])]  # fmt: skip
         if used:
-            self.perturbation_log.observation_noise(used, view, self._true_states(view, used))
+            self.perturbation_log.observation_noise(used, view, view.true_states)
 
     def _check_again(self, doubted, view: View) -> None:
         """The second look at the postconditions of an action whose first check failed."""
@@ -518,9 +557,8 @@ class BatchExecutor:
                     self._finish(int(w), "goal-not-reached")
                 elif plan_done:
                     s.need_plan[w] = True
-        true_states = self._true_states(view, seen_goal) if seen_goal else []
         for w in seen_goal:
-            if self._goal <= true_states[w]:
+            if self._goal <= view.true_states[w]:
                 self._finish(w, "success")
             else:
                 self._finish(w, "goal-not-reached", reason="observed goal, true state differs")
@@ -651,7 +689,7 @@ class BatchExecutor:
         the poses of the stopped rollouts it was asked for."""
         stopped = [int(w) for w in stopped]
         finite = [w for w in stopped if view.true.finite[w]]
-        true = self._true_states(view, finite) if finite else []
+        true = view.true_states
         for w in finite:
             event = self._log(w).events[-1]
             if event.get("kind") != "stop":

@@ -77,12 +77,14 @@ class Observer:
 
 @dataclass
 class View:
-    """One observation of every world: the true one, what the monitor sees (noisy), and
-    the monitor's symbolic states (built only for the worlds that need one)."""
+    """One observation of every world: the true one, what the monitor sees (noisy), the
+    monitor's symbolic states and the true symbolic states (both built only for the worlds
+    that need one; the same list when the observation is noise-free)."""
 
     true: object
     seen: object
     states: list
+    true_states: list
 
 
 def merge_views(view: View, new: View, rows: np.ndarray) -> View:
@@ -102,7 +104,7 @@ def merge_views(view: View, new: View, rows: np.ndarray) -> View:
 
     true = merged(view.true, new.true)
     seen = true if new.seen is new.true else merged(view.seen, new.seen)
-    states = list(view.states)
+    states, true_states = list(view.states), list(view.true_states)
     for w in rows:
-        states[w] = new.states[w]
-    return View(true, seen, states)
+        states[w], true_states[w] = new.states[w], new.true_states[w]
+    return View(true, seen, states, states if seen is true else true_states)

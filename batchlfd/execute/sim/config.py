@@ -104,6 +104,13 @@ class SimConfig:
     constraint_count_max: int = 512
     status_check_frames: int = 1  # CPU; on CUDA at least 10 (host sync breaks the graph flow)
     cuda_graph: bool = True  # capture each frame in a CUDA graph on CUDA devices
+    # 1: the executor decides for the worlds whose action ended while every world steps
+    # on through the next status period, and its commands take effect at the end of that
+    # period (one period after the observation they were decided on, whatever the host
+    # took): the host's observing, checking and planning then overlap the device's
+    # stepping. 0: the worlds wait for the host. -1: 1 on CUDA (where the steps run
+    # asynchronously), 0 on the CPU.
+    decide_while_stepping: int = -1
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
     robot: str = "a0509"
 
@@ -131,6 +138,11 @@ class SimConfig:
         since each read is a host sync). An action's end is seen at the first read after
         it, so this decides a rollout's timeline."""
         return max(self.status_check_frames, 10) if cuda else self.status_check_frames
+
+    def decides_while_stepping(self, cuda: bool) -> bool:
+        """`decide_while_stepping`, where -1 is on CUDA only."""
+        on = self.decide_while_stepping
+        return cuda if on < 0 else bool(on)
 
     @classmethod
     def with_step(cls, dt_s: float, **changes) -> "SimConfig":

@@ -56,6 +56,9 @@ class FrameStepping:
             raise SimError(f"max_steps must be >= 1, got {max_steps}")
         if until not in ("all", "any", "steps"):
             raise SimError(f"until must be 'all', 'any' or 'steps', got {until!r}")
+        if until == "steps":
+            self.advance(max_steps, on_frame)
+            return self.read_status()
         self._push_to_solver()
         substeps = self.config.substeps
         frames = -(-max_steps // substeps)
@@ -67,10 +70,35 @@ class FrameStepping:
             if on_frame is not None:
                 on_frame()
             on_grid = (self.step_count - self._status_origin) % period == 0
-            if until != "steps" and (on_grid or f == frames - 1):
+            if on_grid or f == frames - 1:
                 still = self.skill_status.numpy()[running] == SkillStatus.RUNNING
                 if not still.any() or (until == "any" and not still.all()):
                     break
+        return self.read_status()
+
+    @property
+    def decides_while_stepping(self) -> bool:
+        """Whether an executor decides for the worlds whose action ended while the worlds
+        step on (`SimConfig.decide_while_stepping`; on CUDA unless set)."""
+        return self.config.decides_while_stepping(self.is_cuda)
+
+    def advance(self, max_steps: int, on_frame: Callable[[], None] | None = None) -> None:
+        """Queue `max_steps` physics steps (whole frames) and return without waiting for
+        them: on CUDA the host goes on while the device steps, and the next read of the
+        device (`read_status`, `observe`) waits for them. Commands given meanwhile take
+        effect after these steps."""
+        if max_steps < 1:
+            raise SimError(f"max_steps must be >= 1, got {max_steps}")
+        self._push_to_solver()
+        substeps = self.config.substeps
+        for _ in range(-(-max_steps // substeps)):
+            self._frame()
+            self.step_count += substeps
+            if on_frame is not None:
+                on_frame()
+
+    def read_status(self) -> np.ndarray:
+        """(W,) int32 SkillStatus values, once every queued step and command has run."""
         return self.skill_status.numpy().copy()
 
     def _frame(self) -> None:
