@@ -263,13 +263,15 @@ class BatchExecutor:
                 if stepped and progress is not None:
                     progress(begun - int(s.active.sum()), r_count)
                 stepped = False
-            if s.due.any() or (begun < r_count and not s.active.all()):
-                continue
-            if not s.active.any():
+            if begun == r_count and not s.active.any():
                 break
+            # (checked after every round: deciding while stepping, some world is due after
+            # nearly every one)
             if tail_worlds and begun == r_count and s.active.sum() <= tail_worlds:
                 self.unfinished = sorted(int(r) for r in s.rollout[s.active])
                 break
+            if s.due.any() or (begun < r_count and not s.active.all()):
+                continue
             status = self._execute()
             stepped = True
         if progress is not None and not self.unfinished:
