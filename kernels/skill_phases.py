@@ -254,9 +254,9 @@ def place_pose(
     """Where the held cube's centre goes [m] and the hand's orientation there: on cube `b`
     (`onto_b`, Stack) shifted by `place_offset` [m]; on the table against cube `b`
     (`against_b`, a Release that leaves its cube touching b), on the face of b that looks
-    towards `place_xy`, `beside_gap_m` from it, the held cube turned to b's faces and the
-    fingers (tool x) closing along that face, so that neither finger comes between the
-    cubes; or on the table at `place_xy` + `place_offset` (Release) with the hand as it was
+    towards `place_xy`, `beside_gap_m` from it (`place_offset` less any part of it into b),
+    the held cube turned to b's faces and the fingers (tool x) closing along that face, so
+    that neither finger comes between the cubes; or on the table at `place_xy` + `place_offset` (Release) with the hand as it was
     when the phase began (`start_rot`)."""
     dxy = place_xy + place_offset
     place = wp.vec3(dxy[0], dxy[1], 0.5 * edge_a + p.place_clearance_m)
@@ -281,9 +281,12 @@ def place_pose(
             yaw = fingers + wrap_quarter(yaw_b - cube_in_hand - fingers)
             place_rot = hand_down(yaw)
             reach = 0.5 * (edge_a + cube_edge_m[b]) + p.beside_gap_m
+            n = wp.vec2(wp.cos(normal), wp.sin(normal))
+            # A placement error slides the cube along b's face or away from it, never into b.
+            off = place_offset - wp.min(wp.dot(place_offset, n), 0.0) * n
             place = wp.vec3(
-                pos_b[0] + wp.cos(normal) * reach + place_offset[0],
-                pos_b[1] + wp.sin(normal) * reach + place_offset[1],
+                pos_b[0] + n[0] * reach + off[0],
+                pos_b[1] + n[1] * reach + off[1],
                 0.5 * edge_a + p.place_clearance_m,
             )
     return place, place_rot

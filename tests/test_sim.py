@@ -616,12 +616,22 @@ def test_held_cube_is_the_one_on_the_pads(cube_xy, held):
 
 @wp.kernel
 def _place_against(p: SkillParams, body_q: wp.array[wp.transform], edges: wp.array[float],
-                   yaw_a: float, hand_rot: wp.quat, place_xy: wp.vec2,
+                   yaw_a: float, hand_rot: wp.quat, place_xy: wp.vec2, offset: wp.vec2,
                    out_pos: wp.array[wp.vec3], out_rot: wp.array[wp.quat]):  # fmt: skip
     place, rot = place_pose(p, False, True, body_q, 0, 1, edges, edges[0], yaw_a, hand_rot, hand_rot,
-                            place_xy, wp.vec2(0.0, 0.0))  # fmt: skip
+                            place_xy, offset)  # fmt: skip
     out_pos[0] = place
     out_rot[0] = rot
+
+
+def place_against(p, body_q, spot, offset=(0.0, 0.0)):
+    """The held cube's place and the hand's orientation of a Release against cube 1."""
+    out_pos, out_rot = wp.zeros(1, dtype=wp.vec3, device="cpu"), wp.zeros(1, dtype=wp.quat, device="cpu")
+    down = wp.quat(0.0, 1.0, 0.0, 0.0)  # the hand pointing down, yaw 0
+    wp.launch(_place_against, 1, inputs=[p, body_q, wp.array([0.05, 0.05], dtype=float, device="cpu"), 0.1,
+                                         down, wp.vec2(*spot), wp.vec2(*offset), out_pos, out_rot],
+              device="cpu")  # fmt: skip
+    return out_pos.numpy()[0], out_rot.numpy()[0]
 
 
 @pytest.mark.parametrize("yaw_b", [0.0, 0.3, -1.2])
@@ -638,16 +648,36 @@ def test_a_release_against_a_cube_takes_the_face_asked_for_with_the_fingers_alon
     turn = lambda y: wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(y))  # noqa: E731
     body_q = wp.array([wp.transform(wp.vec3(0.3, 0.2, 0.2), turn(0.1)), wp.transform(wp.vec3(*pos_b), turn(yaw_b))],
                       dtype=wp.transform, device="cpu")  # fmt: skip
-    out_pos, out_rot = wp.zeros(1, dtype=wp.vec3, device="cpu"), wp.zeros(1, dtype=wp.quat, device="cpu")
-    down = wp.quat(0.0, 1.0, 0.0, 0.0)  # the hand pointing down, yaw 0
-    wp.launch(_place_against, 1, inputs=[p, body_q, wp.array([0.05, 0.05], dtype=float, device="cpu"), 0.1,
-                                         down, wp.vec2(*spot), out_pos, out_rot], device="cpu")  # fmt: skip
-    d = out_pos.numpy()[0, :2] - pos_b[:2]
+    place, rot = place_against(p, body_q, spot)
+    d = place[:2] - pos_b[:2]
     assert np.allclose(d, 0.0515 * np.array([np.cos(normal), np.sin(normal)]), atol=1e-5)
-    x, y, z, w = out_rot.numpy()[0]
+    x, y, z, w = rot
     tool_x = np.array([1 - 2 * (y * y + z * z), 2 * (x * y + z * w), 2 * (x * z - y * w)])  # the closing axis
     # Level, and along the face up to the cube's turn in the hand (across the gap would be 1).
     assert abs(tool_x[2]) < 1e-5 and abs(tool_x[:2] @ d) / np.linalg.norm(d) <= np.sin(0.1) + 1e-4
     hand = np.arctan2(-tool_x[1], -tool_x[0])  # hand_down(yaw) turns tool x to -(cos, sin) yaw
     cube = hand + 0.1  # the held cube's yaw once the hand has turned (0.1 in the hand)
     assert abs(np.remainder(cube - yaw_b + np.pi / 4, np.pi / 2) - np.pi / 4) < 1e-5
+
+
+@pytest.mark.parametrize("yaw_b", [0.0, 0.7])
+def test_a_placement_error_of_a_release_against_a_cube_never_pushes_it_into_that_cube(yaw_b):
+    """The `placement_error` fault shifts where a Release puts its cube; against a cube, the
+    part of the shift into that cube is dropped (it drove the held cube into its neighbour):
+    along the face and away from it the shift stays."""
+    p = SkillParams()
+    p.beside_gap_m, p.place_clearance_m = 0.0015, 0.004
+    pos_b = np.array([0.5, 0.0, 0.025])
+    n = np.array([np.cos(yaw_b), np.sin(yaw_b)])  # the face normal of b towards the spot
+    t = np.array([-n[1], n[0]])  # along the face
+    turn = lambda y: wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(y))  # noqa: E731
+    body_q = wp.array([wp.transform(wp.vec3(0.3, 0.2, 0.2), turn(0.1)), wp.transform(wp.vec3(*pos_b), turn(yaw_b))],
+                      dtype=wp.transform, device="cpu")  # fmt: skip
+    spot = pos_b[:2] + 0.0515 * n
+    for offset, expected in (
+        (-0.01 * n, 0.0 * n),  # into b: dropped
+        (0.004 * t - 0.006 * n, 0.004 * t),  # along the face and into b: the slide stays
+        (0.005 * n, 0.005 * n),  # away from b: kept
+    ):
+        place, _ = place_against(p, body_q, spot, offset)
+        assert np.allclose(place[:2] - spot, expected, atol=1e-5), (offset, place[:2] - spot)
