@@ -115,7 +115,8 @@ def test_kinds_kept_across_calls_are_the_kinds_of_each_problem(schemas, scenario
     inits = [init, *(init - {a} for a in sorted(init)[:3])]
     planner = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
     outs = [planner.plan(i, goal) for i in inits]
-    assert set(planner.kinds) == {(scenario.cube_names, goal), (scenario.cube_names, goal, "compiled")}
+    assert set(planner.kinds) == {(scenario.cube_names, goal), (scenario.cube_names, goal, "compiled"),
+                                  ("relaxed", scenario.cube_names)}  # fmt: skip
     for i, out in zip(inits, outs, strict=True):
         problem = build_problem(domain, scenario.cube_names, i, goal)
         assert problem.kind == planner.kinds[(scenario.cube_names, goal)]
@@ -370,3 +371,61 @@ def test_enhsp_runs_without_java_on_path(schemas, scenario, monkeypatch, tmp_pat
     out = solve(domain, scenario.cube_names, robot_init_state(scenario), scenario_goal(scenario, "goal2"),
                 planner="enhsp")
     assert out.status == "solved"
+
+
+class _AlwaysReaches:
+    """A stand-in for the relaxed check that never proves a goal unreachable: the search decides."""
+
+    def reaches(self, init, goal):
+        return True
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_goal_the_relaxation_misses_is_one_the_search_cannot_reach(schemas, scenario, seed):
+    """The delete relaxation (batchlfd.plan.relaxed) over-approximates what plans reach: on
+    random states of towers with atoms dropped or added at random (a cube seen out of reach,
+    off the table, touching another), whenever it misses the goal pyperplan's complete search
+    finds no plan either; and it does miss some (a cube out of reach), while the search
+    still decides the states it cannot (a cube touching another)."""
+    from batchlfd.plan.relaxed import RelaxedReach
+
+    rng = np.random.default_rng(seed)
+    cubes = scenario.cube_names
+    domain = build_domain(schemas)
+    relaxed = RelaxedReach(domain, cubes)
+    goal = scenario_goal(scenario, "goal3")
+    states = atoms_of([random_state(rng, cubes, holding=bool(rng.random() < 0.3)) for _ in range(12)], cubes)
+    extra = [("is_in_touch", (a, b)) for a in cubes for b in cubes if a != b] + [("is_on_table", (c, "table")) for c in cubes]
+    missed = 0
+    for state in states:
+        state = set(state)
+        for _ in range(int(rng.integers(0, 3))):
+            state.discard(sorted(state)[int(rng.integers(len(state)))])
+        if rng.random() < 0.5:
+            state.add(extra[int(rng.integers(len(extra)))])
+        state = frozenset(state)
+        searched = solve(domain, cubes, state, goal, "pyperplan",
+                         kinds={("relaxed", cubes): _AlwaysReaches()})  # fmt: skip
+        if not relaxed.reaches(state, goal):
+            missed += 1
+            assert searched.status == "unsolvable", sorted(state)
+            quick = solve(domain, cubes, state, goal, "pyperplan")
+            assert (quick.status, quick.reason) == ("unsolvable", searched.reason)
+        elif goal <= state:
+            assert searched.status == "already-satisfied"
+    assert 0 < missed < len(states)
+    far = robot_init_state(scenario) - {("is_reachable", (cubes[0],))}
+    assert not relaxed.reaches(far, goal)
+
+
+def test_a_cube_out_of_reach_is_unsolvable_without_a_search(schemas, scenario, monkeypatch):
+    import batchlfd.plan.solve as solve_module
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("the planner was called")
+
+    monkeypatch.setattr(solve_module, "_run_engine", no_search)
+    cubes = scenario.cube_names
+    far = robot_init_state(scenario) - {("is_reachable", (cubes[0],))}
+    out = solve(build_domain(schemas), cubes, far, scenario_goal(scenario, "goal3"), "pyperplan")
+    assert out.status == "unsolvable" and f"{cubes[0]} out of the robot's reach" in out.reason

@@ -32,6 +32,7 @@ from unified_planning.shortcuts import (
 from batchlfd.errors import PlanningError
 from batchlfd.learn.domain import domain_digest
 from batchlfd.plan.problem import build_problem
+from batchlfd.plan.relaxed import RelaxedReach
 from batchlfd.symbols import Atom, State, out_of_reach, plain_text
 
 get_environment().credits_stream = None
@@ -254,10 +255,12 @@ def solve(
 ) -> PlanOutcome:
     """Plan from ``init`` to ``goal`` with the learned ``domain``; validated; cached.
 
-    `kinds`, if given, keeps the kinds of the problems planned (and of their compiled forms)
-    for later calls with the same ``domain``, under (cubes, goal): a problem's kind depends on
-    its actions, objects and goal, and on which initial values are undefined (none: the
-    domain's predicates default to false), not on the initial state."""
+    A goal that the delete relaxation does not reach (`batchlfd.plan.relaxed`) is
+    unsolvable without a search. `kinds`, if given, keeps the kinds of the problems planned
+    (and of their compiled forms) for later calls with the same ``domain``, under (cubes,
+    goal): a problem's kind depends on its actions, objects and goal, and on which initial
+    values are undefined (none: the domain's predicates default to false), not on the
+    initial state; and it keeps the domain's relaxed actions, under ("relaxed", cubes)."""
     goal = frozenset(goal)
     init = frozenset(init)
     if planner not in PLANNERS:
@@ -274,12 +277,21 @@ def solve(
                 hit.status, hit.plan, hit.planner, hit.time_s, hit.reason, cached=True
             )
         cache.misses += 1
-    if planner == "enhsp":
-        ensure_java()
     kinds = {} if kinds is None else kinds
     kind_key = (tuple(cube_names), goal)
     problem = _built(build_problem(domain, cube_names, init, goal), kinds, kind_key)
     t0 = time.perf_counter()
+    relaxed_key = ("relaxed", tuple(cube_names))
+    if relaxed_key not in kinds:
+        kinds[relaxed_key] = RelaxedReach(domain, cube_names)
+    if not kinds[relaxed_key].reaches(init, goal):
+        outcome = PlanOutcome("unsolvable", (), planner, time.perf_counter() - t0,
+                              explain_unsolvable(domain, init, goal))  # fmt: skip
+        if cache is not None:
+            cache.entries[key] = outcome
+        return outcome
+    if planner == "enhsp":
+        ensure_java()
     kind = problem.kind
     result = _run_engine(problem, kind, planner, timeout_s, kinds, kind_key)
     elapsed = time.perf_counter() - t0
