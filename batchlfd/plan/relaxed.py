@@ -25,9 +25,9 @@ from batchlfd.symbols import Atom, State
 
 class RelaxedReach:
     """The learned domain's actions grounded over `cube_names` (a cube parameter over every
-    cube, another over the domain's objects of its type; a repeat is allowed where the
-    domain does not forbid it), as (positive preconditions, negative preconditions, adds,
-    deletes)."""
+    cube, another over the domain's objects of its type; a repeat is allowed unless its
+    preconditions contradict each other), as (positive preconditions, negative
+    preconditions, adds, deletes)."""
 
     def __init__(self, domain: Problem, cube_names: Sequence[str]) -> None:
         self.ground: list[tuple[frozenset[Atom], ...]] = []
@@ -43,8 +43,9 @@ class RelaxedReach:
             dels = [_atom(e.fluent) for e in action.effects if e.value.is_false()]
             for values in itertools.product(*choices):
                 bind = dict(zip(params, values, strict=True))
-                self.ground.append(tuple(frozenset(_bound(a, bind) for a in group)
-                                         for group in (needs, needs_not, adds, dels)))  # fmt: skip
+                g = tuple(frozenset(_bound(a, bind) for a in group) for group in (needs, needs_not, adds, dels))
+                if not g[0] & g[1]:  # (a repeat that asks an atom both to hold and not: never fires)
+                    self.ground.append(g)
 
     def reaches(self, init: State, goal: frozenset[Atom]) -> bool:
         """Whether the relaxation reaches every atom of `goal` from `init` (False: no plan)."""
