@@ -418,6 +418,19 @@ def test_a_goal_the_relaxation_misses_is_one_the_search_cannot_reach(schemas, sc
     assert not relaxed.reaches(far, goal)
 
 
+def test_the_relaxation_reads_a_domain_read_back_from_pddl_as_the_built_one(schemas, scenario, tmp_path):
+    """The planner's worker processes read the domain from its PDDL text, where an action's
+    preconditions are one conjunction: the relaxation grounds the same actions from it."""
+    from batchlfd.plan.relaxed import RelaxedReach
+
+    pddl, _ = write_domain(schemas, tmp_path)
+    built = RelaxedReach(build_domain(schemas), scenario.cube_names)
+    read = RelaxedReach(read_domain(pddl), scenario.cube_names)
+    assert len(built.ground) == len(read.ground) and set(built.ground) == set(read.ground)
+    far = robot_init_state(scenario) - {("is_reachable", (scenario.cube_names[0],))}
+    assert not read.reaches(far, scenario_goal(scenario, "goal3"))
+
+
 def test_a_cube_out_of_reach_is_unsolvable_without_a_search(schemas, scenario, monkeypatch):
     import batchlfd.plan.solve as solve_module
 

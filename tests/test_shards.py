@@ -432,8 +432,12 @@ def test_deciding_while_the_worlds_step_each_command_comes_one_period_after_its_
     assert [r[1] for r in alone] == ["success"] * 6
     assert all(t % 40 == 0 for r in alone for t in r[6])  # every command on the grid
     # The first plan is decided on the look at 0 and commanded at 40; the 100-step action
-    # ends at 140, is seen at 160 and the next command comes at 200.
-    assert alone[0][6][:2] == [40, 200]
+    # ends at 140, is seen at 160 and the next command comes at 200. The second ends at 300,
+    # blue is knocked off, the third's check fails on the look at 320 and again on the one
+    # at 440 (the first grid step 100 steps on: the period stepped meanwhile does not delay
+    # it); the world replans on its next look, at 480, and the new plan's action comes at
+    # 520 (waiting, it replans on a new look at once: 360 in all, against 520).
+    assert alone[0][6][:3] == [40, 200, 520]
     waited = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40)]
     assert [r[1:4] for r in alone] == [r[1:4] for r in waited]  # the same decisions
     for slots in (2, 3, 6):

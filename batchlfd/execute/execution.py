@@ -263,15 +263,16 @@ class BatchExecutor:
                 if stepped and progress is not None:
                     progress(begun - int(s.active.sum()), r_count)
                 stepped = False
-            if begun == r_count and not s.active.any():
+            tail = bool(tail_worlds) and begun == r_count and s.active.sum() <= tail_worlds
+            # (deciding while stepping, some world is due after nearly every round: the tail
+            # is looked for after each)
+            if (s.due.any() or (begun < r_count and not s.active.all())) and not (tail and self._overlap):
+                continue
+            if not s.active.any():
                 break
-            # (checked after every round: deciding while stepping, some world is due after
-            # nearly every one)
-            if tail_worlds and begun == r_count and s.active.sum() <= tail_worlds:
+            if tail:
                 self.unfinished = sorted(int(r) for r in s.rollout[s.active])
                 break
-            if s.due.any() or (begun < r_count and not s.active.all()):
-                continue
             status = self._execute()
             stepped = True
         if progress is not None and not self.unfinished:
@@ -335,6 +336,7 @@ class BatchExecutor:
         if s.ended.any():
             view = self._check_effects(np.flatnonzero(s.ended), view, status)
         overlap = self._overlap and s.active.any()
+        look = self.worlds.step_count  # (the steps queued next do not delay the next look)
         if overlap:
             self._simulate(self._status_period, "steps", wait=False)
         self._decide(which, view)
@@ -344,7 +346,7 @@ class BatchExecutor:
         # the end of the period it steps through.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
         waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
-        s.look_at[idle[waits]] = self.worlds.step_count + self.look_steps
+        s.look_at[idle[waits]] = look + self.look_steps
         s.due[:] = False
         s.due[idle[~waits]] = True
         if not overlap:

@@ -37,8 +37,9 @@ class RelaxedReach:
                 list(cube_names) if p.type.name == "cube" else [str(o) for o in domain.objects(p.type)]
                 for p in action.parameters
             ]  # fmt: skip
-            needs = [_atom(c) for c in action.preconditions if c.is_fluent_exp()]
-            needs_not = [_atom(c.arg(0)) for c in action.preconditions if c.is_not()]
+            literals = _literals(action.preconditions)
+            needs = [_atom(c) for c in literals if c.is_fluent_exp()]
+            needs_not = [_atom(c.arg(0)) for c in literals if c.is_not()]
             adds = [_atom(e.fluent) for e in action.effects if e.value.is_true()]
             dels = [_atom(e.fluent) for e in action.effects if e.value.is_false()]
             for values in itertools.product(*choices):
@@ -61,6 +62,19 @@ class RelaxedReach:
                 reached |= adds
                 kept -= dels
         return True
+
+
+def _literals(conditions) -> list:
+    """The atoms and negated atoms of a conjunction of conditions (a domain read from PDDL
+    keeps an action's preconditions as one ``and``); any other condition is left out, which
+    only loosens the relaxation."""
+    out = []
+    for c in conditions:
+        if c.is_and():
+            out += _literals(c.args)
+        elif c.is_fluent_exp() or (c.is_not() and c.arg(0).is_fluent_exp()):
+            out.append(c)
+    return out
 
 
 def _atom(fnode) -> tuple[str, tuple]:
