@@ -14,9 +14,10 @@ import sys
 import time
 
 from batchlfd.bench.predicates import machine_description
-from batchlfd.learn.domain import build_domain, load_actions
+from batchlfd.learn.domain import build_domain, load_actions, schema_from_json
 from batchlfd.plan.problem import scenario_goal
 from batchlfd.plan.relaxed import RelaxedReach
+from batchlfd.plan.situations import parse_atom
 from batchlfd.plan.solve import solve
 from batchlfd.scenario import load_scenario
 
@@ -39,16 +40,13 @@ def main() -> None:
     for world in data["goals"][goal_name]["error-handling"]["per_world"]:
         for e in world.get("events", []):
             if e["kind"] == "plan" and e["status"] == "unsolvable" and "state" in e:
-                states.add(frozenset(_atom(t) for t in e["state"]))
+                states.add(frozenset(parse_atom(t) for t in e["state"]))
     if domain_path.endswith(".gz"):  # a results directory keeps its actions packed
-        import tempfile
-
-        with gzip.open(domain_path, "rt") as f, tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as out:
-            out.write(f.read())
-        domain_path_read = out.name
+        with gzip.open(domain_path, "rt") as f:
+            schemas = [schema_from_json(d) for d in json.load(f)["actions"]]
     else:
-        domain_path_read = domain_path
-    domain = build_domain(load_actions(domain_path_read))
+        schemas = load_actions(domain_path)
+    domain = build_domain(schemas)
     relaxed = RelaxedReach(domain, cubes)
     proved = [s for s in states if not relaxed.reaches(s, goal)]
     t0 = time.perf_counter()
@@ -63,11 +61,6 @@ def main() -> None:
                       "goal": goal_name, "unsolvable_states": len(states), "proved_by_relaxation": len(proved),
                       "their_seconds_with_relaxed_check": round(t1 - t0, 3),
                       "their_seconds_search_alone": round(t2 - t1, 3)}))  # fmt: skip
-
-
-def _atom(text: str):
-    pred, _, rest = text.partition("(")
-    return pred, tuple(a.strip() for a in rest.rstrip(")").split(",") if a.strip())
 
 
 if __name__ == "__main__":
