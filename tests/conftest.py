@@ -35,6 +35,18 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip_gpu)
 
 
+@pytest.fixture(autouse=True)
+def _notifications_stay(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A TUI test reads the app's notifications after slow work (learning, a batch); on a
+    loaded machine that can take longer than a toast's five seconds, and an expired toast
+    would read as one never sent. In TUI tests they stay for an hour unless timed."""
+    if request.node.get_closest_marker("tui") is None:
+        return
+    from textual.app import App
+
+    monkeypatch.setattr(App, "NOTIFICATION_TIMEOUT", 3600.0)
+
+
 @pytest.fixture(scope="session")
 def session():
     """The shipped scenario and demos, learned once for every TUI test (pyperplan plans)."""
