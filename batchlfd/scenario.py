@@ -28,6 +28,9 @@ from batchlfd.scene import (
     Scenario,
     SideFrame,
     Table,
+    boxes_overlap,
+    cube_yaw_rad,
+    lowest_z,
     yaw_quat,
 )
 from batchlfd.symbols import cube_name_problem
@@ -41,6 +44,11 @@ MIN_GAP_M = 0.005
 # Between the touching faces of a cube placed beside another: inside 0-1 mm, so the cubes touch
 # by the predicates (contact within 4 mm) without starting the simulation interpenetrating.
 BESIDE_GAP_M = 0.0005
+# A cube given by its pose (a scene as observed, where physics leaves contacts a fraction of
+# a millimetre deep) may sink this far into another cube or the table; deeper is two cubes
+# in one place. Its quaternion must be of unit length within QUAT_NORM_TOL.
+POSE_OVERLAP_M = 0.002
+QUAT_NORM_TOL = 1e-3
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
@@ -316,7 +324,8 @@ def parse_arrangement(
     data: dict, key: str, cube_edges: dict[str, float], side: SideFrame, r: TomlReader
 ) -> Arrangement:
     """Resolve ``{cube = {on = "table", xy_m = [x, y]} | {on = "other"} | {on = "table",
-    beside = "other", side = "+y"}}`` to poses."""
+    beside = "other", side = "+y"} | {on = "table", pos_m = [x, y, z], quat_xyzw = [x, y, z,
+    w]}}`` to poses."""
     placements = _parse_placements(data, key, cube_edges, r)
     # Two cubes on one cube, or a cycle of supports, is impossible.
     holders: dict[str, str] = {}
@@ -330,6 +339,7 @@ def parse_arrangement(
             holders[p.on] = p.cube
     poses = _resolve_poses(placements, key, cube_edges, r)
     _check_table_placements(placements, key, cube_edges, side, r)
+    _check_posed(placements, poses, key, cube_edges, side, r)
     ordered = tuple(placements[c] for c in cube_edges)
     return Arrangement(placements=ordered, poses=poses)
 
@@ -352,10 +362,13 @@ def _parse_placements(
             raise r.fail(f"{ck}.on", f"unknown cube {on!r} (known: {TABLE}, {known})")
         if on == cname:
             raise r.fail(f"{ck}.on", "a cube cannot rest on itself")
-        extra = set(spec) - {"on", "xy_m", "yaw_deg", "beside", "side"}
+        extra = set(spec) - {"on", "xy_m", "yaw_deg", "beside", "side", "pos_m", "quat_xyzw"}
         if extra:
-            raise r.fail(f"{ck}.{sorted(extra)[0]}",
-                         "unknown key (expected on, xy_m, yaw_deg, or beside and side)")  # fmt: skip
+            raise r.fail(f"{ck}.{sorted(extra)[0]}", "unknown key (expected on, xy_m, yaw_deg, "
+                         "beside and side, or pos_m and quat_xyzw)")  # fmt: skip
+        if "pos_m" in spec or "quat_xyzw" in spec:
+            placements[cname] = _parse_posed(spec, ck, cname, on, r)
+            continue
         if "beside" in spec or "side" in spec:
             placements[cname] = _parse_beside(spec, ck, cname, on, cube_edges, r)
             continue
@@ -370,8 +383,34 @@ def _parse_placements(
     missing = [c for c in cube_edges if c not in placements]
     if missing:
         raise r.fail(f"{key}.{missing[0]}", "missing: every cube must be placed")
+    for p in placements.values():
+        below = placements.get(p.on)
+        if p.pose is None and below is not None and below.pose is not None:
+            raise r.fail(f"{key}.{p.cube}.on", f"{p.on!r} is given by its pose: a cube resting "
+                         "on it is given by its pose too (pos_m, quat_xyzw)")  # fmt: skip
+        other = placements.get(p.beside or "")
+        if other is not None and other.pose is not None:
+            raise r.fail(f"{key}.{p.cube}.beside", f"{p.beside!r} is given by its pose: a cube "
+                         "against it is given by its pose too (pos_m, quat_xyzw)")  # fmt: skip
     _resolve_beside(placements, key, cube_edges, r)
     return placements
+
+
+def _parse_posed(spec: dict, ck: str, cname: str, on: str, r: TomlReader) -> Placement:
+    """``{on = "table", pos_m = [x, y, z], quat_xyzw = [x, y, z, w]}``: the cube's whole pose
+    in the side's frame (a scene as observed); ``on`` is what a person lifts it from."""
+    for k in ("xy_m", "yaw_deg", "beside", "side"):
+        if k in spec:
+            raise r.fail(f"{ck}.{k}", "a cube given by its pose (pos_m, quat_xyzw) takes no "
+                         "xy_m, yaw_deg, beside or side")  # fmt: skip
+    pos = r.vector(spec, "pos_m", f"{ck}.pos_m", 3)
+    q = r.vector(spec, "quat_xyzw", f"{ck}.quat_xyzw", 4)
+    norm = math.sqrt(sum(v * v for v in q))
+    if abs(norm - 1.0) > QUAT_NORM_TOL:
+        raise r.fail(f"{ck}.quat_xyzw", f"not a unit quaternion (length {norm:.4f})")
+    quat = tuple(v / norm for v in q)
+    pose = Pose(pos, quat)  # type: ignore[arg-type]
+    return Placement(cname, on, (pos[0], pos[1]), cube_yaw_rad(quat), pose=pose)
 
 
 def _parse_beside(
@@ -447,6 +486,9 @@ def _resolve_poses(
             raise r.fail(f"{key}.{cname}.on", f"support cycle {' -> '.join((*chain, cname))}")
         p = placements[cname]
         half = cube_edges[cname] / 2
+        if p.pose is not None:
+            poses[cname] = p.pose
+            return p.pose
         if p.on == TABLE:
             x, y = p.xy_m  # type: ignore[misc]
             pos = (x, y, half)
@@ -473,7 +515,7 @@ def _check_table_placements(
     """Cubes on the table must lie in the side's area and must not overlap: two cubes not
     placed against each other stay far enough apart that neither could overlap the other
     however it is turned."""
-    on_table = [p for p in placements.values() if p.on == TABLE]
+    on_table = [p for p in placements.values() if p.on == TABLE and p.pose is None]
     xmin, xmax, ymin, ymax = side.area_m
     for p in on_table:
         x, y = p.xy_m  # type: ignore[misc]
@@ -496,6 +538,38 @@ def _check_table_placements(
                     f"{b.cube!r} and {a.cube!r} are {math.hypot(dx, dy):.3f} m apart: "
                     f"two cubes in one place (need {reach:.3f} m)",
                 )
+
+
+def _check_posed(
+    placements: dict[str, Placement],
+    poses: dict[str, Pose],
+    key: str,
+    cube_edges: dict[str, float],
+    side: SideFrame,
+    r: TomlReader,
+) -> None:
+    """A cube given by its pose lies over the side's area, not below the table, and shares
+    no more than ``POSE_OVERLAP_M`` with any other cube (the separating-axis test)."""
+    xmin, xmax, ymin, ymax = side.area_m
+    posed = [p.cube for p in placements.values() if p.pose is not None]
+    for c in posed:
+        pose, half = poses[c], cube_edges[c] / 2
+        x, y, _ = pose.position_m
+        if not (xmin <= x <= xmax and ymin <= y <= ymax):
+            raise r.fail(f"{key}.{c}.pos_m", f"[{x}, {y}] lies outside the {side.name} side's "
+                         f"area {list(side.area_m)}")  # fmt: skip
+        low = lowest_z(pose.position_m, pose.quat_xyzw, half)
+        if low < -POSE_OVERLAP_M:
+            raise r.fail(f"{key}.{c}.pos_m", f"its lowest corner is {-low * 1000:.1f} mm "
+                         "below the table")  # fmt: skip
+        for d in cube_edges:
+            if d == c or (d in posed and d < c):
+                continue  # each pair of posed cubes once
+            other = poses[d]
+            if boxes_overlap(pose.position_m, pose.quat_xyzw, half - POSE_OVERLAP_M,
+                             other.position_m, other.quat_xyzw, cube_edges[d] / 2 - POSE_OVERLAP_M):  # fmt: skip
+                raise r.fail(f"{key}.{c}.pos_m", f"{c!r} and {d!r} overlap by more than "
+                             f"{POSE_OVERLAP_M * 1000:g} mm: two cubes in one place")  # fmt: skip
 
 
 def off_table(table: Table, sides: dict[str, SideFrame], frame: SideFrame) -> str | None:

@@ -103,7 +103,11 @@ class Placement:
 
     A cube on the table may be placed against another one instead (``beside`` names that
     cube, ``side`` one of ``BESIDE_SIDES``): faces touching and aligned; ``xy_m`` and
-    ``yaw_rad`` are then the resolved ones."""
+    ``yaw_rad`` are then the resolved ones.
+
+    A cube may be given by its whole ``pose`` instead (a scene as observed: a cube may lean,
+    tilted, against others); ``on`` then names what a person lifts it from, and ``xy_m`` and
+    ``yaw_rad`` are the pose's."""
 
     cube: str
     on: str
@@ -111,6 +115,7 @@ class Placement:
     yaw_rad: float = 0.0
     beside: str | None = None
     side: str | None = None
+    pose: Pose | None = None
 
 
 @dataclass(frozen=True)
@@ -153,6 +158,59 @@ def cube_yaw_rad(q) -> float:
     yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     quarter = math.pi / 2
     return (yaw + quarter / 2) % quarter - quarter / 2
+
+
+def quat_matrix(q) -> np.ndarray:
+    """The rotation matrix (3, 3) of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+
+
+def boxes_overlap(pa, qa, half_a: float, pb, qb, half_b: float) -> bool:
+    """Whether two cubes (centres, quaternions x, y, z, w, half edges) share volume: the
+    separating-axis test over their 15 axes (faces and edge pairs)."""
+    ra, rb = quat_matrix(qa), quat_matrix(qb)
+    d = np.asarray(pb, float) - np.asarray(pa, float)
+    axes = [*ra.T, *rb.T, *(np.cross(u, v) for u in ra.T for v in rb.T)]
+    for axis in axes:
+        n = float(np.linalg.norm(axis))
+        if n < 1e-9:
+            continue  # parallel edges: their faces' axes decide
+        axis = axis / n
+        reach = half_a * np.abs(ra.T @ axis).sum() + half_b * np.abs(rb.T @ axis).sum()
+        if abs(float(d @ axis)) >= reach:
+            return False
+    return True
+
+
+def upright(q) -> np.ndarray:
+    """A cube's quaternion (x, y, z, w) stood upright: its turn about z only."""
+    z, w = float(q[2]), float(q[3])
+    n = math.hypot(z, w)
+    return np.array([0.0, 0.0, 0.0, 1.0]) if n < 1e-12 else np.array([0.0, 0.0, z / n, w / n])
+
+
+def is_tilted(q, tol: float = 1e-3) -> bool:
+    """Whether a cube's quaternion turns it about more than z."""
+    return math.hypot(float(q[0]), float(q[1])) > tol
+
+
+def leaning_on(pos_m: np.ndarray, quat_xyzw: np.ndarray, half_m: np.ndarray, i: int,
+               within_m: float) -> list[int]:  # fmt: skip
+    """The tilted cubes that touch cube ``i`` (within ``within_m``): they lean on it, and
+    fall once it is taken away."""
+    return [j for j in range(len(pos_m)) if j != i and is_tilted(quat_xyzw[j])
+            and boxes_overlap(pos_m[i], quat_xyzw[i], half_m[i] + within_m,
+                              pos_m[j], quat_xyzw[j], half_m[j])]  # fmt: skip
+
+
+def lowest_z(pos, q, half: float) -> float:
+    """The height of a cube's lowest corner."""
+    return float(pos[2]) - half * float(np.abs(quat_matrix(q)[2]).sum())
 
 
 def yaw_quat(yaw_rad: float) -> np.ndarray:

@@ -87,6 +87,53 @@ def test_a_cube_beside_a_turned_cube_is_refused(tmp_path):
         load_scenario(scenario_file(tmp_path, text))
 
 
+TILTED = "quat_xyzw = [0.0, 0.294488, 0.0, 0.955655]"  # 34.3 degrees about y
+
+
+def test_a_cube_given_by_its_pose_keeps_it_and_is_seen_as_it_lies(tmp_path):
+    """A green tilted onto one edge: its pose is kept as written, and the predicates see it
+    on the table (its lowest edge touches it)."""
+    posed = f'green = {{ on = "table", pos_m = [0.50, 0.05, 0.034], {TILTED} }}'
+    s = load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, posed)))
+    pose = s.robot_start.poses["green"]
+    assert pose.position_m == (0.50, 0.05, 0.034)
+    assert np.allclose(pose.quat_xyzw, (0.0, 0.294488, 0.0, 0.955655), atol=1e-6)
+    assert ("is_on_table", ("green", "table")) in robot_init_state(s)
+    # Flat on the table, a pose is a plain placement: the same state as xy_m.
+    flat = 'green = { on = "table", pos_m = [0.50, 0.05, 0.025], quat_xyzw = [0, 0, 0, 1] }'
+    assert robot_init_state(load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, flat)))) == \
+        robot_init_state(load_scenario(scenario_file(tmp_path)))
+
+
+@pytest.mark.parametrize(
+    ("new", "message"),
+    [
+        ('green = { on = "table", pos_m = [0.50, 0.05, 0.025], quat_xyzw = [0, 0, 0, 2] }', r"green\.quat_xyzw: not a unit quaternion \(length 2\.0000\)"),
+        ('green = { on = "table", pos_m = [0.50, 0.05], quat_xyzw = [0, 0, 0, 1] }', r"green\.pos_m: expected 3 numbers"),
+        ('green = { on = "table", pos_m = [0.50, 0.05, 0.025] }', r"green\.quat_xyzw: missing"),
+        ('green = { on = "table", pos_m = [0.50, 0.05, 0.01], quat_xyzw = [0, 0, 0, 1] }', r"green\.pos_m: its lowest corner is 15\.0 mm below the table"),
+        (f'green = {{ on = "table", pos_m = [0.45, -0.17, 0.034], {TILTED} }}', r"green\.pos_m: 'green' and '(red|blue)' overlap by more than 2 mm"),
+        ('green = { on = "table", pos_m = [0.50, 0.05, 0.025], quat_xyzw = [0, 0, 0, 1], yaw_deg = 3 }', r"green\.yaw_deg: a cube given by its pose"),
+        ('green = { on = "table", pos_m = [5.0, 0.05, 0.025], quat_xyzw = [0, 0, 0, 1] }', r"green\.pos_m: \[5\.0, 0\.05\] lies outside"),
+    ],
+)
+def test_bad_poses_give_one_line_errors(tmp_path, new, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario(scenario_file(tmp_path, THESIS.replace(GREEN_AT, new)))
+    assert "\n" not in str(info.value)
+
+
+def test_a_cube_on_or_beside_a_cube_given_by_its_pose_is_given_by_its_pose_too(tmp_path):
+    posed = 'red = { on = "table", pos_m = [0.45, -0.20, 0.025], quat_xyzw = [0, 0, 0, 1] }'
+    text = THESIS.replace('red = { on = "table", xy_m = [0.45, -0.20] }', posed)
+    with pytest.raises(ScenarioError, match=r"robot_start\.blue\.on: 'red' is given by its pose"):
+        load_scenario(scenario_file(tmp_path, text))
+    text = text.replace('blue = { on = "red" }', 'blue = { on = "red", pos_m = [0.45, -0.20, 0.075], quat_xyzw = [0, 0, 0, 1] }', 1)
+    assert load_scenario(scenario_file(tmp_path, text)).robot_start.poses["blue"].position_m == (0.45, -0.20, 0.075)
+    with pytest.raises(ScenarioError, match=r"robot_start\.green\.beside: 'red' is given by its pose"):
+        load_scenario(scenario_file(tmp_path, text.replace(GREEN_AT, BESIDE)))
+
+
 # --- situations and their scenes -----------------------------------------------------------
 
 
@@ -441,6 +488,85 @@ def test_practice_picks_a_wedged_cube_from_where_it_lies_and_plans_past_the_dead
     assert new and all(s.support_by_origin()["practice"] >= PracticeSettings().min_successes for s in new)
 
 
+def test_a_wedged_dead_end_is_requested_from_its_poses_and_a_demonstration_of_it_closes_it(tmp_path, capsys):
+    """Practice off: the wedged stop becomes a request whose start is the stop's poses; the
+    simulated person takes the wedged cube first (the cubes it leans on are not clear), the
+    recogniser reads that grasp as a Pick, and learning it closes the dead end."""
+    import json
+
+    from batchlfd.cli import main
+    from batchlfd.demo.analysis import analyse
+    from batchlfd.demo.synth import synthesise
+
+    scenario = load_scenario("thesis")
+    results, state = wedged_results(scenario)
+    results["goals"]["goal1"]["error-handling"]["success_rate"] = 0.0
+    path = tmp_path / "wedged.json"
+    path.write_text(json.dumps(results))
+    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
+    out = tmp_path / "refined"
+    assert main(["refine", "--domain", str(tmp_path / "base"), "--results", str(path),
+                 "--worlds", "0", "-o", str(out)]) == 0  # fmt: skip
+    requests = load_scenario(out / "requests.toml")
+    assert list(requests.requests) == ["request-1"]
+    assert "blue is seen resting on nothing" in requests.requests["request-1"].show
+    start = requests.for_goal("request-1").robot_start
+    for c in scenario.cube_names:
+        assert start.poses[c].position_m == pytest.approx(WEDGED[c][:3], abs=1e-6)
+        assert start.poses[c].quat_xyzw == pytest.approx(WEDGED[c][3:], abs=1e-5)
+    assert robot_init_state(requests.for_goal("request-1")) == state
+    # The Record tab's keyboard hand starts from the same poses; the cube it grabs stands
+    # upright in the hand, and the tilted cubes that leaned on it fall flat.
+    from batchlfd.tui.recorder import Recorder
+
+    keys, blue = Recorder(requests.for_goal("request-1")), scenario.cube_names.index("blue")
+    keys.hand_pos_m[:2] = keys.cube_pos_m[blue, :2]
+    assert keys.grab_or_release() == "grabbed blue"
+    taken = keys.demonstration(tmp_path / "keys.jsonl")
+    assert taken.cube_quat_xyzw[0, blue] == pytest.approx(WEDGED["blue"][3:], abs=1e-5)
+    for c in ("blue", "yellow"):
+        assert taken.cube_quat_xyzw[-1, scenario.cube_names.index(c), :2] == pytest.approx([0, 0])
+    assert taken.cube_pos_m[-1, scenario.cube_names.index("yellow"), 2] == pytest.approx(0.025)
+    # The person's way out, over seeds: the wedged cube first, every skill recognised.
+    for seed in range(4):
+        demo = synthesise(requests, "request-1", seed=seed)
+        assert demo.meta["skills"][0] == "pick blue", seed
+        rec = analyse(demo).recognition
+        assert not rec.unrecognised, (seed, rec.unrecognised)
+        assert [ep.label() for ep in rec.episodes] == [
+            s.replace(" ", "(", 1).replace(" ", ", ") + ")" for s in demo.meta["skills"]], seed
+        assert any("propped against green, yellow" in d.text for d in rec.decisions), seed
+    capsys.readouterr()
+    shown = tmp_path / "shown.jsonl"
+    assert main(["synth", str(out / "requests.toml"), "--goal", "request-1", "-o", str(shown)]) == 0
+    assert main(["learn", *map(str, DEMOS), str(shown), "-o", str(tmp_path / "taught")]) == 0
+    capsys.readouterr()
+    code = main(["plan", "--domain", str(tmp_path / "taught" / "domain.pddl"), "--scenario",
+                 str(out / "requests.toml"), "--goal", "request-1", "--planner", "pyperplan"])  # fmt: skip
+    assert code == 0, capsys.readouterr().out
+    assert main(["refine", "--domain", str(tmp_path / "taught"), "--results", str(path),
+                 "--worlds", "0", "-o", str(tmp_path / "again")]) == 0  # fmt: skip
+    assert not (tmp_path / "again" / "requests.toml").exists()
+
+
+def test_a_stop_with_a_cube_in_the_gripper_is_not_requested(tmp_path, capsys):
+    import json
+
+    from batchlfd.cli import main
+
+    results, _ = wedged_results(load_scenario("thesis"))
+    results["goals"]["goal1"]["error-handling"]["success_rate"] = 0.0
+    results["goals"]["goal1"]["error-handling"]["per_world"][0]["events"][1]["held"] = "blue"
+    path = tmp_path / "held.json"
+    path.write_text(json.dumps(results))
+    assert main(["learn", *map(str, DEMOS), "-o", str(tmp_path / "base")]) == 0
+    capsys.readouterr()
+    assert main(["refine", "--domain", str(tmp_path / "base"), "--results", str(path),
+                 "--worlds", "0", "-o", str(tmp_path / "o"), "--format", "json"]) == 0  # fmt: skip
+    report = json.loads(capsys.readouterr().out)
+    assert report["not_requested"] == ["dead-end-1"] and not (tmp_path / "o" / "requests.toml").exists()
+
+
 def refine_errors_on_a_stop(tmp_path, capsys, poses):
     """`batchlfd refine` on a results file whose one unsolvable stop has `poses`: the path
     of that file and the lines refine printed to stderr (it must exit 1)."""
@@ -471,6 +597,40 @@ def test_a_stop_whose_poses_name_an_unknown_cube_names_the_results_file(tmp_path
 
 
 # --- a goal that puts a cube against another ---------------------------------------------
+
+@pytest.mark.slow
+def test_the_release_against_a_cube_reaches_the_goal_on_mujoco_warp_too(tmp_path):
+    """The same goal and taught domain on mujoco-warp (the GPU's solver, here on Warp's CPU
+    device), one world, no perturbations: Release_2 leaves red against green and every check
+    passes."""
+    from batchlfd.cli import main
+    from batchlfd.execute.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.sim.worlds import ArmWorlds
+    from batchlfd.execute.stats import run_goal
+    from batchlfd.learn.domain import build_domain, load_actions
+    from batchlfd.plan.planner import Planner
+
+    scen = tmp_path / "beside.toml"
+    scen.write_text(THESIS.replace("# Perturbation presets", BESIDE_GOAL + "# Perturbation presets"))
+    demo = tmp_path / "shown.jsonl"
+    assert main(["synth", str(scen), "--goal", "beside", "-o", str(demo)]) == 0
+    assert main(["learn", *map(str, DEMOS), str(demo), "-o", str(tmp_path / "taught")]) == 0
+    schemas = load_actions(tmp_path / "taught" / "actions.json")
+    scenario = load_scenario(scen)
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan")
+    try:
+        sim = ArmWorlds(scenario.edges_m, 1, solver="mujoco_warp")
+        res = run_goal(scenario, "beside", schemas, 1, PerturbationSpec(), 0, "cpu", 5, planner,
+                       sim_worlds=sim, modes=("error-handling",))["error-handling"]  # fmt: skip
+    finally:
+        planner.close()
+    log = res.logs[0]
+    actions = [e["action"] for e in log.events if e["kind"] == "action"]
+    assert res.successes == 1, log.events[-1]
+    assert any(a.startswith("release_2(") for a in actions), actions
+    checks = [e for e in log.events if e["kind"] == "check"]
+    assert checks and all(e["ok"] for e in checks)
+
 
 BESIDE_GOAL = '''[goals.beside]
 red = { on = "table", xy_m = [0.40, -0.25] }

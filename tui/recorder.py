@@ -1,6 +1,9 @@
 """A keyboard demonstration recorder for the human side: the hand moves over the table, a
 grab descends onto the nearest cube within reach, closes and lifts it; a release lowers the
 cube onto what is below (another cube or the table), opens and rises. Frames at 30 Hz.
+
+A start given by poses may tilt cubes (a scene as observed): a grabbed cube is stood upright
+in the hand as it closes, and a tilted cube that leaned on it falls flat where it stands.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import numpy as np
 
 from batchlfd.demo.recording import Demonstration
 from batchlfd.reference import HELD_NONE
-from batchlfd.scene import Scenario
+from batchlfd.scene import Scenario, leaning_on, upright
 
 RATE_HZ = 30.0
 STEP_M = 0.025  # one key press moves the hand this far
@@ -21,6 +24,7 @@ MOVE_FRAMES = 3  # frames per key press move
 VERTICAL_FRAMES = 6  # frames to descend or rise
 PAUSE_FRAMES = 6  # frames of stillness after closing or opening (> the 0.1 s debounce)
 CLEARANCE_M = 0.15  # the hand hovers this far above the highest other cube top
+LEANS_ON_M = 0.003  # a tilted cube this close to the grabbed one leaned on it
 
 
 class Recorder:
@@ -35,9 +39,10 @@ class Recorder:
     def reset(self) -> None:
         self.started_unix_s = round(time.time(), 3)
         self.cube_pos_m = self.scenario.human_start.positions(self.names).copy()
+        self.cube_quat_xyzw = self.scenario.human_start.quats(self.names).copy()
         self.held = HELD_NONE
         self.hand_pos_m = np.array([0.3, 0.0, self.hover_z()])
-        self.frames: list[tuple[np.ndarray, bool, int, np.ndarray]] = []
+        self.frames: list[tuple[np.ndarray, bool, int, np.ndarray, np.ndarray]] = []
         self._hold(PAUSE_FRAMES)
 
     @property
@@ -50,7 +55,8 @@ class Recorder:
         return max(0.2, float(top) + CLEARANCE_M)
 
     def _record(self) -> None:
-        self.frames.append((self.hand_pos_m.copy(), self.closed, self.held, self.cube_pos_m.copy()))
+        self.frames.append((self.hand_pos_m.copy(), self.closed, self.held, self.cube_pos_m.copy(),
+                            self.cube_quat_xyzw.copy()))  # fmt: skip
 
     def _hold(self, n: int) -> None:
         for _ in range(n):
@@ -104,6 +110,11 @@ class Recorder:
             self._move_to(self.cube_pos_m[i].copy(), VERTICAL_FRAMES)
             self.held = i
             self._hold(PAUSE_FRAMES)
+            half = self.edges_m / 2
+            for j in leaning_on(self.cube_pos_m, self.cube_quat_xyzw, half, i, LEANS_ON_M):
+                self.cube_pos_m[j, 2] = half[j]  # its prop taken away, it falls flat
+                self.cube_quat_xyzw[j] = upright(self.cube_quat_xyzw[j])
+            self.cube_quat_xyzw[i] = upright(self.cube_quat_xyzw[i])
             self._move_to(np.array([*self.hand_pos_m[:2], self.hover_z()]), VERTICAL_FRAMES)
             self._hold(PAUSE_FRAMES)
             return f"grabbed {self.names[i]}"
@@ -118,8 +129,7 @@ class Recorder:
 
     def demonstration(self, path: str | Path) -> Demonstration:
         n = len(self.frames)
-        hand, closed, held, cubes = zip(*self.frames, strict=True)
-        count = len(self.names)
+        hand, closed, held, cubes, quats = zip(*self.frames, strict=True)
         return Demonstration(
             path=str(path),
             rate_hz=RATE_HZ,
@@ -132,7 +142,7 @@ class Recorder:
             hand_closed=np.array(closed, bool),
             held=np.array(held, np.int32),
             cube_pos_m=np.array(cubes),
-            cube_quat_xyzw=np.tile([0.0, 0.0, 0.0, 1.0], (n, count, 1)),
+            cube_quat_xyzw=np.array(quats),
             meta={"scenario": self.scenario.name, "generator": "batchlfd tui",
                   "start_unix_s": self.started_unix_s},
         )

@@ -74,10 +74,11 @@ def cmd_refine(args) -> int:
         "already_planning": [s.name for s in res.already_planning],
         "warnings": res.warnings,
     }  # fmt: skip
-    askable = [c.situation for c in res.open if c.situation.arrangement is not None]
-    # A scenario places cubes on the table or on each other: an observed scene of a leaning
-    # or held cube cannot be written as a request's start.
-    report["not_requested"] = [c.situation.name for c in res.open if c.situation.arrangement is None]
+    # A request starts from an arrangement, or from the stop's observed poses; a held cube,
+    # or one out of reach, is no scene to ask a person for.
+    askable = [c.situation for c in res.open if c.situation.request_start(scenario) is not None]
+    report["not_requested"] = [c.situation.name for c in res.open
+                               if c.situation.request_start(scenario) is None]  # fmt: skip
     requests_path = out / "requests.toml"
     if askable:
         atomic_write_text(requests_path, requests_toml(scenario, askable))
@@ -137,7 +138,7 @@ def _print_report(res, report: dict, before) -> None:
                   f"{report['successful_trials']} of {report['trials']} trials succeeded "
                   f"physically")  # fmt: skip
     if report["not_requested"]:
-        console.print(escape(f"not requested (no scenario form shows their scene): "
+        console.print(escape(f"not requested (a cube held or out of reach, or no scene shows it): "
                              f"{', '.join(report['not_requested'])}"))  # fmt: skip
     for w in res.warnings:
         console.print(f"[yellow]warning: {escape(w)}[/]")

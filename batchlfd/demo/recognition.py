@@ -11,7 +11,7 @@ read from the predicate tables of every filtered frame (one kernel launch each):
 
 States and transitions, one grasp of cube c at a time::
 
-    IDLE --grasp c--> TAKING (Unstack if c rests on a cube, Pick if on the table)
+    IDLE --grasp c--> TAKING (Unstack if c rests on a cube, Pick if on the table or propped)
     TAKING --c has left that support--> HOLDING
                   [the episode ends in the middle of the longest stretch in which c,
                    in the hand, touches nothing and is above nothing; the put that
@@ -25,9 +25,12 @@ the change is dated at its first frame, so tracking jitter neither splits nor in
 A cube moved straight from one tower to the next is recognised (it leaves its support, and
 the stretch between the towers where it is clear of both ends the Unstack). A grasp let go
 on the support it started from is a regrasp: nothing happened, and the next grasp starts the
-skill again. A cube grasped or released in mid-air, or never seen clear between grasp and
-release, is reported as an unrecognised stretch, not guessed. Each decision keeps a margin
-(0: on its threshold, 1: far from it); those below ``Thresholds.close_margin`` are close.
+skill again. A cube grasped where it rests on nothing but touches other cubes (propped up
+against them, tilted: a scene as observed) is picked from there: a Pick whose cube was not
+on the table, over once it has left them. A cube grasped or released in mid-air, or never
+seen clear between grasp and release, is reported as an unrecognised stretch, not guessed.
+Each decision keeps a margin (0: on its threshold, 1: far from it); those below
+``Thresholds.close_margin`` are close.
 """
 
 from __future__ import annotations
@@ -53,6 +56,9 @@ class Skill(IntEnum):
     STACK = 3
     UNSTACK = 4
 
+
+# What a cube grasped on no surface but touching cubes is taken from (it is picked).
+PROPPED = "propped"
 
 SKILL_NAMES = {
     Skill.PICK: "pick",
@@ -227,10 +233,30 @@ class _Recogniser:
                 gaps.append(abs(bottom - (p[s, 2] + h[s, 2])))
         return float(min(gaps))
 
-    def support_decision(self, c: int, f: int, when: str) -> str | None:
+    def props(self, c: int, f: int) -> list[int]:
+        """The cubes cube c touches at frame f."""
+        return [int(k) for k in np.nonzero(self.cond.in_touch[f, c])[0] if k != c]
+
+    def propped(self, c: int, frames: slice) -> np.ndarray:
+        """Whether cube c touches a cube or rests on the table, per frame."""
+        return self.cond.in_touch[frames, c].any(axis=1) | self.cond.on_table[frames, c]
+
+    def support_decision(self, c: int, f: int, when: str, props_ok: bool = False) -> str | None:
+        """The surface cube c rests on at frame f (None: mid-air), the decision kept; with
+        `props_ok`, a cube on no surface that touches cubes is propped against them
+        (``PROPPED``)."""
         surface = self.rests_on(c, f)
         gap, tol = self.gap_m(c, f, surface), self.th.rest_gap_m
         name = self.names[c]
+        if surface is None and props_ok and (props := self.props(c, f)):
+            p, h = self.demo.cube_pos_m[f], self.half[f]
+            box_gap = min(float((np.abs(p[k] - p[c]) - (h[k] + h[c])).max()) for k in props)
+            margin = (tol - box_gap) / (2 * tol)
+            self.decisions.append(Decision(f, f"{name} {when} propped against "
+                                           f"{', '.join(self.names[k] for k in props)}, resting on "
+                                           f"no surface ({_mm(gap)} above the nearest)",
+                                           float(np.clip(margin, 0, 1))))  # fmt: skip
+            return PROPPED
         if surface is None:
             margin = 1.0 - tol / max(gap, 1e-9)
             self.decisions.append(Decision(f, f"{name} {when} in mid-air ({_mm(gap)} from "
@@ -330,13 +356,14 @@ class _Recogniser:
     def grasp(self, start: int, g0: int, g1: int, c: int, next_grasp: int) -> int:
         """One grasp of cube c over frames [g0, g1]; returns the first unexplained frame."""
         frames, name = self.demo.frame_count, self.names[c]
-        src = self.support_decision(c, max(g0 - 1, 0), "is grasped")
+        src = self.support_decision(c, max(g0 - 1, 0), "is grasped", props_ok=True)
         self.phase[g0 : g1 + 1] = Phase.TAKING
         if src is None:
             self.stretches.append(Stretch(start, g0, f"{name} was grasped in mid-air"))
             start = g0
         else:
-            off = ~self.on(c, src, slice(g0, g1 + 1))
+            held = slice(g0, g1 + 1)
+            off = ~(self.propped(c, held) if src == PROPPED else self.on(c, src, held))
             lift = self.sustained(off, g0)
             if lift is None:
                 self.notes.append(f"frames {g0}-{g1}: {name} grasped and let go on {src} "
@@ -344,8 +371,8 @@ class _Recogniser:
                 self.phase[g0 : g1 + 1] = Phase.IDLE
                 return start
             boundary = self.boundary(c, lift[0], g1)
-            take = Skill.PICK if src == TABLE else Skill.UNSTACK
-            self.emit(take, start, boundary, g0, c, src)
+            take = Skill.PICK if src in (TABLE, PROPPED) else Skill.UNSTACK
+            self.emit(take, start, boundary, g0, c, TABLE if src == PROPPED else src)
             start = boundary  # shared: the take's final state is the put's initial state
         self.phase[start : g1 + 1] = Phase.HOLDING
         release = g1 + 1

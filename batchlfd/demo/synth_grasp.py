@@ -4,6 +4,8 @@
   xy, and first comes to a pre-grasp point ``PREGRASP_M`` above that;
 * :func:`take`: a short pause, the hand descends onto the grasp point, closes for
   ``CLOSE_S`` and lifts straight up until the cube's bottom is ``LIFT_M`` above its support;
+  a tilted cube is turned upright in the hand as it rises (``STRAIGHTEN_S``), and a tilted
+  cube that leaned on it falls flat onto the table where it stands (``SETTLE_S``);
 * :func:`let_go`: the hand descends over the target, opens ``DROP_M`` above the support,
   the cube settles in ``SETTLE_S`` to rest exactly on it, and the hand retracts
   ``RETRACT_M`` straight up.
@@ -16,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from batchlfd.demo.synth_motion import Recorder, smoothstep5
-from batchlfd.demo.synth_plan import Move
+from batchlfd.demo.synth_motion import UPRIGHT, Recorder, slerp, smoothstep5
+from batchlfd.demo.synth_plan import LEANS_ON_M, Move
 from batchlfd.reference import HELD_NONE
-from batchlfd.scene import TABLE
+from batchlfd.scene import TABLE, leaning_on, quat_mul, yaw_quat
 
 PREGRASP_M = (0.08, 0.10)  # hand above the grasp point before descending
 LIFT_M = (0.10, 0.12)  # cube bottom above its support after the lift
@@ -27,6 +29,7 @@ RETRACT_M = 0.13  # hand straight up after letting go (> the recogniser's 12 cm)
 DROP_M = (0.001, 0.003)  # the cube is let go this far above its support
 SETTLE_S = 0.1
 CLOSE_S = 0.2
+STRAIGHTEN_S = 0.5
 
 
 def grasp_point(rec: Recorder, cube: str) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +62,29 @@ def take(rec: Recorder, m: Move, grasp: np.ndarray) -> tuple[int, float]:
     sup_top = 0.0 if m.src == TABLE else rec.top(rec.idx[m.src])
     lift_top = sup_top + rng.uniform(*LIFT_M)
     rec.support[m.cube] = "hand"
+    leaning = _leaning_on(rec, i)
+    rec.straighten(i, STRAIGHTEN_S)
     rec.move(rec.hand + np.array([0.0, 0.0, lift_top - sup_top]))
+    for j in leaning:
+        _fall_flat(rec, j)
     return hold_start, lift_top
+
+
+def _leaning_on(rec: Recorder, i: int) -> list[int]:
+    """The tilted cubes on the table that lean on cube ``i`` (touch it within ``LEANS_ON_M``)."""
+    q = quat_mul(np.array([yaw_quat(y) for y in rec.yaw]), rec.tilt)
+    return [j for j in leaning_on(rec.pos, q, rec.half, i, LEANS_ON_M) if rec.support[rec.names[j]] == TABLE]
+
+
+def _fall_flat(rec: Recorder, j: int) -> None:
+    """Cube ``j``, its prop taken away, falls flat onto the table where it stands (yaw kept)
+    in ``SETTLE_S``, the hand still."""
+    k = rec.n_frames(SETTLE_S)
+    s = smoothstep5(np.arange(1, k + 1) / k)
+    z0, z1, q0 = float(rec.pos[j, 2]), float(rec.half[j]), rec.tilt[j].copy()
+    for zk, qk in zip(z0 + (z1 - z0) * s, slerp(q0, UPRIGHT, s), strict=True):
+        rec.pos[j, 2], rec.tilt[j] = zk, qk
+        rec.emit(rec.hand[None].copy())
 
 
 def let_go(rec: Recorder, m: Move, hand_xy: np.ndarray, dst_top: float) -> int:

@@ -10,7 +10,9 @@ hand moves:
   curve hand -> control -> target, 0.5-1.2 s by its length (-5 % to +8 %, or longer where
   asked), that can pause half way (a hesitation of 0.4-0.8 s with the tremor);
 * a held cube moves rigidly with the hand (cube = hand - grasp offset), its yaw turning
-  towards ``yaw_to`` with a slight wobble.
+  towards ``yaw_to`` with a slight wobble;
+* a cube that starts tilted (a scene as observed, a cube leaning on others) keeps its tilt
+  until taken; :meth:`Recorder.straighten` then turns it upright in the hand over the lift.
 
 Which way the hand goes among the towers is :mod:`batchlfd.demo.synth_paths`. Lengths in
 metres, times in seconds, angles in radians.
@@ -23,7 +25,9 @@ import math
 import numpy as np
 
 from batchlfd.reference import HELD_NONE
-from batchlfd.scene import TABLE, Scenario
+from batchlfd.scene import TABLE, Scenario, quat_matrix, quat_mul, yaw_quat
+
+UPRIGHT = np.array([0.0, 0.0, 0.0, 1.0])
 
 REST_HAND_M = (0.88, 0.0, 0.20)  # where the person's hand rests (near the operator)
 MOVE_S = (0.5, 1.2)
@@ -47,6 +51,19 @@ def control_through(a: np.ndarray, m: np.ndarray, b: np.ndarray) -> np.ndarray:
     return 2.0 * m - (a + b) / 2.0
 
 
+def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Unit quaternions (len(s), 4) from ``q0`` (s = 0) to ``q1`` (s = 1) along the shorter arc."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    dot = float(q0 @ q1)
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    theta = math.acos(min(dot, 1.0))
+    s = np.asarray(s, float)[:, None]
+    if theta < 1e-9:
+        return np.repeat(q0[None], len(s), axis=0)
+    return (np.sin((1 - s) * theta) * q0 + np.sin(s * theta) * q1) / math.sin(theta)
+
+
 def seg_closest(p, a, b):
     """Closest point to p on segment a-b (any dimension)."""
     d = b - a
@@ -59,8 +76,10 @@ class Recorder:
     """Moves the hand and cubes frame by frame (noise-free) and keeps every frame.
 
     ``pos`` is (cube_count, 3), ``yaw`` (cube_count,), ``hand`` (3,): the scene now, after the
-    last frame; ``support`` maps a cube to the cube it rests on, ``"table"`` or ``"hand"``;
-    ``held`` is the held cube's index or ``HELD_NONE``; ``offset`` is hand - held cube centre.
+    last frame; ``tilt`` (cube_count, 4) is each cube's orientation after its yaw (upright:
+    no rotation; a cube's quaternion is ``yaw_quat(yaw) * tilt``); ``support`` maps a cube to
+    the cube it rests on, ``"table"`` or ``"hand"``; ``held`` is the held cube's index or
+    ``HELD_NONE``; ``offset`` is hand - held cube centre.
     """
 
     def __init__(self, scenario: Scenario, rate_hz: float, rng: np.random.Generator) -> None:
@@ -78,6 +97,9 @@ class Recorder:
                 for n in self.names
             ]
         )
+        quats = start.quats(self.names)
+        self.tilt = quat_mul(np.array([yaw_quat(-y) for y in self.yaw]), quats)
+        self._straighten: tuple[int, np.ndarray, int, int] | None = None
         self.support = {p.cube: p.on for p in start.placements}
         self.hand = np.array(REST_HAND_M, dtype=float)
         self.held = HELD_NONE
@@ -85,6 +107,7 @@ class Recorder:
         self._hand: list[np.ndarray] = []
         self._pos: list[np.ndarray] = []
         self._yaw: list[np.ndarray] = []
+        self._tilt: list[np.ndarray] = []
         self._held: list[np.ndarray] = []
         self.frames = 0
 
@@ -94,19 +117,33 @@ class Recorder:
         k = hand.shape[0]
         pos = np.repeat(self.pos[None], k, axis=0)
         yaw = np.repeat(self.yaw[None], k, axis=0)
+        tilt = np.repeat(self.tilt[None], k, axis=0)
         if self.held >= 0:
             pos[:, self.held] = hand - self.offset
             if yaw_held is not None:
                 yaw[:, self.held] = yaw_held
+        if self._straighten is not None:
+            i, q0, total, done = self._straighten
+            s = smoothstep5(np.minimum(np.arange(done + 1, done + k + 1) / total, 1.0))
+            tilt[:, i] = slerp(q0, UPRIGHT, s)
+            self.tilt[i] = tilt[-1, i]
+            self._straighten = None if done + k >= total else (i, q0, total, done + k)
         self._hand.append(hand)
         self._pos.append(pos)
         self._yaw.append(yaw)
+        self._tilt.append(tilt)
         self._held.append(np.full(k, self.held, np.int32))
         self.frames += k
         self.hand = hand[-1].copy()
         if self.held >= 0:
             self.pos[self.held] = pos[-1, self.held]
             self.yaw[self.held] = yaw[-1, self.held]
+
+    def straighten(self, i: int, duration_s: float) -> None:
+        """Turn cube ``i`` upright (its yaw kept) over the next ``duration_s`` of frames:
+        the person straightens a tilted cube in the hand."""
+        if not np.allclose(np.abs(self.tilt[i]), UPRIGHT, atol=1e-9):
+            self._straighten = (i, self.tilt[i].copy(), self.n_frames(duration_s), 0)
 
     def n_frames(self, duration_s: float) -> int:
         return max(1, round(duration_s * self.rate))
@@ -163,9 +200,10 @@ class Recorder:
         """Every frame so far: ``hand`` (frame_count, 3), ``pos`` (frame_count, cube_count, 3),
         ``quat`` (frame_count, cube_count, 4) xyzw, ``held`` and ``closed`` (frame_count,)."""
         yaw = np.concatenate(self._yaw)
-        quat = np.zeros((*yaw.shape, 4))
-        quat[..., 2] = np.sin(yaw / 2)
-        quat[..., 3] = np.cos(yaw / 2)
+        turn = np.zeros((*yaw.shape, 4))
+        turn[..., 2] = np.sin(yaw / 2)
+        turn[..., 3] = np.cos(yaw / 2)
+        quat = quat_mul(turn, np.concatenate(self._tilt))
         held = np.concatenate(self._held)
         return {
             "hand": np.concatenate(self._hand),
@@ -177,7 +215,11 @@ class Recorder:
 
     # Geometry of the current scene.
     def top(self, i: int) -> float:
-        return float(self.pos[i, 2] + self.half[i])
+        return float(self.pos[i, 2] + self.half_height(i))
+
+    def half_height(self, i: int) -> float:
+        """Half the height of cube ``i`` as it stands (more than half its edge when tilted)."""
+        return float(self.half[i] * np.abs(quat_matrix(self.tilt[i])[2]).sum())
 
     def tower_of(self, cube: str) -> list[str]:
         base = cube

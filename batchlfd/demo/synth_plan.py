@@ -17,7 +17,12 @@ import numpy as np
 from batchlfd.demo.synth_placement import FREE_SPOT_GAP_M, free_spot
 from batchlfd.errors import ScenarioError
 from batchlfd.scenario import BESIDE_GAP_M, MIN_GAP_M
-from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario
+from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario, boxes_overlap, lowest_z
+
+# A cube given by its pose whose lowest corner is this far above the table, on no cube, is
+# propped up by the cubes it touches (within LEANS_ON_M): they are not clear until it moves.
+PROPPED_M = 0.003
+LEANS_ON_M = 0.003
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,15 @@ class _World:
         self.edges = {c.name: c.edge_m for c in scenario.cubes}
         self.support = {p.cube: p.on for p in start.placements}
         self.xy = {n: tuple(start.poses[n].position_m[:2]) for n in self.support}
+        self.propped_on = {p.cube: self._props(start, p.cube) for p in start.placements
+                           if p.pose is not None and p.on == TABLE
+                           and lowest_z(p.pose.position_m, p.pose.quat_xyzw, self.edges[p.cube] / 2) > PROPPED_M}  # fmt: skip
+
+    def _props(self, start: Arrangement, cube: str) -> set[str]:
+        a = start.poses[cube]
+        return {d for d in self.support if d != cube and boxes_overlap(
+            a.position_m, a.quat_xyzw, self.edges[cube] / 2 + LEANS_ON_M,
+            start.poses[d].position_m, start.poses[d].quat_xyzw, self.edges[d] / 2)}  # fmt: skip
 
     def on_top_of(self, cube: str) -> str | None:
         for c, s in self.support.items():
@@ -51,7 +65,8 @@ class _World:
         return None
 
     def clear(self, cube: str) -> bool:
-        return self.on_top_of(cube) is None
+        """Nothing rests on `cube`, and no cube is propped up against it."""
+        return self.on_top_of(cube) is None and not any(cube in d for d in self.propped_on.values())
 
     def base(self, cube: str) -> str:
         while self.support[cube] != TABLE:
@@ -68,6 +83,7 @@ class _World:
         return [c for c, s in self.support.items() if s == TABLE]
 
     def apply(self, m: Move) -> None:
+        self.propped_on.pop(m.cube, None)
         self.support[m.cube] = m.dst
         if m.dst == TABLE:
             self.xy[m.cube] = m.dst_xy  # type: ignore[assignment]
@@ -84,8 +100,8 @@ def plan_moves(
     (a cube whose goal is the table is in place anywhere on the table). Repeatedly: move a
     clear cube that is not in place onto its goal support when that is in place and clear
     (goal towers bottom-up, a base to its goal xy); otherwise move a clear cube that is not
-    in place and rests on a cube to a free table spot. A goal xy taken by a tower that must
-    be taken apart is cleared first.
+    in place and rests on a cube (or is propped up against cubes, a scene as observed) to a
+    free table spot. A goal xy taken by a tower that must be taken apart is cleared first.
     """
     w = _World(scenario, start)
     goal_on = {p.cube: p.on for p in goal.placements}
@@ -105,7 +121,7 @@ def plan_moves(
         return (ox + dx * dist, oy + dy * dist)
 
     def in_place(c: str) -> bool:
-        if w.support[c] != goal_on[c]:
+        if w.support[c] != goal_on[c] or c in w.propped_on:
             return False
         if c in goal_beside:  # on the table against its neighbour, which is in place
             near = math.dist(w.xy[c], beside_xy(c)) < BESIDE_GAP_M
@@ -154,7 +170,8 @@ def plan_moves(
         if move is None:
             # Nothing constructive: put a misplaced clear cube that rests on a cube aside,
             # preferring one whose tower holds a cube needed next.
-            cands = [c for c in order if w.clear(c) and not in_place(c) and w.support[c] != TABLE]
+            cands = [c for c in order if w.clear(c) and not in_place(c)
+                     and (w.support[c] != TABLE or c in w.propped_on)]  # fmt: skip
             if not cands:
                 raise ScenarioError(
                     f"{scenario.source or scenario.name}: the planner is stuck (no move found)"

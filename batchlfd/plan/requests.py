@@ -26,7 +26,8 @@ def show_sentence(s: Situation) -> str:
 
 
 def requests_toml(scenario: Scenario, situations: Sequence[Situation]) -> str:
-    """The requests scenario for `situations` (each with an arrangement)."""
+    """The requests scenario for `situations` (each with a request start,
+    :meth:`Situation.request_start`)."""
     lines = [
         "# Demonstrations the robot asks for (batchlfd refine): each request's start is a",
         "# scene where it found no plan, its goal what it was after. Perform one with",
@@ -56,7 +57,7 @@ def requests_toml(scenario: Scenario, situations: Sequence[Situation]) -> str:
     for k, s in enumerate(situations, 1):
         name = f"request-{k}"
         lines += ["", f"# {s.name}: {s.where}"]
-        lines += _arrangement(f"starts.{name}", s.arrangement)  # type: ignore[arg-type]
+        lines += _arrangement(f"starts.{name}", s.request_start(scenario))  # type: ignore[arg-type]
         lines += ["", *_arrangement(f"goals.{name}", scenario.goals[s.goal_name])]
         lines += ["", f"[requests.{name}]", f"start = {_s(name)}", f"show = {_s(show_sentence(s))}",
                   f"situation = {_s(', '.join(s.kinds) or 'none of these')}", f"seen = {s.seen}"]  # fmt: skip
@@ -71,6 +72,9 @@ def _arrangement(table: str, arr: Arrangement) -> list[str]:
 
 
 def _placement(p: Placement) -> str:
+    if p.pose is not None:
+        return (f"{{ on = {_s(p.on)}, pos_m = {_v(p.pose.position_m)}, "
+                f"quat_xyzw = {_v(p.pose.quat_xyzw)} }}")  # fmt: skip
     if p.on != TABLE:
         return f"{{ on = {_s(p.on)} }}"
     if p.beside is not None:

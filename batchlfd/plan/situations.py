@@ -13,6 +13,10 @@ only when the predicates find the state it was made from. A state with a cube in
 resting on nothing has no arrangement; where the results kept the true poses of the stop
 (``poses``), the scene is those poses (a cube wedged or leaning stays so), unless a cube is
 in the gripper: a scene on the table cannot show that.
+
+A request for a demonstration (:mod:`batchlfd.plan.requests`) starts from the same scene:
+the arrangement, or the observed poses written as cubes given by their poses
+(:func:`observed_scene`), unless a cube is held or out of the robot's reach.
 """
 
 from __future__ import annotations
@@ -55,6 +59,17 @@ class Situation:
     arrangement: Arrangement | None = None
     poses: tuple[np.ndarray, np.ndarray] | None = None
     held: str | None = None
+
+    def request_start(self, scenario: Scenario) -> Arrangement | None:
+        """The start of a request for a demonstration from this dead end: its arrangement,
+        or else the stop's observed poses (:func:`observed_scene`) where no cube was held
+        and none is out of reach (a person's demonstration there would teach the robot a
+        reach it does not have); None when neither shows it."""
+        if self.arrangement is not None:
+            return self.arrangement
+        if self.poses is None or self.held is not None or "out of reach" in self.kinds:
+            return None
+        return observed_scene(self.poses[0], self.poses[1], scenario)
 
     def scene(self, cube_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, bool] | None:
         """Cube positions and orientations to practise in, and whether they were observed
@@ -227,6 +242,41 @@ def realise(state: State, scenario: Scenario) -> Arrangement | None:
     if arrangement_state(scenario, arr, "robot") != state:
         return None
     return arr
+
+
+# A cube whose lowest corner is this close to a cube's top face, its centre over that face,
+# is lifted from that cube; otherwise from the table.
+LIFTED_FROM_M = 0.005
+
+
+def observed_scene(pos_m: np.ndarray, quat_xyzw: np.ndarray, scenario: Scenario) -> Arrangement | None:
+    """The observed poses (robot side, the scenario's cube order) as an arrangement of
+    cubes given by their poses, each ``on`` what a person would lift it from; None where
+    they are not a scene a scenario accepts on both sides (a cube outside a side's area,
+    cubes sunk into each other)."""
+    from batchlfd.reference import aabb_half_extent
+    from batchlfd.scenario import TomlReader, parse_arrangement
+    from batchlfd.scene import lowest_z
+
+    names, edges = scenario.cube_names, scenario.edges_m
+    half_z = aabb_half_extent(np.asarray(quat_xyzw, np.float32), (edges / 2).astype(np.float32))
+    spec: dict[str, dict] = {}
+    for i, c in enumerate(names):
+        low = lowest_z(pos_m[i], quat_xyzw[i], edges[i] / 2)
+        on = TABLE
+        for j, d in enumerate(names):
+            top = pos_m[j][2] + half_z[j][2]
+            over = all(abs(pos_m[i][k] - pos_m[j][k]) <= half_z[j][k] for k in range(2))
+            if j != i and over and abs(low - top) <= LIFTED_FROM_M:
+                on = d
+        spec[c] = {"on": on, "pos_m": [float(v) for v in pos_m[i]],
+                   "quat_xyzw": [float(v) for v in quat_xyzw[i]]}  # fmt: skip
+    edge_of = {c.name: c.edge_m for c in scenario.cubes}
+    try:
+        parse_arrangement(spec, "scene", edge_of, scenario.sides["human"], TomlReader("observed scene"))
+        return parse_arrangement(spec, "scene", edge_of, scenario.sides["robot"], TomlReader("observed scene"))
+    except ScenarioError:
+        return None
 
 
 def from_scenario(
