@@ -49,6 +49,8 @@ BESIDE_GAP_M = 0.0005
 # in one place. Its quaternion must be of unit length within QUAT_NORM_TOL.
 POSE_OVERLAP_M = 0.002
 QUAT_NORM_TOL = 1e-3
+# A cube given by its pose ``on`` another has its lowest corner within this of that one's top.
+POSE_SUPPORT_M = 0.005
 
 
 def scenario_path(name_or_path: str | Path) -> Path:
@@ -562,12 +564,20 @@ def _check_posed(
         if low < -POSE_OVERLAP_M:
             raise r.fail(f"{key}.{c}.pos_m", f"its lowest corner is {-low * 1000:.1f} mm "
                          "below the table")  # fmt: skip
+        on = placements[c].on
+        if on != TABLE:
+            below = poses[on]
+            top = 2 * below.position_m[2] - lowest_z(below.position_m, below.quat_xyzw, cube_edges[on] / 2)
+            if abs(low - top) > POSE_SUPPORT_M:
+                raise r.fail(f"{key}.{c}.on", f"its lowest corner is {abs(low - top) * 1000:.1f} mm "
+                             f"from the top of {on!r}: a cube on another rests on it")  # fmt: skip
         for d in cube_edges:
             if d == c or (d in posed and d < c):
                 continue  # each pair of posed cubes once
             other = poses[d]
-            if boxes_overlap(pose.position_m, pose.quat_xyzw, half - POSE_OVERLAP_M,
-                             other.position_m, other.quat_xyzw, cube_edges[d] / 2 - POSE_OVERLAP_M):  # fmt: skip
+            shrink = POSE_OVERLAP_M / 2  # each cube by half: faces may share POSE_OVERLAP_M
+            if boxes_overlap(pose.position_m, pose.quat_xyzw, half - shrink,
+                             other.position_m, other.quat_xyzw, cube_edges[d] / 2 - shrink):  # fmt: skip
                 raise r.fail(f"{key}.{c}.pos_m", f"{c!r} and {d!r} overlap by more than "
                              f"{POSE_OVERLAP_M * 1000:g} mm: two cubes in one place")  # fmt: skip
 

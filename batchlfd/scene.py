@@ -194,16 +194,23 @@ def upright(q) -> np.ndarray:
     return np.array([0.0, 0.0, 0.0, 1.0]) if n < 1e-12 else np.array([0.0, 0.0, z / n, w / n])
 
 
-def is_tilted(q, tol: float = 1e-3) -> bool:
-    """Whether a cube's quaternion turns it about more than z."""
-    return math.hypot(float(q[0]), float(q[1])) > tol
+# A cube turned about more than z by more than this is tilted (less is a settled cube's
+# noise: simulation leaves resting cubes a few hundredths of a degree off).
+TILT_RAD = math.radians(1.0)
+
+
+def is_tilted(q) -> bool:
+    """Whether a cube's quaternion (x, y, z, w) tilts it by more than ``TILT_RAD``."""
+    return 2.0 * math.asin(min(1.0, math.hypot(float(q[0]), float(q[1])))) > TILT_RAD
 
 
 def leaning_on(pos_m: np.ndarray, quat_xyzw: np.ndarray, half_m: np.ndarray, i: int,
                within_m: float) -> list[int]:  # fmt: skip
-    """The tilted cubes that touch cube ``i`` (within ``within_m``): they lean on it, and
-    fall once it is taken away."""
+    """The tilted cubes standing on the table by an edge (lowest corner within `within_m`
+    of it) that touch cube ``i`` (within ``within_m``): they lean on it, and fall flat once
+    it is taken away."""
     return [j for j in range(len(pos_m)) if j != i and is_tilted(quat_xyzw[j])
+            and lowest_z(pos_m[j], quat_xyzw[j], half_m[j]) <= within_m
             and boxes_overlap(pos_m[i], quat_xyzw[i], half_m[i] + within_m,
                               pos_m[j], quat_xyzw[j], half_m[j])]  # fmt: skip
 

@@ -123,6 +123,41 @@ def test_bad_poses_give_one_line_errors(tmp_path, new, message):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.parametrize(("into_mm", "ok"), [(1.5, True), (2.5, False)])
+def test_cubes_given_by_their_poses_may_share_at_most_2_mm(tmp_path, into_mm, ok):
+    """Green upright against red's +y face, `into_mm` into it."""
+    y = -0.20 + 0.05 - into_mm / 1000
+    posed = f'green = {{ on = "table", pos_m = [0.45, {y}, 0.025], quat_xyzw = [0, 0, 0, 1] }}'
+    path = scenario_file(tmp_path, THESIS.replace(GREEN_AT, posed))
+    if ok:
+        assert ("is_in_touch", ("green", "red")) in robot_init_state(load_scenario(path))
+    else:
+        with pytest.raises(ScenarioError, match=r"robot_start\.green\.pos_m: 'green' and 'red' overlap"):
+            load_scenario(path)
+
+
+def test_a_cube_given_by_its_pose_on_another_rests_on_it(tmp_path):
+    text = THESIS.replace('blue = { on = "red" }', 'blue = { on = "red", pos_m = [0.45, -0.20, 0.075], quat_xyzw = [0, 0, 0, 1] }', 1)
+    text = text.replace('red = { on = "table", xy_m = [0.45, -0.20] }', 'red = { on = "table", pos_m = [0.45, -0.20, 0.025], quat_xyzw = [0, 0, 0, 1] }', 1)
+    assert ("is_above", ("blue", "red")) in robot_init_state(load_scenario(scenario_file(tmp_path, text)))
+    with pytest.raises(ScenarioError, match=r"robot_start\.blue\.on: its lowest corner is 20\.0 mm from the top of 'red'"):
+        load_scenario(scenario_file(tmp_path, text.replace("0.075], quat", "0.095], quat", 1)))
+
+
+def test_only_a_tilted_cube_standing_by_an_edge_on_the_table_leans_and_falls():
+    """In the wedge, yellow stands on an edge against blue; blue, held up by green and yellow,
+    leans on neither (it is taken first), and green (0.2 degrees off) is not tilted."""
+    from batchlfd.scene import is_tilted, leaning_on
+
+    scenario = load_scenario("thesis")
+    poses = np.array([WEDGED[c] for c in scenario.cube_names])
+    half, names = scenario.edges_m / 2, scenario.cube_names
+    lean = {c: [names[j] for j in leaning_on(poses[:, :3], poses[:, 3:], half, names.index(c), 0.003)]
+            for c in names}  # fmt: skip
+    assert lean == {"red": [], "green": [], "blue": ["yellow"], "yellow": []}
+    assert [is_tilted(poses[names.index(c), 3:]) for c in names] == [False, False, True, True]
+
+
 def test_a_cube_on_or_beside_a_cube_given_by_its_pose_is_given_by_its_pose_too(tmp_path):
     posed = 'red = { on = "table", pos_m = [0.45, -0.20, 0.025], quat_xyzw = [0, 0, 0, 1] }'
     text = THESIS.replace('red = { on = "table", xy_m = [0.45, -0.20] }', posed)
@@ -493,6 +528,7 @@ def test_a_wedged_dead_end_is_requested_from_its_poses_and_a_demonstration_of_it
     simulated person takes the wedged cube first (the cubes it leans on are not clear), the
     recogniser reads that grasp as a Pick, and learning it closes the dead end."""
     import json
+    from dataclasses import replace
 
     from batchlfd.cli import main
     from batchlfd.demo.analysis import analyse
@@ -536,6 +572,11 @@ def test_a_wedged_dead_end_is_requested_from_its_poses_and_a_demonstration_of_it
         assert [ep.label() for ep in rec.episodes] == [
             s.replace(" ", "(", 1).replace(" ", ", ") + ")" for s in demo.meta["skills"]], seed
         assert any("propped against green, yellow" in d.text for d in rec.decisions), seed
+    # A recording that begins as blue is grasped does not show it lying there: not a Pick.
+    g0 = int(np.flatnonzero(demo.held >= 0)[0])
+    cut = {k: getattr(demo, k)[g0 - 2:] for k in ("t_s", "hand_pos_m", "hand_closed", "held", "cube_pos_m", "cube_quat_xyzw")}
+    rec = analyse(replace(demo, **cut)).recognition
+    assert rec.unrecognised and "blue was grasped in mid-air" in rec.unrecognised[0].reason
     capsys.readouterr()
     shown = tmp_path / "shown.jsonl"
     assert main(["synth", str(out / "requests.toml"), "--goal", "request-1", "-o", str(shown)]) == 0

@@ -79,6 +79,7 @@ def test_shipped_demo_loads_and_reaches_its_goal(goal: str) -> None:
     assert fresh.frame_count == demo.frame_count
     assert np.allclose(fresh.cube_pos_m, demo.cube_pos_m, atol=2e-5)
     assert np.allclose(fresh.hand_pos_m, demo.hand_pos_m, atol=2e-5)
+    assert np.allclose(fresh.cube_quat_xyzw, demo.cube_quat_xyzw, atol=2e-5)
     assert fresh.meta["skills"] == demo.meta["skills"]
     # First and last frame: the start and goal arrangements' relations (hand open).
     names, edges = sc.cube_names, demo.edges_m

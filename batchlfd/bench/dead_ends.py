@@ -105,7 +105,7 @@ def run_stage(args, stage: str, out: Path, machine: str) -> list[dict]:
 def refine_stage(args, out: Path) -> dict:
     from batchlfd.config import DEFAULT_PRACTICE
     from batchlfd.learn.domain import load_actions, write_domain
-    from batchlfd.plan.requests import requests_toml
+    from batchlfd.plan.requests import askable, requests_toml
     from batchlfd.refine import refine
     from batchlfd.scenario import load_scenario
 
@@ -131,9 +131,9 @@ def refine_stage(args, out: Path) -> dict:
                  planner=args.planner, dt_ms=args.dt_ms)  # fmt: skip
     target = out / "refined"
     write_domain(res.schemas, target)
-    askable = [c.situation for c in res.open if c.situation.arrangement is not None]
-    if askable:
-        (target / "requests.toml").write_text(requests_toml(scenario, askable))
+    asked = askable(scenario, [c.situation for c in res.open])
+    if asked:
+        (target / "requests.toml").write_text(requests_toml(scenario, asked))
     report = {
         "situations": len(res.closures), "closed": sum(c.status == "closed" for c in res.closures),
         "not_set_up": sum(c.status == "not set up" for c in res.closures),

@@ -37,7 +37,7 @@ def cmd_refine(args) -> int:
     from batchlfd.execute.results import load_results
     from batchlfd.files import atomic_write_text
     from batchlfd.learn.domain import load_actions, write_domain
-    from batchlfd.plan.requests import requests_toml
+    from batchlfd.plan.requests import askable, requests_toml
     from batchlfd.refine import refine
     from batchlfd.scenario import load_scenario
 
@@ -76,12 +76,12 @@ def cmd_refine(args) -> int:
     }  # fmt: skip
     # A request starts from an arrangement, or from the stop's observed poses; a held cube,
     # or one out of reach, is no scene to ask a person for.
-    askable = [c.situation for c in res.open if c.situation.request_start(scenario) is not None]
-    report["not_requested"] = [c.situation.name for c in res.open
-                               if c.situation.request_start(scenario) is None]  # fmt: skip
+    asked = askable(scenario, [c.situation for c in res.open])
+    asked_ids = {id(s) for s in asked}
+    report["not_requested"] = [c.situation.name for c in res.open if id(c.situation) not in asked_ids]
     requests_path = out / "requests.toml"
-    if askable:
-        atomic_write_text(requests_path, requests_toml(scenario, askable))
+    if asked:
+        atomic_write_text(requests_path, requests_toml(scenario, asked))
         report["requests"] = str(requests_path)
     elif requests_path.exists():
         requests_path.unlink()  # an earlier run's requests: all closed now
@@ -91,7 +91,7 @@ def cmd_refine(args) -> int:
         return 0
     _print_report(res, report, schemas)
     console.print(escape(f"wrote {domain_path}, {actions_file} and {out / 'refine.json'}"
-                         + (f"; requests in {requests_path}" if askable else "")))  # fmt: skip
+                         + (f"; requests in {requests_path}" if asked else "")))  # fmt: skip
     return 0
 
 

@@ -26,8 +26,9 @@ A cube moved straight from one tower to the next is recognised (it leaves its su
 the stretch between the towers where it is clear of both ends the Unstack). A grasp let go
 on the support it started from is a regrasp: nothing happened, and the next grasp starts the
 skill again. A cube grasped where it rests on nothing but touches other cubes (propped up
-against them, tilted: a scene as observed) is picked from there: a Pick whose cube was not
-on the table, over once it has left them. A cube grasped or released in mid-air, or never
+against them, tilted: a scene as observed), having lain still out of the hand for
+``debounce_s`` before, is picked from there: a Pick whose cube was not on the table, over
+once it has left them. A cube grasped or released in mid-air, or never
 seen clear between grasp and release, is reported as an unrecognised stretch, not guessed.
 Each decision keeps a margin (0: on its threshold, 1: far from it); those below
 ``Thresholds.close_margin`` are close.
@@ -237,6 +238,17 @@ class _Recogniser:
         """The cubes cube c touches at frame f."""
         return [int(k) for k in np.nonzero(self.cond.in_touch[f, c])[0] if k != c]
 
+    def at_rest_before(self, c: int, g0: int) -> bool:
+        """Whether cube c lay still and out of the hand for ``debounce_s`` before frame g0
+        (within ``contact_tol_m``): a cube propped up where it lies, not one caught in a
+        carry or at the first frame."""
+        if self.t[g0] - self.t[0] < self.th.debounce_s - 1e-9:
+            return False  # too soon after the recording began to say
+        before = np.flatnonzero((self.t < self.t[g0]) & (self.t >= self.t[g0] - self.th.debounce_s))
+        p = self.demo.cube_pos_m[before, c]
+        moved = float(np.linalg.norm(p - p[-1], axis=1).max())
+        return moved <= self.th.contact_tol_m and bool(np.all(self.held[before] != c))
+
     def propped(self, c: int, frames: slice) -> np.ndarray:
         """Whether cube c touches a cube or rests on the table, per frame."""
         return self.cond.in_touch[frames, c].any(axis=1) | self.cond.on_table[frames, c]
@@ -356,7 +368,7 @@ class _Recogniser:
     def grasp(self, start: int, g0: int, g1: int, c: int, next_grasp: int) -> int:
         """One grasp of cube c over frames [g0, g1]; returns the first unexplained frame."""
         frames, name = self.demo.frame_count, self.names[c]
-        src = self.support_decision(c, max(g0 - 1, 0), "is grasped", props_ok=True)
+        src = self.support_decision(c, max(g0 - 1, 0), "is grasped", props_ok=self.at_rest_before(c, g0))
         self.phase[g0 : g1 + 1] = Phase.TAKING
         if src is None:
             self.stretches.append(Stretch(start, g0, f"{name} was grasped in mid-air"))

@@ -98,7 +98,8 @@ class Recorder:
             ]
         )
         quats = start.quats(self.names)
-        self.tilt = quat_mul(np.array([yaw_quat(-y) for y in self.yaw]), quats)
+        self.tilt = np.array([quat_mul(yaw_quat(-y), q) if q[0] or q[1] else UPRIGHT
+                              for y, q in zip(self.yaw, quats, strict=True)])  # fmt: skip
         self._straighten: tuple[int, np.ndarray, int, int] | None = None
         self.support = {p.cube: p.on for p in start.placements}
         self.hand = np.array(REST_HAND_M, dtype=float)
@@ -203,7 +204,8 @@ class Recorder:
         turn = np.zeros((*yaw.shape, 4))
         turn[..., 2] = np.sin(yaw / 2)
         turn[..., 3] = np.cos(yaw / 2)
-        quat = quat_mul(turn, np.concatenate(self._tilt))
+        tilt = np.concatenate(self._tilt)
+        quat = np.where(np.all(tilt == UPRIGHT, axis=-1, keepdims=True), turn, quat_mul(turn, tilt))
         held = np.concatenate(self._held)
         return {
             "hand": np.concatenate(self._hand),

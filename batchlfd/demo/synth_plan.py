@@ -65,8 +65,11 @@ class _World:
         return None
 
     def clear(self, cube: str) -> bool:
-        """Nothing rests on `cube`, and no cube is propped up against it."""
-        return self.on_top_of(cube) is None and not any(cube in d for d in self.propped_on.values())
+        """Nothing rests on `cube`, and no cube is propped up against it (a propped cube is
+        not held by another propped one: of two propped against each other, either goes)."""
+        if self.on_top_of(cube) is not None:
+            return False
+        return cube in self.propped_on or not any(cube in d for d in self.propped_on.values())
 
     def base(self, cube: str) -> str:
         while self.support[cube] != TABLE:

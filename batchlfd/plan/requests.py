@@ -25,9 +25,14 @@ def show_sentence(s: Situation) -> str:
             f"scene, show how you would reach {s.goal_name}.")  # fmt: skip
 
 
+def askable(scenario: Scenario, situations: Sequence[Situation]) -> list[Situation]:
+    """The situations a person can be asked to show: those with a request start
+    (:meth:`Situation.request_start`: no cube held, none out of reach, a scene that shows it)."""
+    return [s for s in situations if s.request_start(scenario) is not None]
+
+
 def requests_toml(scenario: Scenario, situations: Sequence[Situation]) -> str:
-    """The requests scenario for `situations` (each with a request start,
-    :meth:`Situation.request_start`)."""
+    """The requests scenario for `situations` (each :func:`askable`)."""
     lines = [
         "# Demonstrations the robot asks for (batchlfd refine): each request's start is a",
         "# scene where it found no plan, its goal what it was after. Perform one with",
@@ -56,8 +61,11 @@ def requests_toml(scenario: Scenario, situations: Sequence[Situation]) -> str:
     lines += ["", *_arrangement("human_start", scenario.human_start)]
     for k, s in enumerate(situations, 1):
         name = f"request-{k}"
+        start = s.request_start(scenario)
+        if start is None:
+            raise ValueError(f"{s.name}: no scene to ask for a demonstration from ({s.where})")
         lines += ["", f"# {s.name}: {s.where}"]
-        lines += _arrangement(f"starts.{name}", s.request_start(scenario))  # type: ignore[arg-type]
+        lines += _arrangement(f"starts.{name}", start)
         lines += ["", *_arrangement(f"goals.{name}", scenario.goals[s.goal_name])]
         lines += ["", f"[requests.{name}]", f"start = {_s(name)}", f"show = {_s(show_sentence(s))}",
                   f"situation = {_s(', '.join(s.kinds) or 'none of these')}", f"seen = {s.seen}"]  # fmt: skip

@@ -27,6 +27,7 @@ import warp as wp
 from batchlfd.errors import RobotError
 from batchlfd.files import refuse_special
 from batchlfd.robots import RobotSpec, load_robot, resolve_asset
+from batchlfd.scene import quat_matrix
 
 # Newton's mujoco:solref_mode value for a shape's raw MuJoCo solref.
 SOLREF_MODE_RAW = 1
@@ -315,14 +316,14 @@ def _measure(builder, spec, body_start, coord_start, coord_count, hand, finger_b
 
     def pose(b: int) -> tuple[np.ndarray, np.ndarray]:
         x = body_q[b]
-        return x[:3].astype(float), _rotation(x[3:7])
+        return x[:3].astype(float), quat_matrix(x[3:7])
 
     hand_p, hand_r = pose(hand)
     tcp_local = np.asarray(spec.tcp_m, dtype=float)
     z = tcp_local / np.linalg.norm(tcp_local)
     axis0 = np.asarray(builder.joint_axis[builder.joint_qd_start[finger_joints[0]]], dtype=float)
     xp = np.asarray(builder.joint_X_p[finger_joints[0]], dtype=float)
-    x = _rotation(xp[3:7]) @ axis0  # the first finger's opening direction, hand frame
+    x = quat_matrix(xp[3:7]) @ axis0  # the first finger's opening direction, hand frame
     if abs(float(x @ z)) > 1e-3:
         raise RobotError(
             f"{spec.path}: robot.fingers: the fingers do not close across the tool axis "
@@ -342,7 +343,7 @@ def _measure(builder, spec, body_start, coord_start, coord_count, hand, finger_b
     fxc = np.asarray(builder.joint_X_c[flange_joint], dtype=float)
     faxis_world = (
         pose(fchild)[1]
-        @ _rotation(fxc[3:7])
+        @ quat_matrix(fxc[3:7])
         @ np.asarray(builder.joint_axis[builder.joint_qd_start[flange_joint]], dtype=float)
     )
     if abs(float(faxis_world @ tool_world[:, 2])) < 0.999:
@@ -364,7 +365,7 @@ def _measure(builder, spec, body_start, coord_start, coord_count, hand, finger_b
         bp, br = pose(b)
         xf = np.asarray(builder.shape_transform[s], dtype=float)
         local = _shape_points(builder, s)
-        world = bp + (br @ (_rotation(xf[3:7]) @ local.T + xf[:3, None])).T
+        world = bp + (br @ (quat_matrix(xf[3:7]) @ local.T + xf[:3, None])).T
         pts.append(((world - tcp_world) @ tool_world, b == finger_bodies[0]))
     if not pts:
         raise RobotError(f"{spec.description}: the fingers have no collision shapes")
@@ -381,15 +382,6 @@ def _measure(builder, spec, body_start, coord_start, coord_count, hand, finger_b
         "pad_half_width_m": float(0.5 * (both[:, 1].max() - both[:, 1].min())),
         "pad_tip_below_tcp_m": float(both[:, 2].max()),
     }
-
-
-def _rotation(q_xyzw) -> np.ndarray:
-    x, y, z, w = (float(v) for v in q_xyzw)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
 
 
 def _shape_points(builder: newton.ModelBuilder, s: int) -> np.ndarray:
@@ -449,7 +441,7 @@ def _home(spec: RobotSpec, tcp_pos_m: tuple[float, float, float]) -> tuple[float
         state = model.state()
         newton.eval_fk(model, model.joint_q, model.joint_qd, state)
         hand = state.body_q.numpy()[layout.hand_body]
-        tcp = hand[:3] + _rotation(hand[3:7]) @ np.asarray(layout.tcp_offset_m)
+        tcp = hand[:3] + quat_matrix(hand[3:7]) @ np.asarray(layout.tcp_offset_m)
         err = float(np.linalg.norm(tcp - np.asarray(tcp_pos_m)))
         inside = bool(np.all(out >= lower - 1e-4) and np.all(out <= upper + 1e-4))
         if err <= 1e-3 and inside and (best is None or abs(out[f]) < abs(best[f])):
