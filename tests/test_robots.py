@@ -61,7 +61,8 @@ def test_the_home_pose_of_each_robot_points_the_tool_down_at_the_home_tcp():
     import newton
 
     from batchlfd.execute.sim.config import SimConfig
-    from batchlfd.execute.sim.robot import _rotation, add_robot, home_joint_q
+    from batchlfd.execute.sim.robot import add_robot, home_joint_q
+    from batchlfd.scene import quat_matrix
 
     for name in ("a0509", "panda"):
         spec = load_robot(name)
@@ -73,8 +74,8 @@ def test_the_home_pose_of_each_robot_points_the_tool_down_at_the_home_tcp():
         state = model.state()
         newton.eval_fk(model, model.joint_q, model.joint_qd, state)
         hand = state.body_q.numpy()[lay.hand_body]
-        rot = _rotation(hand[3:7]) @ _rotation(lay.tool_rot_xyzw)
-        tcp = hand[:3] + _rotation(hand[3:7]) @ np.asarray(lay.tcp_offset_m)
+        rot = quat_matrix(hand[3:7]) @ quat_matrix(lay.tool_rot_xyzw)
+        tcp = hand[:3] + quat_matrix(hand[3:7]) @ np.asarray(lay.tcp_offset_m)
         assert tcp == pytest.approx(SimConfig().home_tcp_m, abs=1e-3), name
         assert rot[:, 2] == pytest.approx([0.0, 0.0, -1.0], abs=1e-3), name
 
