@@ -173,6 +173,11 @@ def parse_scenario(data: dict[str, Any], label: str = "<scenario>", source: str 
     goals = {
         g: arrangement(r.table(goals_t, g, f"goals.{g}"), f"goals.{g}", "human") for g in goals_t
     }
+    for g, arr in goals.items():  # a goal is relations to build: no cube leans in one
+        posed = next((p.cube for p in arr.placements if p.pose is not None), None)
+        if posed is not None:
+            raise r.fail(f"goals.{g}.{posed}.pos_m", "a goal places cubes on the table, on or "
+                         "beside each other; a whole pose (pos_m, quat_xyzw) is for starts")  # fmt: skip
     presets_t = r.table(data, "perturbations", "perturbations", required=False)
     presets = {k: r.string(presets_t, k, f"perturbations.{k}") for k in presets_t}
     starts_t = r.table(data, "starts", "starts", required=False)

@@ -158,6 +158,14 @@ def test_only_a_tilted_cube_standing_by_an_edge_on_the_table_leans_and_falls():
     assert [is_tilted(poses[names.index(c), 3:]) for c in names] == [False, False, True, True]
 
 
+def test_a_goal_takes_no_whole_pose(tmp_path):
+    posed = BESIDE_GOAL.replace("[goals.beside]", "[goals.posed]").replace(
+        'blue = { on = "yellow" }', 'blue = { on = "table", pos_m = [0.55, 0.0, 0.025], quat_xyzw = [0, 0, 0, 1] }')
+    text = THESIS.replace("# Perturbation presets", posed + "# Perturbation presets")
+    with pytest.raises(ScenarioError, match=r"goals\.posed\.blue\.pos_m: a goal places cubes .* is for starts"):
+        load_scenario(scenario_file(tmp_path, text, goals=("posed",)))
+
+
 def test_a_cube_on_or_beside_a_cube_given_by_its_pose_is_given_by_its_pose_too(tmp_path):
     posed = 'red = { on = "table", pos_m = [0.45, -0.20, 0.025], quat_xyzw = [0, 0, 0, 1] }'
     text = THESIS.replace('red = { on = "table", xy_m = [0.45, -0.20] }', posed)
