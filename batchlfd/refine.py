@@ -110,24 +110,26 @@ def refine(
         situations, already = _situations(scenario, results, base, results_name)
     finally:
         base.close()
-    scenes = [_scene(s, names) for s in situations if s.scene(names) is not None]
+    scenes = [_scene(s, scenario) for s in situations if s.scene(scenario) is not None]
     report = (lambda d, t: progress("practice", d, t)) if progress else None
     trials = practise(scenes, schemas, names, scenario.edges_m, scenario.robot.base_m, device,
                       seed, settings, planner, dt_ms=dt_ms, progress=report,
                       robot=scenario.robot.description)  # fmt: skip
     refined, warnings = merge([*schemas, *practice_episodes(trials, names, mode)], practice=settings)
     refined = _sound(refined, schemas, warnings)
-    closures = _closures(situations, refined, trials, schemas, names, planner)
+    closures = _closures(situations, refined, trials, schemas, scenario, planner)
     closures = _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     return RefineResult(refined, closures, trials, warnings, already)
 
 
-def _scene(s: Situation, names):
+def _scene(s: Situation, scenario: Scenario):
     """The practice scene of a situation that has one (``Situation.scene``)."""
     from batchlfd.execute.practice import Scene
 
-    pos, quat, observed = s.scene(names)
-    return Scene(s.name, s.goal, pos, quat, observed=observed, state=s.state)
+    pos, quat, observed = s.scene(scenario)
+    held = s.held_cube() if s.arrangement is None else None
+    return Scene(s.name, s.goal, pos, quat, observed=observed, state=s.state,
+                 held=None if held is None else scenario.cube_names.index(held))
 
 
 def _situations(scenario: Scenario, results, base, results_name: str) -> tuple[list[Situation], list[Situation]]:
@@ -218,13 +220,13 @@ def _sound(refined: list[ActionSchema], base: Sequence[ActionSchema], warnings: 
     return out
 
 
-def _closures(situations, refined, trials, base, names, planner) -> list[Closure]:
+def _closures(situations, refined, trials, base, scenario, planner) -> list[Closure]:
     from batchlfd.learn.domain import build_domain
     from batchlfd.plan.planner import Planner
 
     before = {s.name: s.canonical() for s in base}
     changed = {s.name for s in refined if before.get(s.name) != s.canonical()}
-    p = Planner(build_domain(refined), names, planner)
+    p = Planner(build_domain(refined), scenario.cube_names, planner)
     out = []
     try:
         results = plan_all(p, situations)
@@ -237,7 +239,7 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
             steps = tuple(st.text() for st in res.plan)
             by = tuple(sorted({st.action for st in res.plan if st.action in changed}))
             out.append(Closure(s, "closed", steps, by, **counts))
-        elif s.scene(names) is None:
+        elif s.scene(scenario) is None:
             out.append(Closure(s, "not set up", why=unset_reason(s), **counts))
         elif not mine:
             out.append(Closure(s, "open", why="not practised", **counts))
@@ -251,8 +253,9 @@ def _closures(situations, refined, trials, base, names, planner) -> list[Closure
 
 def unset_reason(s: Situation) -> str:
     """Why no scene shows a situation."""
-    if any(a[0] == "is_grasped" for a in s.state) or s.held is not None:
-        return "a cube is in the gripper: no scene on the table shows it"
+    if s.held_cube() is not None:
+        return ("a cube is in the gripper: the results kept no poses of the stop, or the cube "
+                "cannot be stood where it was held")  # fmt: skip
     if "resting on nothing" in s.kinds:
         return ("a cube rests on nothing (tilted, in a pile): no arrangement shows it, and the "
                 "results kept no poses of the stop")  # fmt: skip
@@ -269,10 +272,10 @@ def _verify(closures, refined, scenario, device, seed, planner, dt_ms, progress)
     from batchlfd.execute.practice import run_scenes
 
     names = scenario.cube_names
-    todo = [c for c in closures if c.status == "closed" and c.situation.scene(names) is not None]
+    todo = [c for c in closures if c.status == "closed" and c.situation.scene(scenario) is not None]
     if not todo:
         return closures
-    scenes = [_scene(c.situation, names) for c in todo]
+    scenes = [_scene(c.situation, scenario) for c in todo]
     report = (lambda d, t: progress("verify", d, t)) if progress else None
     reached = run_scenes(scenes, refined, names, scenario.edges_m, scenario.robot.base_m, device,
                          seed, VERIFY_WORLDS, planner, dt_ms=dt_ms, progress=report,

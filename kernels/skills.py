@@ -10,6 +10,11 @@ the same launch (after Newton's `examples/ik/example_ik_cube_stacking.py`).
 Phases per skill:
     PICK, UNSTACK:   APPROACH -> DESCEND -> CLOSE -> LIFT -> CLEAR -> DONE
     STACK, RELEASE:  MOVE -> PLACE -> OPEN -> RETRACT -> DONE
+    TAKE:            APPROACH -> DESCEND -> CLOSE -> LIFT -> DONE
+
+TAKE is no learned skill: it grasps cube_a where it lies and lifts it straight up, leaving it
+in the hand over its support. Practice sets up a scene with a cube in the gripper so
+(:mod:`batchlfd.execute.practice`).
 
 A skill FAILS only when the controller gives up: a waypoint beyond the arm's reach with
 a top-down hand, a bad cube index, a non-finite state, or a phase that overruns its
@@ -48,6 +53,7 @@ class SkillKind(IntEnum):
     RELEASE = 2
     STACK = 3
     UNSTACK = 4
+    TAKE = 5  # grasp and lift in place: a practice scene's set-up, not a learned skill
 
 
 class SkillStatus(IntEnum):
@@ -130,7 +136,7 @@ def start_skill_kernel(
     tool = wp.transform_multiply(body_q_in[world * bodies_per_world + hand_body], tcp_xform)
     skill_kind_out[world] = kind
     skill_status_out[world] = SkillStatus.RUNNING
-    if kind == SkillKind.PICK or kind == SkillKind.UNSTACK:
+    if kind == SkillKind.PICK or kind == SkillKind.UNSTACK or kind == SkillKind.TAKE:
         phase_out[world] = SkillPhase.APPROACH
     else:
         phase_out[world] = SkillPhase.MOVE
@@ -240,10 +246,12 @@ def checks_reach(phase: int) -> bool:
 
 
 @wp.func
-def next_phase(phase: int) -> int:
-    """The phase after `phase` (see the module docstring)."""
+def next_phase(phase: int, kind: int) -> int:
+    """The phase after `phase` of a skill of `kind` (see the module docstring)."""
     nxt = phase + 1
-    if phase == SkillPhase.LIFT:
+    if phase == SkillPhase.LIFT and kind == SkillKind.TAKE:
+        nxt = int(SkillPhase.DONE)
+    elif phase == SkillPhase.LIFT:
         nxt = int(SkillPhase.CLEAR)
     elif phase == SkillPhase.CLEAR or phase == SkillPhase.RETRACT:
         nxt = int(SkillPhase.DONE)
@@ -351,7 +359,7 @@ def skill_step_kernel(
 
     gripper_phase = phase == SkillPhase.CLOSE or phase == SkillPhase.OPEN
     if t >= duration and (gripper_phase or wp.length(tcp - target) < params.position_tolerance_m):
-        nxt = next_phase(phase)
+        nxt = next_phase(phase, kind)
         phase_out[world] = nxt
         phase_time_out[world] = 0.0
         start_pos_out[world] = target

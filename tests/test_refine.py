@@ -490,12 +490,13 @@ def test_a_wedged_cube_is_seen_resting_on_nothing_and_set_up_from_its_poses():
     goal = scenario_goal(scenario, "goal1")
     (s,) = from_results(results, scenario, lambda g: goal, lambda g: robot_init_state(scenario))
     assert s.arrangement is None  # no arrangement shows a wedged cube ...
-    pos, quat, observed = s.scene(scenario.cube_names)  # ... its observed poses do
+    pos, quat, observed = s.scene(scenario)  # ... its observed poses do
     assert observed and pos[2] == pytest.approx(WEDGED["blue"][:3]) and quat[2] == pytest.approx(WEDGED["blue"][3:])
     held = {**results}
     held["goals"]["goal1"]["error-handling"]["per_world"][0]["events"][1]["held"] = "blue"
     (s,) = from_results(held, scenario, lambda g: goal, lambda g: robot_init_state(scenario))
-    assert s.scene(scenario.cube_names) is None  # a scene on the table cannot show a held cube
+    assert s.held_cube() == "blue"
+    assert s.scene(scenario) is None  # blue cannot stand where it was held: green and yellow are there
 
 
 def test_only_where_a_cube_rests_on_nothing_does_practice_open_the_support_of_a_pick(schemas):
@@ -614,6 +615,48 @@ def test_a_stop_with_a_cube_in_the_gripper_is_not_requested(tmp_path, capsys):
                  "--worlds", "0", "-o", str(tmp_path / "o"), "--format", "json"]) == 0  # fmt: skip
     report = json.loads(capsys.readouterr().out)
     assert report["not_requested"] == ["dead-end-1"] and not (tmp_path / "o" / "requests.toml").exists()
+
+
+HELD_ABOVE = {"red": [0.45, -0.20, 0.025, 0, 0, 0, 1], "green": [0.50, 0.05, 0.025, 0, 0, 0, 1],
+              "blue": [0.45, -0.20, 0.11, 0, 0, 0, 1], "yellow": [0.40, 0.25, 0.025, 0, 0, 0, 1]}
+
+
+@pytest.mark.slow
+def test_practice_takes_a_held_cube_where_it_stood_and_closes_the_dead_end(schemas):
+    """A Stack that stopped short: blue in the gripper 1 cm above red. No demonstration
+    stacked a cube from above its target, so goal3 does not plan; practice stands blue on
+    red, takes it and lifts it there (TAKE), and from there the relaxed Stack succeeds."""
+    from batchlfd.kernels.evaluator import PredicateEvaluator
+    from batchlfd.learn.domain import build_domain
+    from batchlfd.plan.situations import from_results
+    from batchlfd.plan.solve import solve
+    from batchlfd.refine import refine
+    from batchlfd.symbols import atom_text, states_of
+
+    scenario = load_scenario("thesis")
+    names, blue = scenario.cube_names, scenario.cube_names.index("blue")
+    poses = np.array([HELD_ABOVE[c] for c in names])
+    ev = PredicateEvaluator(scenario.edges_m, scenario.robot.base_m, device="cpu")
+    tables = ev.evaluate(poses[None, :, :3], poses[None, :, 3:], poses[None, blue, :3] + [0, 0, 0.013],
+                         np.ones(1, np.int32), np.array([blue], np.int32))  # fmt: skip
+    state = states_of(tables, names)[0]
+    assert {k for k, _ in dead_end_situations(state, names)} == {"held above a cube"}
+    goal = scenario_goal(scenario, "goal3")
+    assert solve(build_domain(schemas), names, state, goal, planner="pyperplan").status == "unsolvable"
+    stop = {"kind": "stop", "outcome": "unsolvable", "poses": HELD_ABOVE, "held": "blue"}
+    plan = {"kind": "plan", "status": "unsolvable", "plan": [], "state": sorted(map(atom_text, state))}
+    results = {"goals": {"goal3": {"error-handling": {"per_world": [
+        {"world": 3, "outcome": "unsolvable", "events": [plan, stop]}]}}}}
+    (s,) = from_results(results, scenario, lambda g: goal, lambda g: robot_init_state(scenario))
+    pos, quat, observed = s.scene(scenario)  # blue stands upright on red, centred
+    assert observed and pos[blue] == pytest.approx([0.45, -0.20, 0.075]) and quat[blue] == pytest.approx([0, 0, 0, 1])
+    res = refine(schemas, scenario, results, settings=PracticeSettings())
+    (closure,) = res.closures
+    stacks = [t for t in res.trials if t.text() == "stack(blue, red)" and ("is_grasped", ("blue",)) in t.before
+              and ("is_above", ("blue", "red")) in t.before]  # fmt: skip
+    assert sum(t.ok for t in stacks) >= PracticeSettings().min_successes
+    assert closure.status == "closed" and closure.reached == closure.runs > 0, closure
+    assert solve(build_domain(res.schemas), names, state, goal, planner="pyperplan").status == "solved"
 
 
 def refine_errors_on_a_stop(tmp_path, capsys, poses):

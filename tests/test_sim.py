@@ -474,6 +474,19 @@ def test_pick_beside_a_tower_leaves_the_tower_standing(worlds: ArmWorlds):
     assert moved < 0.005, f"the tower moved {moved * 1e3:.1f} mm"
 
 
+def test_take_grasps_a_cube_and_lifts_it_straight_up_over_where_it_stood(worlds: ArmWorlds):
+    """TAKE (a practice scene's set-up) ends after the lift: the cube in the hand, straight
+    above where it stood, not carried away as by a Pick."""
+    pos, quat = scene(2)
+    worlds.reset(pos, quat)
+    assert (run_skill(worlds, SkillKind.TAKE, RED) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert obs.held.tolist() == [RED, RED]
+    xy = np.linalg.norm(obs.cube_pos_m[:, RED, :2] - pos[:, RED, :2], axis=1)
+    assert (xy < 0.01).all(), xy
+    assert (obs.cube_pos_m[:, RED, 2] > pos[:, RED, 2] + 0.05).all()
+
+
 def test_a_cube_against_another_on_the_closing_axis_is_taken_across_its_free_faces(worlds: ArmWorlds):
     """Red has green against its face towards the arm (the fingers' closing axis, square to
     red's faces and nearest the arm's azimuth): the hand turns a quarter turn and takes red

@@ -1,6 +1,7 @@
 """The robot's own trials: relaxed plans executed from dead-end scenes, in many worlds at once.
 
-Each scene (a dead end, set up in simulation) is tried in ``trials`` worlds, its cubes
+Each scene (a dead end, set up in simulation; one with a cube in the gripper has that cube
+taken and lifted where it stands first) is tried in ``trials`` worlds, its cubes
 jittered per world by up to ``PracticeSettings.jitter_m`` (a scene of observed poses, where
 cubes may lean on each other, is shifted as a whole). Every world plans with the relaxed
 actions (:func:`batchlfd.learn.practice.relaxed`; in a scene where a cube rests on nothing,
@@ -38,7 +39,10 @@ class Scene:
     poses in the robot's workspace frame, (n, 3) [m] and (n, 4) (x, y, z, w); whether they
     were observed (not realised from an arrangement), and the observed state of the dead
     end, where known: where a cube rests on nothing in it, practice leaves the support
-    preconditions open (:func:`batchlfd.learn.practice.relaxed`)."""
+    preconditions open (:func:`batchlfd.learn.practice.relaxed`). ``held``: the index of
+    a cube the dead end had in the gripper; the scene stands it on what it was held over,
+    and each world takes it there and lifts it straight up (``SkillKind.TAKE``) before the
+    trials begin."""
 
     name: str
     goal: frozenset[Atom]
@@ -46,6 +50,7 @@ class Scene:
     cube_quat_xyzw: np.ndarray
     observed: bool = False  # poses seen at a dead end (cubes may lean): jittered as a whole
     state: State | None = None
+    held: int | None = None
 
 
 def practise(
@@ -109,6 +114,16 @@ def opened(
     return tuple(out)
 
 
+def _take_in_place(sim, cube: np.ndarray, max_steps: int) -> None:
+    """Every world takes its cube `cube[w]` where it lies and lifts it straight up (TAKE):
+    a scene that begins with that cube in the gripper, over what it stood on."""
+    from batchlfd.kernels.skills import SkillKind
+
+    w = sim.world_count
+    sim.command(np.full(w, int(SkillKind.TAKE)), cube, np.zeros(w, np.int32), np.zeros((w, 2)))
+    sim.run(max_steps, until="all")
+
+
 def run_scenes(
     scenes: Sequence[Scene],
     schemas: Sequence[ActionSchema],
@@ -149,23 +164,30 @@ def _run(scenes, domains, domain_of, cube_names, edges, base_m, device, seed, pe
     if not scenes or per_scene < 1:
         return reached
     by_goal: dict[tuple, list[int]] = {}
-    for k, sc in enumerate(scenes):
-        by_goal.setdefault((sc.goal, domain_of[k]), []).append(k)
+    for k, sc in enumerate(scenes):  # a scene with a cube in the gripper is set up apart
+        by_goal.setdefault((sc.goal, domain_of[k], sc.held is not None), []).append(k)
     largest = max(len(v) for v in by_goal.values()) * per_scene
     slots = min(largest, max_worlds or largest)
     config = SimConfig.with_step(dt_ms / 1e3, robot=robot)
     sim = ArmWorlds(edges, slots, device=device, config=config)
     evaluator = PredicateEvaluator(edges, base_m, device=device)
-    # Every world of the simulation runs a trial: a goal with fewer trials than worlds gets a
-    # few more of its scenes'.
-    total = sum(max(len(ks) * per_scene, slots) for ks in by_goal.values())
+    steps_per_action = round(ACTION_BUDGET_S / config.dt_s)
+
+    def count_of(ks: list[int], held: bool) -> int:
+        """Trials of a group: every world of the simulation runs one (a goal with fewer
+        trials than worlds gets a few more of its scenes'); a group set up with a cube in
+        the gripper runs in whole batches, as the set-up cannot follow a refill."""
+        n = max(len(ks) * per_scene, slots)
+        return -(-n // slots) * slots if held else n
+
+    total = sum(count_of(ks, held) for (_g, _d, held), ks in by_goal.items())
     done_before = 0
     planners = {d: Planner(build_domain(list(domains[d])), cube_names, planner)
                 for d in sorted(set(domain_of))}  # fmt: skip
     try:
-        for (goal, d), ks in by_goal.items():
+        for (goal, d, held), ks in by_goal.items():
             schemas, plan = domains[d], planners[d]
-            count = max(len(ks) * per_scene, slots)
+            count = count_of(ks, held)
             scene_of = np.array(ks)[np.arange(count) // per_scene % len(ks)]
             pos = np.stack([scenes[k].cube_pos_m for k in scene_of]).astype(np.float64)
             quat = np.stack([scenes[k].cube_quat_xyzw for k in scene_of]).astype(np.float64)
@@ -174,28 +196,33 @@ def _run(scenes, domains, domain_of, cube_names, edges, base_m, device, seed, pe
             whole = np.array([scenes[k].observed for k in scene_of])
             shift[whole] = shift[whole][:, :1]  # an observed scene moves as one
             pos[:, :, :2] += shift
-            sim.reset(pos[:slots], quat[:slots])
-            on_transition = None
-            if record is not None:
-                on_transition = lambda t, scene_of=scene_of: record(int(scene_of[t.rollout]), t)  # noqa: E731
-            first = None
-            if openings is not None and any(openings[k] for k in ks):
-                def first(r, scene_of=scene_of):
-                    ways = openings[int(scene_of[r])]
-                    return ways[r % per_scene % len(ways)] if ways else None
-            ex = BatchExecutor(
-                sim, plan, schemas, evaluator, None, error_handling=True,
-                max_replans=PRACTICE_MAX_REPLANS, max_actions=PRACTICE_MAX_ACTIONS,
-                steps_per_action=round(ACTION_BUDGET_S / config.dt_s),
-                settle_steps=round(SETTLE_S / config.dt_s), on_transition=on_transition,
-                openings=first,
-            )  # fmt: skip
-            report = None
-            if progress is not None:
-                report = lambda d, _t, base=done_before: progress(base + d, total)  # noqa: E731
-            logs = ex.run(goal, progress=report, starts=(pos, quat) if count > slots else None)
-            for r, log in enumerate(logs):
-                reached[scenes[int(scene_of[r])].name].append(bool(log.success))
+            batches = [np.arange(b, b + slots) for b in range(0, count, slots)] if held else [np.arange(count)]
+            for rows in batches:
+                sim.reset(pos[rows[:slots]], quat[rows[:slots]])
+                if held:
+                    _take_in_place(sim, np.array([scenes[k].held for k in scene_of[rows]]), steps_per_action)
+                on_transition = None
+                if record is not None:
+                    on_transition = lambda t, of=scene_of[rows]: record(int(of[t.rollout]), t)  # noqa: E731
+                first = None
+                if openings is not None and any(openings[k] for k in ks):
+                    def first(r, rows=rows, of=scene_of[rows]):
+                        ways = openings[int(of[r])]
+                        return ways[int(rows[r]) % per_scene % len(ways)] if ways else None
+                ex = BatchExecutor(
+                    sim, plan, schemas, evaluator, None, error_handling=True,
+                    max_replans=PRACTICE_MAX_REPLANS, max_actions=PRACTICE_MAX_ACTIONS,
+                    steps_per_action=steps_per_action,
+                    settle_steps=round(SETTLE_S / config.dt_s), on_transition=on_transition,
+                    openings=first,
+                )  # fmt: skip
+                report = None
+                if progress is not None:
+                    report = lambda d, _t, base=done_before + int(rows[0]): progress(base + d, total)  # noqa: E731
+                starts = (pos[rows], quat[rows]) if len(rows) > slots else None
+                logs = ex.run(goal, progress=report, starts=starts)
+                for r, log in enumerate(logs):
+                    reached[scenes[int(scene_of[rows[r]])].name].append(bool(log.success))
             done_before += count
     finally:
         for p in planners.values():

@@ -11,8 +11,9 @@ arrangement realised from the observed state alone (:func:`realise`: towers from
 support relations, towers whose cubes touch side by side placed against each other), kept
 only when the predicates find the state it was made from. A state with a cube in the hand or
 resting on nothing has no arrangement; where the results kept the true poses of the stop
-(``poses``), the scene is those poses (a cube wedged or leaning stays so), unless a cube is
-in the gripper: a scene on the table cannot show that.
+(``poses``), the scene is those poses (a cube wedged or leaning stays so); a cube that was
+in the gripper stands upright on what it was held over (:func:`held_set_down`), and practice
+takes it there before the trials (:mod:`batchlfd.execute.practice`).
 
 A request for a demonstration (:mod:`batchlfd.plan.requests`) starts from the same scene:
 the arrangement, or the observed poses written as cubes given by their poses
@@ -67,20 +68,31 @@ class Situation:
         reach it does not have); None when neither shows it."""
         if self.arrangement is not None:
             return self.arrangement
-        if self.poses is None or self.held is not None or "out of reach" in self.kinds:
+        if self.poses is None or self.held_cube() is not None or "out of reach" in self.kinds:
             return None
         return observed_scene(self.poses[0], self.poses[1], scenario)
 
-    def scene(self, cube_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, bool] | None:
-        """Cube positions and orientations to practise in, and whether they were observed
-        (not arranged); None when no scene shows the situation (module docstring)."""
-        if self.arrangement is not None:
-            names = tuple(cube_names)
-            return self.arrangement.positions(names), self.arrangement.quats(names), False
-        if self.poses is not None and self.held is None:
-            return self.poses[0], self.poses[1], True
-        return None
+    def held_cube(self) -> str | None:
+        """The cube in the gripper at the dead end: the stop's, or the observed state's."""
+        if self.held is not None:
+            return self.held
+        return next((a[1][0] for a in sorted(self.state) if a[0] == "is_grasped"), None)
 
+    def scene(self, scenario: Scenario) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """Cube positions and orientations to practise in, and whether they were observed
+        (not arranged); None when no scene shows the situation (module docstring). A cube
+        held at the dead end stands, upright, on the cube it was held over (or on the table
+        below it): practice takes it from there (:func:`held_set_down`)."""
+        names = scenario.cube_names
+        if self.arrangement is not None:
+            return self.arrangement.positions(names), self.arrangement.quats(names), False
+        if self.poses is None:
+            return None
+        held = self.held_cube()
+        if held is None:
+            return self.poses[0], self.poses[1], True
+        down = held_set_down(self.poses[0], self.poses[1], scenario, held, self.state)
+        return None if down is None else (*down, True)
 
 _ATOM = re.compile(r"^([a-z_]+)\(([^()]*)\)$")
 
@@ -247,6 +259,33 @@ def realise(state: State, scenario: Scenario) -> Arrangement | None:
 # A cube whose lowest corner is this close to a cube's top face, its centre over that face,
 # is lifted from that cube; otherwise from the table.
 LIFTED_FROM_M = 0.005
+
+
+def held_set_down(
+    pos_m: np.ndarray, quat_xyzw: np.ndarray, scenario: Scenario, held: str, state: State
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The observed poses with the held cube stood upright (its yaw kept) on the highest
+    cube the state sees it above, centred, or on the table below it; None where it would
+    overlap another cube there."""
+    from batchlfd.reference import aabb_half_extent
+    from batchlfd.scene import boxes_overlap, upright
+
+    names, edges = scenario.cube_names, scenario.edges_m
+    h = names.index(held)
+    half_z = aabb_half_extent(np.asarray(quat_xyzw, np.float32), (edges / 2).astype(np.float32))[:, 2]
+    under = [names.index(d) for d in names if ("is_above", (held, d)) in state]
+    pos, quat = np.array(pos_m, np.float64), np.array(quat_xyzw, np.float64)
+    quat[h] = upright(quat[h])
+    if under:
+        b = max(under, key=lambda j: pos[j][2] + half_z[j])
+        pos[h] = [pos[b][0], pos[b][1], pos[b][2] + half_z[b] + edges[h] / 2]
+    else:
+        pos[h][2] = edges[h] / 2
+    shrink = 0.001  # contact, not overlap
+    if any(j != h and boxes_overlap(pos[h], quat[h], edges[h] / 2 - shrink, pos[j], quat[j], edges[j] / 2 - shrink)
+           for j in range(len(names))):  # fmt: skip
+        return None
+    return pos, quat
 
 
 def observed_scene(pos_m: np.ndarray, quat_xyzw: np.ndarray, scenario: Scenario) -> Arrangement | None:
