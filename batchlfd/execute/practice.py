@@ -114,14 +114,16 @@ def opened(
     return tuple(out)
 
 
-def _take_in_place(sim, cube: np.ndarray, max_steps: int) -> None:
+def _take_in_place(sim, cube: np.ndarray, max_steps: int) -> np.ndarray:
     """Every world takes its cube `cube[w]` where it lies and lifts it straight up (TAKE):
-    a scene that begins with that cube in the gripper, over what it stood on."""
-    from batchlfd.kernels.skills import SkillKind
+    a scene that begins with that cube in the gripper, over what it stood on. Returns the
+    worlds (W,) bool where it did: the skill done, that cube in the hand."""
+    from batchlfd.kernels.skills import SkillKind, SkillStatus
 
     w = sim.world_count
     sim.command(np.full(w, int(SkillKind.TAKE)), cube, np.zeros(w, np.int32), np.zeros((w, 2)))
-    sim.run(max_steps, until="all")
+    status = sim.run(max_steps, until="all")
+    return (status == SkillStatus.DONE) & (sim.observe().held == cube)
 
 
 def run_scenes(
@@ -199,11 +201,17 @@ def _run(scenes, domains, domain_of, cube_names, edges, base_m, device, seed, pe
             batches = [np.arange(b, b + slots) for b in range(0, count, slots)] if held else [np.arange(count)]
             for rows in batches:
                 sim.reset(pos[rows[:slots]], quat[rows[:slots]])
+                # A world whose set-up did not leave the cube in the hand runs on, but its
+                # trials and its run are not the scene's: they began from another state.
+                set_up = np.ones(len(rows), bool)
                 if held:
-                    _take_in_place(sim, np.array([scenes[k].held for k in scene_of[rows]]), steps_per_action)
+                    set_up = _take_in_place(sim, np.array([scenes[k].held for k in scene_of[rows]]),
+                                            steps_per_action)  # fmt: skip
                 on_transition = None
                 if record is not None:
-                    on_transition = lambda t, of=scene_of[rows]: record(int(of[t.rollout]), t)  # noqa: E731
+                    def on_transition(t, of=scene_of[rows], ok=set_up):
+                        if ok[t.rollout]:
+                            record(int(of[t.rollout]), t)
                 first = None
                 if openings is not None and any(openings[k] for k in ks):
                     def first(r, rows=rows, of=scene_of[rows]):
@@ -222,7 +230,8 @@ def _run(scenes, domains, domain_of, cube_names, edges, base_m, device, seed, pe
                 starts = (pos[rows], quat[rows]) if len(rows) > slots else None
                 logs = ex.run(goal, progress=report, starts=starts)
                 for r, log in enumerate(logs):
-                    reached[scenes[int(scene_of[rows[r]])].name].append(bool(log.success))
+                    if set_up[r]:
+                        reached[scenes[int(scene_of[rows[r]])].name].append(bool(log.success))
             done_before += count
     finally:
         for p in planners.values():

@@ -264,11 +264,11 @@ LIFTED_FROM_M = 0.005
 def held_set_down(
     pos_m: np.ndarray, quat_xyzw: np.ndarray, scenario: Scenario, held: str, state: State
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """The observed poses with the held cube stood upright (its yaw kept) on the highest
-    cube the state sees it above, centred, or on the table below it; None where it would
-    overlap another cube there."""
+    """The observed poses with the held cube stood upright (its turn about z kept) on the
+    highest cube the state sees it above, centred, or on the table below it; None where that
+    cube is tilted or the held one would overlap another cube there."""
     from batchlfd.reference import aabb_half_extent
-    from batchlfd.scene import boxes_overlap, upright
+    from batchlfd.scene import boxes_overlap, is_tilted, upright
 
     names, edges = scenario.cube_names, scenario.edges_m
     h = names.index(held)
@@ -278,6 +278,8 @@ def held_set_down(
     quat[h] = upright(quat[h])
     if under:
         b = max(under, key=lambda j: pos[j][2] + half_z[j])
+        if is_tilted(quat[b]):
+            return None  # it would stand on an edge, and fall
         pos[h] = [pos[b][0], pos[b][1], pos[b][2] + half_z[b] + edges[h] / 2]
     else:
         pos[h][2] = edges[h] / 2

@@ -314,7 +314,8 @@ class ArmWorlds(FrameStepping):
         """Start one skill per world: kind (W,) SkillKind, cube_a / cube_b (W,) cube indices,
         place_xy_m (W, 2) table target of RELEASE [m]. PICK cube_a from the table, UNSTACK
         cube_a from cube_b, STACK the held cube_a onto cube_b, RELEASE the held cube_a on the
-        table at place_xy_m. Worlds with kind NONE are left as they are: a running skill goes
+        table at place_xy_m, TAKE cube_a where it lies and lift it straight up (a practice
+        scene's set-up). Worlds with kind NONE are left as they are: a running skill goes
         on, an idle, done or failed world holds its pose."""
         w = self.world_count
         kind = np.asarray(kind, dtype=np.int32)
