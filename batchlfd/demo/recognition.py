@@ -36,7 +36,7 @@ Each decision keeps a margin (0: on its threshold, 1: far from it); those below
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -245,6 +245,8 @@ class _Recogniser:
         if self.t[g0] - self.t[0] < self.th.debounce_s - 1e-9:
             return False  # too soon after the recording began to say
         before = np.flatnonzero((self.t < self.t[g0]) & (self.t >= self.t[g0] - self.th.debounce_s))
+        if len(before) == 0:  # frames farther apart than the debounce time
+            before = np.array([g0 - 1])
         p = self.demo.cube_pos_m[before, c]
         moved = float(np.linalg.norm(p - p[-1], axis=1).max())
         return moved <= self.th.contact_tol_m and bool(np.all(self.held[before] != c))
@@ -253,14 +255,15 @@ class _Recogniser:
         """Whether cube c touches a cube or rests on the table, per frame."""
         return self.cond.in_touch[frames, c].any(axis=1) | self.cond.on_table[frames, c]
 
-    def support_decision(self, c: int, f: int, when: str, props_ok: bool = False) -> str | None:
-        """The surface cube c rests on at frame f (None: mid-air), the decision kept; with
-        `props_ok`, a cube on no surface that touches cubes is propped against them
-        (``PROPPED``)."""
+    def support_decision(self, c: int, f: int, when: str,
+                         props_ok: Callable[[], bool] | None = None) -> str | None:  # fmt: skip
+        """The surface cube c rests on at frame f (None: mid-air), the decision kept; where
+        `props_ok()` says so, a cube on no surface that touches cubes is propped against
+        them (``PROPPED``)."""
         surface = self.rests_on(c, f)
         gap, tol = self.gap_m(c, f, surface), self.th.rest_gap_m
         name = self.names[c]
-        if surface is None and props_ok and (props := self.props(c, f)):
+        if surface is None and props_ok is not None and (props := self.props(c, f)) and props_ok():
             p, h = self.demo.cube_pos_m[f], self.half[f]
             box_gap = min(float((np.abs(p[k] - p[c]) - (h[k] + h[c])).max()) for k in props)
             margin = (tol - box_gap) / (2 * tol)
@@ -368,7 +371,8 @@ class _Recogniser:
     def grasp(self, start: int, g0: int, g1: int, c: int, next_grasp: int) -> int:
         """One grasp of cube c over frames [g0, g1]; returns the first unexplained frame."""
         frames, name = self.demo.frame_count, self.names[c]
-        src = self.support_decision(c, max(g0 - 1, 0), "is grasped", props_ok=self.at_rest_before(c, g0))
+        src = self.support_decision(c, max(g0 - 1, 0), "is grasped",
+                                    props_ok=lambda: self.at_rest_before(c, g0))  # fmt: skip
         self.phase[g0 : g1 + 1] = Phase.TAKING
         if src is None:
             self.stretches.append(Stretch(start, g0, f"{name} was grasped in mid-air"))
