@@ -204,8 +204,12 @@ def is_tilted(q) -> bool:
     return 2.0 * math.asin(min(1.0, math.hypot(float(q[0]), float(q[1])))) > TILT_RAD
 
 
+# A cube this close to another touches it for leaning: it leans on it, or is propped by it.
+LEANS_ON_M = 0.003
+
+
 def leaning_on(pos_m: np.ndarray, quat_xyzw: np.ndarray, half_m: np.ndarray, i: int,
-               within_m: float) -> list[int]:  # fmt: skip
+               within_m: float = LEANS_ON_M) -> list[int]:  # fmt: skip
     """The tilted cubes standing on the table by an edge (lowest corner within `within_m`
     of it) that touch cube ``i`` (within ``within_m``): they lean on it, and fall flat once
     it is taken away."""

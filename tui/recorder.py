@@ -24,7 +24,6 @@ MOVE_FRAMES = 3  # frames per key press move
 VERTICAL_FRAMES = 6  # frames to descend or rise
 PAUSE_FRAMES = 6  # frames of stillness after closing or opening (> the 0.1 s debounce)
 CLEARANCE_M = 0.15  # the hand hovers this far above the highest other cube top
-LEANS_ON_M = 0.003  # a tilted cube this close to the grabbed one leaned on it
 
 
 class Recorder:
@@ -111,7 +110,7 @@ class Recorder:
             self.held = i
             self._hold(PAUSE_FRAMES)
             half = self.edges_m / 2
-            for j in leaning_on(self.cube_pos_m, self.cube_quat_xyzw, half, i, LEANS_ON_M):
+            for j in leaning_on(self.cube_pos_m, self.cube_quat_xyzw, half, i):
                 self.cube_pos_m[j, 2] = half[j]  # its prop taken away, it falls flat
                 self.cube_quat_xyzw[j] = upright(self.cube_quat_xyzw[j])
             self.cube_quat_xyzw[i] = upright(self.cube_quat_xyzw[i])

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from batchlfd.demo.synth_motion import UPRIGHT, Recorder, slerp, smoothstep5
-from batchlfd.demo.synth_plan import LEANS_ON_M, Move
+from batchlfd.demo.synth_plan import Move
 from batchlfd.reference import HELD_NONE
 from batchlfd.scene import TABLE, leaning_on, quat_mul, yaw_quat
 
@@ -71,9 +71,9 @@ def take(rec: Recorder, m: Move, grasp: np.ndarray) -> tuple[int, float]:
 
 
 def _leaning_on(rec: Recorder, i: int) -> list[int]:
-    """The tilted cubes on the table that lean on cube ``i`` (touch it within ``LEANS_ON_M``)."""
+    """The tilted cubes on the table that lean on cube ``i`` (touch it within ``scene.LEANS_ON_M``)."""
     q = quat_mul(np.array([yaw_quat(y) for y in rec.yaw]), rec.tilt)
-    return [j for j in leaning_on(rec.pos, q, rec.half, i, LEANS_ON_M) if rec.support[rec.names[j]] == TABLE]
+    return [j for j in leaning_on(rec.pos, q, rec.half, i) if rec.support[rec.names[j]] == TABLE]
 
 
 def _fall_flat(rec: Recorder, j: int) -> None:

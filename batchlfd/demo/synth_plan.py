@@ -17,12 +17,19 @@ import numpy as np
 from batchlfd.demo.synth_placement import FREE_SPOT_GAP_M, free_spot
 from batchlfd.errors import ScenarioError
 from batchlfd.scenario import BESIDE_GAP_M, MIN_GAP_M
-from batchlfd.scene import BESIDE_SIDES, TABLE, Arrangement, Scenario, boxes_overlap, lowest_z
+from batchlfd.scene import (
+    BESIDE_SIDES,
+    LEANS_ON_M,
+    TABLE,
+    Arrangement,
+    Scenario,
+    boxes_overlap,
+    lowest_z,
+)
 
 # A cube given by its pose whose lowest corner is this far above the table, on no cube, is
 # propped up by the cubes it touches (within LEANS_ON_M): they are not clear until it moves.
 PROPPED_M = 0.003
-LEANS_ON_M = 0.003
 
 
 @dataclass(frozen=True)
