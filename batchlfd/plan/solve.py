@@ -232,7 +232,7 @@ def _deadline(timeout_s: float):
 
     previous = signal.signal(signal.SIGALRM, expire)
     try:
-        signal.setitimer(signal.ITIMER_REAL, timeout_s)
+        signal.setitimer(signal.ITIMER_REAL, timeout_s, 0.05)  # again every 50 ms: one swallowed (a __del__, a broad except) is not the last
         yield
     finally:
         try:
