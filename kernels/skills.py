@@ -12,8 +12,9 @@ Phases per skill:
     STACK, RELEASE:  MOVE -> PLACE -> OPEN -> RETRACT -> DONE
     TAKE:            APPROACH -> DESCEND -> CLOSE -> LIFT -> DONE
 
-TAKE is no learned skill: it grasps cube_a where it lies and lifts it straight up, leaving it
-in the hand over its support. Practice sets up a scene with a cube in the gripper so
+TAKE is no learned skill: it grasps cube_a where it lies and lifts it straight up (to the lift
+height, and at least the approach height over where it was grasped), leaving it in the hand
+over its support. Practice sets up a scene with a cube in the gripper so
 (:mod:`batchlfd.execute.practice`).
 
 A skill FAILS only when the controller gives up: a waypoint beyond the arm's reach with
@@ -151,6 +152,7 @@ def start_skill_kernel(
 @wp.func
 def phase_target(
     phase: int,
+    kind: int,
     p: SkillParams,
     body_q: wp.array[wp.transform],
     first_cube: int,
@@ -170,7 +172,10 @@ def phase_target(
     """The TCP waypoint [m] and hand orientation of `phase`; Close and Open stay at the pose
     the phase began with (`start_pos`, `start_rot`). `place` is where the held cube's centre
     goes (`place_pose`) and `offset` its centre seen from the TCP (`held_offset`); `q1`, `q6`
-    the IK's base-yaw and flange joints [rad] (the grasp keeps the flange joint unwound)."""
+    the IK's base-yaw and flange joints [rad] (the grasp keeps the flange joint unwound).
+    TAKE lifts its cube by at least `approach_height_m` over where it was grasped, so it
+    clears what it stood on however high (the lift height is the learned skills' carry
+    height, below the top of a tower of four 5 cm cubes)."""
     target = start_pos
     target_rot = start_rot
     if phase == SkillPhase.APPROACH:
@@ -184,7 +189,10 @@ def phase_target(
     elif phase == SkillPhase.DESCEND:
         target = pos_a + wp.vec3(0.0, 0.0, p.grasp_depth_m)
     elif phase == SkillPhase.LIFT:
-        target = wp.vec3(start_pos[0], start_pos[1], wp.max(p.lift_height_m, start_pos[2]))
+        floor = start_pos[2]
+        if kind == SkillKind.TAKE:
+            floor = start_pos[2] + p.approach_height_m
+        target = wp.vec3(start_pos[0], start_pos[1], wp.max(p.lift_height_m, floor))
     elif phase == SkillPhase.CLEAR:
         # The learned Pick/Unstack end with the cube clear of everything (touching nothing,
         # above nothing): carry it to a spot outside the cube area, at lift height.
@@ -340,7 +348,7 @@ def skill_step_kernel(
             wp.transform_get_rotation(tool), start_rot, place_xy_in[world], place_offset_in[world],
         )  # fmt: skip
     target, target_rot = phase_target(
-        phase, params, body_q_in, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a,
+        phase, kind, params, body_q_in, first_cube, cube_count, cube_edge_m, a, pos_a, yaw_a,
         place, place_rot, offset, start_pos, start_rot, ik_q_in[world, params.yaw_coord],
         ik_q_in[world, params.flange_coord],
     )  # fmt: skip

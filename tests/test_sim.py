@@ -487,6 +487,25 @@ def test_take_grasps_a_cube_and_lifts_it_straight_up_over_where_it_stood(worlds:
     assert (obs.cube_pos_m[:, RED, 2] > pos[:, RED, 2] + 0.05).all()
 
 
+def test_take_lifts_the_top_cube_of_a_tower_clear_of_it(worlds: ArmWorlds):
+    """The top cube of a four-cube tower stands above the lift height's reach (its centre
+    at 0.175 m, the lift height 0.2 m): TAKE still lifts it by the approach height, clear of
+    the tower, which stays standing."""
+    pos, quat = scene(2)
+    for level, cube in enumerate((RED, BLUE, GREEN, YELLOW)):
+        pos[:, cube] = [TABLE_POS_M[RED, 0], TABLE_POS_M[RED, 1], 0.5 * EDGE_M + EDGE_M * level]
+    worlds.reset(pos, quat)
+    worlds.run(round(0.5 / worlds.config.dt_s), until="steps")
+    before = worlds.observe().cube_pos_m
+    assert (run_skill(worlds, SkillKind.TAKE, YELLOW) == SkillStatus.DONE).all()
+    obs = worlds.observe()
+    assert obs.held.tolist() == [YELLOW, YELLOW]
+    lift = obs.cube_pos_m[:, YELLOW, 2] - before[:, YELLOW, 2]
+    assert (lift > worlds.config.approach_height_m - 0.01).all(), lift
+    moved = np.linalg.norm(obs.cube_pos_m[:, [RED, BLUE, GREEN]] - before[:, [RED, BLUE, GREEN]], axis=2)
+    assert moved.max() < 0.005, f"the tower moved {moved.max() * 1e3:.1f} mm"
+
+
 def test_a_cube_against_another_on_the_closing_axis_is_taken_across_its_free_faces(worlds: ArmWorlds):
     """Red has green against its face towards the arm (the fingers' closing axis, square to
     red's faces and nearest the arm's azimuth): the hand turns a quarter turn and takes red
