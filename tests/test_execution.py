@@ -482,6 +482,36 @@ def test_a_newton_world_that_steps_while_the_host_decides_takes_the_same_actions
     assert ArmWorlds(scenario.edges_m, 1).decides_while_stepping is False  # CPU default
 
 
+@pytest.mark.slow
+def test_a_newton_world_that_plans_while_stepping_reaches_the_goal_with_the_same_actions():
+    """`SimConfig.plan_while_stepping` (on CUDA by default) with pyperplan in two worker
+    processes, here on MuJoCo C: the world holds still while its calls run and reaches goal2
+    with the actions of a world whose rounds wait for them, each call counted once."""
+    from batchlfd.execute.sim.perturbations import PerturbationSpec
+    from batchlfd.execute.sim.worlds import ArmWorlds, SimConfig
+    from batchlfd.execute.stats import run_goal
+
+    scenario = load_scenario("thesis")
+    schemas = learn_from_files(DEMOS)[0].schemas
+    runs = {}
+    for plans in (False, True):
+        planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=2)
+        config = SimConfig(decide_while_stepping=1, plan_while_stepping=int(plans))
+        sim = ArmWorlds(scenario.edges_m, 1, config=config)
+        assert sim.plans_while_stepping is plans
+        res = run_goal(scenario, "goal2", schemas, 1, PerturbationSpec(), 0, "cpu", 5, planner,
+                       sim_worlds=sim, modes=("error-handling",))["error-handling"]  # fmt: skip
+        assert res.successes == 1
+        runs[plans] = (res.logs[0], planner.calls)
+        planner.close()
+    actions = {k: [e["action"] for e in log.events if e["kind"] == "action"] for k, (log, _) in runs.items()}
+    assert actions[True] == actions[False] and actions[True]
+    assert runs[True][1] == runs[False][1] == 1  # goal2 from the start: one call
+    # The call outlasts a control frame here: the world waits whole frames for it.
+    waited = runs[True][0].steps - runs[False][0].steps
+    assert waited >= 0 and waited % SimConfig().substeps == 0
+
+
 def test_events_are_reported_as_they_happen(setup):
     scenario, schemas, planner, evaluator = setup
     seen = []

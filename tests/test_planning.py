@@ -176,6 +176,38 @@ def test_plan_many_in_worker_processes_matches_planning_in_turn(schemas, scenari
     two.close()
 
 
+def test_requests_go_to_the_workers_without_waiting_and_collect_takes_their_answers(schemas, scenario):
+    """`request` (an executor planning while its worlds step) answers from the cache at
+    once and sends the other states to the workers, each once; `collect` takes their
+    answers in, and they are the plans `plan` gives, counted as one call each."""
+    domain = build_domain(schemas)
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    other = init - {sorted(init)[0]}
+    one = Planner(domain, scenario.cube_names, "pyperplan", workers=1)
+    two = Planner(domain, scenario.cube_names, "pyperplan", workers=2)
+    want = [one.plan(i, goal) for i in (init, other)]
+    assert two.request([init, init, other], goal) == [None, None, None]
+    assert two.asked == 2 and two.calls == 0
+    assert two.request([init], goal) == [None] and two.asked == 2  # asked once
+    two.collect()  # no waiting: what has come in, maybe nothing
+    two.collect(until=lambda: False)  # waits while calls are open
+    assert two.asked == 0 and two.calls == 2
+    got = two.request([init, other, init], goal)
+    assert [(o.status, o.plan, o.reason) for o in got] == [
+        (o.status, o.plan, o.reason) for o in (*want, want[0])
+    ]
+    # The first to take an answer took its call; a repeat is a cache hit.
+    assert [o.cached for o in got] == [False, False, True] and two.cache.hits == 1
+    # A round's `plan_many` still plans while requests are open, and leaves their answers.
+    third = init - {sorted(init)[1]}
+    assert two.request([third], goal) == [None]
+    assert two.plan_many([init - {sorted(init)[2]}, other], goal)[1].cached
+    two.collect(until=lambda: False)
+    assert two.request([third], goal)[0].status == one.plan(third, goal).status
+    two.close()
+
+
 def test_a_worker_that_dies_at_start_is_reported_with_the_last_line_it_printed(
     schemas, scenario, tmp_path, monkeypatch
 ):

@@ -189,6 +189,14 @@ def test_the_status_read_period_is_a_run_parameter_above_one_frame():
     assert (config.decides_while_stepping(cuda=False), config.decides_while_stepping(cuda=True)) == (False, True)
     assert "decide_while_stepping" not in run_parameters(**common, decide_while_stepping=False)
     assert run_parameters(**common, decide_while_stepping=True)["decide_while_stepping"] is True
+    # ... and a world waits on its own planner call while the others step (never without
+    # deciding while stepping).
+    assert (config.plans_while_stepping(cuda=False), config.plans_while_stepping(cuda=True)) == (False, True)
+    assert not SimConfig(plan_while_stepping=1).plans_while_stepping(cuda=False)
+    assert not SimConfig(plan_while_stepping=0).plans_while_stepping(cuda=True)
+    assert SimConfig(decide_while_stepping=1, plan_while_stepping=1).plans_while_stepping(cuda=False)
+    assert "plan_while_stepping" not in run_parameters(**common, plan_while_stepping=False)
+    assert run_parameters(**common, plan_while_stepping=True)["plan_while_stepping"] is True
 
 
 def test_the_cli_refuses_to_resume_another_runs_directory_with_one_line(tmp_path, capsys):
@@ -360,17 +368,61 @@ def setup():
     return scenario, schemas, planner, PredicateEvaluator(scenario.edges_m)
 
 
-def rollouts(setup, slots, first, count, period=None, stepping=False):
+class PlanningSteppingRolloutWorlds(SteppingRolloutWorlds):
+    """`SteppingRolloutWorlds` whose executor lets a world wait on its planner call while
+    the others step (`SimConfig.plan_while_stepping`)."""
+
+    plans_while_stepping = True
+
+
+class LatePlanner:
+    """A planner whose calls come in `delay` collects after they were asked (0: at the
+    first), as worker processes slower than a status period would answer."""
+
+    workers = 2
+
+    def __init__(self, planner, delay):
+        self.inner, self.delay = planner, delay
+        self.open, self.answered, self.asked = {}, set(), []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def request(self, states, goal):
+        goal, outs = frozenset(goal), []
+        for state in states:
+            key = (frozenset(state), goal)
+            if key in self.answered or goal <= key[0]:
+                outs.append(self.inner.plan(state, goal))
+                continue
+            if key not in self.open:
+                self.open[key] = self.delay
+                self.asked.append(key)
+            outs.append(None)
+        return outs
+
+    def collect(self, until=None):
+        for key, left in list(self.open.items()):
+            if left == 0:
+                del self.open[key]
+                self.answered.add(key)
+            else:
+                self.open[key] = left - 1
+
+
+def rollouts(setup, slots, first, count, period=None, stepping=False, planner=None):
     """(rollout, outcome, replans, actions, world-steps, events, its commands' steps since its
     start) of rollouts first..first+count-1 run on `slots` worlds, refilled; with `period`,
     worlds that read the skill status every `period` steps (and, `stepping`, step on while
-    the executor decides)."""
-    scenario, schemas, planner, evaluator = setup
+    the executor decides; `stepping="plans"`, while it plans too, with `planner`)."""
+    scenario, schemas, default_planner, evaluator = setup
+    planner = planner or default_planner
     durations = [100, 300, 170, 230, 90, 410]
     if period is None:
         worlds = RolloutWorlds(scenario, slots, durations)
     else:
-        kind = SteppingRolloutWorlds if stepping else GridRolloutWorlds
+        kind = {False: GridRolloutWorlds, True: SteppingRolloutWorlds,
+                "plans": PlanningSteppingRolloutWorlds}[stepping]  # fmt: skip
         worlds = kind(scenario, slots, durations, period)
     # Rollout 0 loses blue while rollout 1 is mid-action; rollout 3 starts on a dead end.
     perturber = RolloutPerturber(worlds, knocks={(0, 2), (2, 2), (4, 2)}, glitches={3: 4, 5: 2})
@@ -444,6 +496,39 @@ def test_deciding_while_the_worlds_step_each_command_comes_one_period_after_its_
         assert rollouts(setup, slots, 0, 6, period=40, stepping=True) == alone, f"{slots} worlds"
     assert rollouts(setup, 2, 0, 3, period=40, stepping=True) + rollouts(
         setup, 1, 3, 3, period=40, stepping=True) == alone
+
+
+def test_a_planner_call_that_comes_within_the_period_changes_nothing(setup):
+    """Planning while stepping, a call answered before the period the worlds step through
+    has run is taken up in the same round: every rollout's events and steps are those of
+    a run whose rounds wait for their calls."""
+    waited = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40, stepping=True)]
+    for slots in (1, 3):
+        late = LatePlanner(setup[2], delay=0)
+        got = rollouts(setup, slots, 0, 6, period=40, stepping="plans", planner=late)
+        assert got == waited, f"{slots} worlds"
+        assert len(late.asked) == len(set(late.asked))  # each state asked once
+
+
+def test_a_world_waits_on_its_slow_planner_call_while_the_others_step(setup):
+    """A call answered two periods late holds its world still (no command) and the other
+    worlds step on; it then goes on as if the call had come at once, two periods later,
+    with the replan counted once and the same decisions."""
+    waited = [r for k in range(6) for r in rollouts(setup, 1, k, 1, period=40, stepping=True)]
+    late = LatePlanner(setup[2], delay=2)
+    got = rollouts(setup, 3, 0, 6, period=40, stepping="plans", planner=late)
+    assert [r[1:4] for r in got] == [r[1:4] for r in waited]  # outcome, replans, actions
+    assert all(r[1] == "success" for r in got)
+    # The first plan, asked at the look at 0, comes in at the round of 80: commanded at 120,
+    # two periods after the 40 of a round that waits, and every later command of rollouts
+    # 1 and 2 comes those 80 steps later. Rollout 0's replan after its knock is a new state,
+    # another 80; rollout 4 meets only states asked before it began, and waits on none.
+    later = lambda r, d: [t + d for t in waited[r][6]]  # noqa: E731
+    assert got[1][6] == later(1, 80) and got[2][6] == later(2, 80)
+    assert got[0][6] == later(0, 80)[:2] + later(0, 160)[2:]
+    assert got[4][6] == waited[4][6]
+    assert all(t % 40 == 0 for r in got for t in r[6])
+    assert len(late.asked) == len(set(late.asked))
 
 
 # --- Newton: a sharded, interrupted and resumed run equals the reference -------------------

@@ -106,6 +106,7 @@ def run_rollout_bench(
         common = {
             "part": "rollouts", "robot": sim.robot.name, "slots": w,
             "graph": graph and sim.is_cuda, "decide_while_stepping": sim.decides_while_stepping,
+            "plan_while_stepping": sim.plans_while_stepping,
             "goal": goal,
             "preset": preset, "dt_ms": 1e3 * config.dt_s, "overrides": overrides or {},
             **sim.solver_settings, "start_jitter_m": jitter_m, "seed": seed,

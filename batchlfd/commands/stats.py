@@ -257,6 +257,7 @@ def _open_batch(args, scenario, goals, spec, planner, device, config, kind, acto
         deterministic=args.deterministic and kind == "cuda",
         status_read_frames=config.status_read_frames(kind == "cuda"),
         decide_while_stepping=config.decides_while_stepping(kind == "cuda"),
+        plan_while_stepping=config.plans_while_stepping(kind == "cuda"),
     )  # fmt: skip
     store = None
     if shard_dir is not None:

@@ -238,6 +238,11 @@ class BatchExecutor:
         start_grid = getattr(self.worlds, "start_status_grid", None)
         self._status_period = start_grid() if start_grid is not None else 1
         self._overlap = bool(getattr(self.worlds, "decides_while_stepping", False))
+        # (a planner that plans in this process only, or a stand-in without `request`, waits)
+        self._plan_async = (
+            self._overlap and bool(getattr(self.worlds, "plans_while_stepping", False))
+            and hasattr(self.planner, "request") and getattr(self.planner, "workers", 1) >= 2
+        )  # fmt: skip
         s = self._s = Slots(w_count, self.worlds.step_count)
         self.slot_rollout = s.rollout
         for w in range(w_count):
@@ -297,6 +302,7 @@ class BatchExecutor:
         self.outcomes[outcome] += 1
         s.active[w] = False
         s.busy[w] = False
+        s.pending[w] = False
         s.look_at[w] = -1
         log.outcome = outcome
         log.steps = int(self.worlds.step_count - s.born[w])
@@ -340,13 +346,19 @@ class BatchExecutor:
         if overlap:
             self._simulate(self._status_period, "steps", wait=False)
         self._decide(which, view)
+        if self._plan_async and overlap:
+            self._take_plans(which, view)
         s.ended[:] = False
         # A world that is neither acting nor stopped nor waiting on a dead end (its
         # precondition check failed) is decided for again at its next look: now, or at
-        # the end of the period it steps through.
+        # the end of the period it steps through. One that waits on its planner call looks
+        # again at the end of the period.
         idle = np.flatnonzero(s.active & ~s.busy & s.due)
         waits = (s.unsolvable_since[idle] >= 0) | (s.doubt[idle] != 0)
         s.look_at[idle[waits]] = look + self.look_steps
+        planning = s.pending[idle] & ~waits
+        s.look_at[idle[planning]] = look + self._status_period
+        waits |= planning
         s.due[:] = False
         s.due[idle[~waits]] = True
         if not overlap:
@@ -572,6 +584,9 @@ class BatchExecutor:
         s = self._s
         to_plan = []
         for w in need:
+            if s.pending[w]:  # asked before (and counted then): its call may have come in
+                to_plan.append(int(w))
+                continue
             if s.plans[w] is None:
                 self._goal_seen(int(w), view.states[w])
             # The looks of a world waiting on a dead end are one replan, logged once.
@@ -591,9 +606,16 @@ class BatchExecutor:
                 continue
             to_plan.append(int(w))
         t_plan = time.perf_counter()
-        outs = self.planner.plan_many([view.states[w] for w in to_plan], self._goal)
+        states = [view.states[w] for w in to_plan]
+        if self._plan_async:
+            outs = self.planner.request(states, self._goal)
+        else:
+            outs = self.planner.plan_many(states, self._goal)
         self.timing["plan"] += time.perf_counter() - t_plan
         for w, out in zip(to_plan, outs, strict=True):
+            s.pending[w] = out is None
+            if out is None:
+                continue  # it holds still; looked at again at the end of the period
             waiting = s.unsolvable_since[w] >= 0
             if not (waiting and out.status == "unsolvable"):
                 extra = {"state": sorted(atom_text(a) for a in view.states[w])} if s.plans[w] is not None else {}
@@ -606,6 +628,26 @@ class BatchExecutor:
                 self._confirm_dead_end(w, out, view)
             elif out.status != "already-satisfied":
                 self._finish(int(w), "planner", reason=out.reason)
+
+    def _take_plans(self, which, view: View) -> None:
+        """Planning while stepping: the host waits for the round's planner calls only while
+        the worlds still step through the period queued before it decided; the worlds in
+        `which` whose call has come in are decided for as if it had come at once (on the
+        same view), the others hold still and look again at the end of the period."""
+        s = self._s
+        waiting = which[s.pending[which] & s.active[which]]
+        if not len(waiting):
+            return
+        t0 = time.perf_counter()
+        self.planner.collect(until=getattr(self.worlds, "stepped", None))
+        self.timing["plan"] += time.perf_counter() - t0
+        t1 = time.perf_counter()
+        planned_s = self.timing["plan"]
+        self._replan(waiting, view)
+        ready = waiting[s.active[waiting] & ~s.pending[waiting] & ~s.busy[waiting] & ~s.need_plan[waiting]]
+        self._check_preconditions_and_command(ready, view)
+        self._explain_stops(waiting[~s.active[waiting]], view)
+        self.timing["decide"] += time.perf_counter() - t1 - (self.timing["plan"] - planned_s)
 
     def _goal_seen(self, w: int, state) -> None:
         """The replan budget's measure of progress: more goal atoms observed holding than

@@ -98,11 +98,14 @@ def scenario_digest(scenario) -> str:
 def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations: dict, seed: int,
                    worlds: int, max_replans: int, start_jitter_m: float, dt_ms: float,
                    solver: str, deterministic: bool = False,
-                   status_read_frames: int = 1, decide_while_stepping: bool = False) -> dict:  # fmt: skip
+                   status_read_frames: int = 1, decide_while_stepping: bool = False,
+                   plan_while_stepping: bool = False) -> dict:  # fmt: skip
     """The parameters that decide a run's results (as JSON values). How the run is split
     (batch, shards, actors, devices of one kind) does not change them, so it is not here.
     `deterministic` (mujoco-warp's deterministic mode) and `decide_while_stepping` (each
-    command one status period after its look, on CUDA) are named only when on, and
+    command one status period after its look, on CUDA) and `plan_while_stepping` (a world
+    waits on its own planner call while the others step, so a rollout's timeline depends on
+    how long its calls took) are named only when on, and
     `status_read_frames` (frames between skill status reads, 10 on CUDA) only when above
     1, so that the directories of runs without them keep their digest."""
     params = {
@@ -117,6 +120,8 @@ def run_parameters(*, scenario, domain_digest: str, planner: str, perturbations:
         params["status_read_frames"] = status_read_frames
     if decide_while_stepping:
         params["decide_while_stepping"] = True
+    if plan_while_stepping:
+        params["plan_while_stepping"] = True
     return json.loads(json.dumps(params))
 
 

@@ -81,6 +81,9 @@ class Slots:
         # DOUBT_PRE or DOUBT_POST (0: none), and what the first look found.
         self.doubt = np.zeros(w_count, np.int8)
         self.first_look: list[list[str]] = [[] for _ in range(w_count)]
+        # A world that holds still while a planner call for its observed state runs (the
+        # replan it stands for is counted once, when it was asked).
+        self.pending = np.zeros(w_count, bool)
         self.due = np.ones(w_count, bool)  # worlds to observe and decide for at this step
         self.ended = np.zeros(w_count, bool)  # among them, those whose action has just ended
         # The commands decided at this step, sent together before the next physics step.
@@ -98,6 +101,7 @@ class Slots:
         self.need_plan[worlds], self.due[worlds] = True, True
         self.step[worlds], self.unsolvable_seen[worlds], self.unsolvable_since[worlds] = 0, 0, -1
         self.doubt[worlds], self.stalled[worlds], self.closest[worlds] = 0, 0, -1
+        self.pending[worlds] = False
         self.look_at[worlds], self.born[worlds] = -1, step_count
         for w in worlds:
             self.plans[w] = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 import weakref
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
 
 from unified_planning.shortcuts import (
@@ -64,6 +64,9 @@ class Planner:
         self.calls = 0
         self.kinds: dict = {}  # the kinds of this domain's problems (see `solve`)
         self._pool = None  # PlanWorkers, started by the first round that needs two calls
+        self._asked: set[tuple[State, frozenset[Atom]]] = set()  # `request`'s open calls
+        self._timeouts: dict = {}  # (init, goal) -> its call's timeout, till the next collect
+        self._fresh: set = set()  # answers `collect` took in that no request has taken yet
 
     def plan(self, init: State, goal: Iterable[Atom]) -> PlanOutcome:
         misses = self.cache.misses
@@ -123,6 +126,78 @@ class Planner:
         self._publish(new, goal)
         return [outs[i] if i in outs else self.plan(init, goal) for i, init in enumerate(inits)]
 
+    def request(self, inits: Sequence[State], goal: Iterable[Atom]) -> list[PlanOutcome | None]:
+        """Like :meth:`plan_many` without waiting: the outcome of each initial state the cache
+        (or the shared cache) holds, and None for the others, whose calls go to the worker
+        processes (a state already asked for is not asked again); :meth:`collect` takes
+        their answers into the cache. With fewer than two workers it plans as `plan_many`."""
+        if self.workers < 2:
+            return self.plan_many(inits, goal)
+        goal = frozenset(goal)
+        inits = [frozenset(i) for i in inits]
+        new = {i: None for i in inits if not goal <= i and (self.digest, i, goal, self.planner)
+               not in self.cache.entries and (i, goal) not in self._asked
+               and (i, goal) not in self._timeouts}  # fmt: skip
+        shared = self.cache.shared
+        if shared is not None and new:
+            found = shared.get_many([(self.digest, i, goal, self.planner) for i in new])
+            self.cache.entries.update(found)
+            new = {i: None for i in new if (self.digest, i, goal, self.planner) not in found}
+        if new:
+            pool = self._workers_pool()
+            try:
+                for init in new:
+                    pool.submit((init, goal), init, goal)
+                    self._asked.add((init, goal))
+            except PlanningError:
+                self.close()
+                raise
+        outs: list[PlanOutcome | None] = []
+        for init in inits:
+            key = (self.digest, init, goal, self.planner)
+            if (init, goal) in self._fresh and key in self.cache.entries:
+                # the first to take a call's answer: its call, counted as such by `collect`
+                self._fresh.discard((init, goal))
+                outs.append(self.cache.entries[key])
+            elif goal <= init or key in self.cache.entries:
+                outs.append(self.plan(init, goal))  # already satisfied, or a cache hit
+            else:
+                outs.append(self._timeouts.get((init, goal)))
+        return outs
+
+    @property
+    def asked(self) -> int:
+        """Calls :meth:`request` sent whose answers :meth:`collect` has not taken in."""
+        return len(self._asked)
+
+    def collect(self, until: Callable[[], bool] | None = None, poll_s: float = 0.002) -> None:
+        """Take the answers of :meth:`request`'s calls into the cache: those that have come
+        in, then, while calls are open and `until()` is false, those that come meanwhile
+        (`until` None: no waiting). A call that timed out is answered as such to the
+        requests of its state until the next collect, not cached, and asked again after."""
+        self._timeouts.clear()
+        if self._pool is None or not self._asked:
+            return
+        try:
+            done = self._pool.receive(0.0)
+            while True:
+                for (init, goal), out in done.items():
+                    self._asked.discard((init, goal))
+                    self.calls += 1
+                    self.cache.misses += 1
+                    if out.status == "timeout":
+                        self._timeouts[(init, goal)] = out
+                    else:
+                        self.cache.entries[(self.digest, init, goal, self.planner)] = out
+                        self._fresh.add((init, goal))
+                        self._publish([init], goal)
+                if not self._asked or until is None or until():
+                    return
+                done = self._pool.receive(poll_s)
+        except PlanningError:
+            self.close()
+            raise
+
     def _publish(self, inits, goal: frozenset[Atom]) -> None:
         """Give the shared cache (if any) the outcomes planned here for `inits`."""
         if self.cache.shared is None:
@@ -162,3 +237,6 @@ class Planner:
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+        self._asked.clear()
+        self._timeouts.clear()
+        self._fresh.clear()

@@ -5,7 +5,9 @@ Python, so the calls of one round run one after another in the caller's process 
 of 16,384 worlds spent 18% of its wall time there). :class:`PlanWorkers` starts
 `python -m batchlfd.plan.workers` children as a round needs them (up to its count), sends each
 the domain's PDDL text once, and then hands out (init, goal) requests one at a time to
-whichever child is free.
+whichever child is free: a round's requests all at once (:meth:`PlanWorkers.solve`), or one by
+one without waiting for their answers (:meth:`PlanWorkers.submit`, :meth:`PlanWorkers.receive`),
+which is how an executor plans while its worlds step on.
 
 Children are plain subprocesses, not `multiprocessing` ones: a forked child would inherit the
 caller's CUDA context and threads, and a spawned one re-imports the caller's main script,
@@ -29,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import deque
 from collections.abc import Sequence
 from multiprocessing.connection import Connection, wait
 from pathlib import Path
@@ -57,6 +60,10 @@ class PlanWorkers:
         self._setup = (domain_pddl, tuple(cube_names), planner, timeout_s)
         self._children: list[tuple[subprocess.Popen, Connection, Connection]] = []
         self._output: dict[int, object] = {}  # child pid -> the file it prints to
+        self._queue: deque = deque()  # (key, init, goal) not yet sent to a child
+        self._working: dict[Connection, object] = {}  # a child's answer pipe -> its request's key
+        self._answers: dict = {}  # key -> outcome, come in and not yet taken
+        self._calls = 0
 
     def __len__(self) -> int:
         return len(self._children)
@@ -129,33 +136,62 @@ class PlanWorkers:
         return next((line.strip() for line in reversed(lines) if line.strip()), "")
 
     def solve(self, inits: Sequence, goal: frozenset) -> list:
-        """The outcome of each initial state, in order; the children plan in parallel."""
-        self.start(len(inits))
-        outs: list = [None] * len(inits)
-        todo = list(range(len(inits)))[::-1]
-        working: dict[Connection, int] = {}
-        senders = {recv: send for _, send, recv in self._children}
-        for recv, send in senders.items():
-            if todo:
-                i = todo.pop()
-                self._send(send, (inits[i], goal))
-                working[recv] = i
-        while working:
-            for recv in wait(list(working)):
-                i = working.pop(recv)
-                try:
-                    ok, out = recv.recv()
-                except (EOFError, OSError):
-                    self._died(next(c for c, _, r in self._children if r is recv))
-                if not ok:
-                    self.close()
-                    raise PlanningError(out)
-                outs[i] = out
-                if todo:
-                    j = todo.pop()
-                    self._send(senders[recv], (inits[j], goal))
-                    working[recv] = j
-        return outs
+        """The outcome of each initial state, in order; the children plan in parallel.
+        Requests submitted before and still open go on; their answers are kept for
+        :meth:`receive`."""
+        keys = [("solve", self._calls, i) for i in range(len(inits))]
+        self._calls += 1
+        for key, init in zip(keys, inits, strict=True):
+            self.submit(key, init, goal)
+        while not all(k in self._answers for k in keys):
+            self._collect(None)
+        return [self._answers.pop(k) for k in keys]
+
+    def submit(self, key, init, goal: frozenset) -> None:
+        """Ask for `init`'s outcome without waiting: the first free child takes it (children
+        start as the open requests need them, up to `count`); :meth:`receive` gives it back
+        under `key`."""
+        self._queue.append((key, init, goal))
+        self._dispatch()
+
+    @property
+    def open(self) -> int:
+        """Requests submitted whose answers have not come in yet."""
+        return len(self._queue) + len(self._working)
+
+    def receive(self, timeout_s: float | None = 0.0) -> dict:
+        """The answers of submitted requests that have come in ({key: outcome}), waiting up
+        to `timeout_s` (None: without limit) for the first when none has."""
+        if not self._answers:
+            self._collect(timeout_s)
+        done, self._answers = self._answers, {}
+        return done
+
+    def _dispatch(self) -> None:
+        self.start(len(self._working) + len(self._queue))
+        for _, send, recv in self._children:
+            if not self._queue:
+                break
+            if recv not in self._working:
+                key, init, goal = self._queue.popleft()
+                self._working[recv] = key
+                self._send(send, (init, goal))
+
+    def _collect(self, timeout_s: float | None) -> None:
+        """Take in the answers ready within `timeout_s` and hand the queued requests on."""
+        if not self._working:
+            return
+        for recv in wait(list(self._working), timeout_s):
+            key = self._working.pop(recv)
+            try:
+                ok, out = recv.recv()
+            except (EOFError, OSError):
+                self._died(next(c for c, _, r in self._children if r is recv))
+            if not ok:
+                self.close()
+                raise PlanningError(out)
+            self._answers[key] = out
+        self._dispatch()
 
     def terminate(self) -> None:
         """SIGTERM every child: each ends its planner processes, then itself. Safe while
@@ -187,6 +223,9 @@ class PlanWorkers:
                 child.kill()
                 child.wait()
         self._children = []
+        self._queue.clear()
+        self._working.clear()
+        self._answers.clear()
         for output in self._output.values():
             output.close()
         self._output = {}

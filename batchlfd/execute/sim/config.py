@@ -111,6 +111,13 @@ class SimConfig:
     # stepping. 0: the worlds wait for the host. -1: 1 on CUDA (where the steps run
     # asynchronously), 0 on the CPU.
     decide_while_stepping: int = -1
+    # 1: deciding while stepping, a world whose observed state needs a planner call holds
+    # still while the call runs in a worker process, and the others step on: the host
+    # waits for the round's calls only while the device is still stepping the period, and a
+    # call that outlasts it is taken up at a later look of its world. A rollout's timeline
+    # then depends on how long its calls took. 0: every round waits for its calls. -1: as
+    # `decide_while_stepping` (so on CUDA only).
+    plan_while_stepping: int = -1
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
     robot: str = "a0509"
 
@@ -143,6 +150,11 @@ class SimConfig:
         """`decide_while_stepping`, where -1 is on CUDA only."""
         on = self.decide_while_stepping
         return cuda if on < 0 else bool(on)
+
+    def plans_while_stepping(self, cuda: bool) -> bool:
+        """`plan_while_stepping`, where -1 follows `decides_while_stepping`; never without it."""
+        on = self.plan_while_stepping
+        return self.decides_while_stepping(cuda) and (on < 0 or bool(on))
 
     @classmethod
     def with_step(cls, dt_s: float, **changes) -> "SimConfig":

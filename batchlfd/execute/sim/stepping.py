@@ -82,6 +82,18 @@ class FrameStepping:
         step on (`SimConfig.decide_while_stepping`; on CUDA unless set)."""
         return self.config.decides_while_stepping(self.is_cuda)
 
+    @property
+    def plans_while_stepping(self) -> bool:
+        """Whether an executor deciding while the worlds step lets a world wait on its planner
+        call while the others step on (`SimConfig.plan_while_stepping`)."""
+        return self.config.plans_while_stepping(self.is_cuda)
+
+    def stepped(self) -> bool:
+        """Whether the steps queued by the last `advance` have run (always, off CUDA, where
+        `advance` runs them before it returns)."""
+        event = getattr(self, "_advanced", None)
+        return event is None or event.is_complete
+
     def advance(self, max_steps: int, on_frame: Callable[[], None] | None = None) -> None:
         """Queue `max_steps` physics steps (whole frames) and return without waiting for
         them: on CUDA the host goes on while the device steps, and the next read of the
@@ -96,6 +108,8 @@ class FrameStepping:
             self.step_count += substeps
             if on_frame is not None:
                 on_frame()
+        if self.is_cuda:
+            self._advanced = wp.get_stream(self.device).record_event()
 
     def read_status(self) -> np.ndarray:
         """(W,) int32 SkillStatus values, once every queued step and command has run."""
