@@ -9,7 +9,8 @@
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh profile    # goal3 kernels, probe beside
 #   DOMAIN=dir R=4 NAME=x SETS=ik_iterations=4 bash benchmarks/throughput_gpu.sh rollouts
 # rollouts: goal3 error-handling (GOAL, PRESET), W worlds refilled to R rollouts each, with
-# DOMAIN's actions (default: the demonstrated ones) and SimConfig overrides SETS (a,b).
+# DOMAIN's actions (default: the demonstrated ones) and SimConfig overrides SETS (a,b), e.g.
+# SETS=plan_while_stepping=0 for rounds that wait for their planner calls.
 set -uo pipefail
 out=${OUT:-./throughput-out}
 w=${W:-16384}
