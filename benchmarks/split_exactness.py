@@ -78,8 +78,10 @@ def main() -> None:
 
     if args.status_check_frames is not None:
         config = replace(config, status_check_frames=args.status_check_frames)
+    # (rounds wait for their planner calls: a timeline that depends on how long they took
+    # would make the splits differ for that reason alone)
     config = replace(config, deterministic=args.deterministic,
-                     decide_while_stepping=args.decide_while_stepping)  # fmt: skip
+                     decide_while_stepping=args.decide_while_stepping, plan_while_stepping=0)  # fmt: skip
     n, half = args.worlds, args.worlds // 2
 
     def run(worlds: int, span: tuple[int, int], sim) -> tuple[list, float]:

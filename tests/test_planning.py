@@ -188,8 +188,8 @@ def test_requests_go_to_the_workers_without_waiting_and_collect_takes_their_answ
     two = Planner(domain, scenario.cube_names, "pyperplan", workers=2)
     want = [one.plan(i, goal) for i in (init, other)]
     assert two.request([init, init, other], goal) == [None, None, None]
-    assert two.asked == 2 and two.calls == 0
-    assert two.request([init], goal) == [None] and two.asked == 2  # asked once
+    assert two.asked == 2 and two.calls == 2  # a call counts when asked
+    assert two.request([init], goal) == [None] and two.asked == 2 and two.calls == 2  # asked once
     two.collect()  # no waiting: what has come in, maybe nothing
     two.collect(until=lambda: False)  # waits while calls are open
     assert two.asked == 0 and two.calls == 2
@@ -206,6 +206,45 @@ def test_requests_go_to_the_workers_without_waiting_and_collect_takes_their_answ
     two.collect(until=lambda: False)
     assert two.request([third], goal)[0].status == one.plan(third, goal).status
     two.close()
+
+
+def test_a_requested_call_that_times_out_is_answered_to_the_world_that_looks_later(schemas, scenario):
+    """A call's timeout is not cached: it answers the requests of its state, even one made
+    rounds later by a world that looks seldom (waiting on a dead end), until the collect
+    after one took it; then the state is asked again. Calls count when asked; an answer
+    no request took before the next collect is a cache hit."""
+    from batchlfd.plan.solve import PlanOutcome
+
+    class Pool:  # worker processes that answer what the test says
+        def __init__(self):
+            self.asked, self.ready = [], {}
+
+        def submit(self, key, init, goal):
+            self.asked.append(key)
+
+        def receive(self, timeout_s=0.0):
+            ready, self.ready = self.ready, {}
+            return ready
+
+    goal = scenario_goal(scenario, "goal3")
+    init = robot_init_state(scenario)
+    other = init - {sorted(init)[0]}
+    planner = Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=2)
+    planner._pool = pool = Pool()
+    assert planner.request([init, other], goal) == [None, None] and planner.calls == 2
+    timeout = PlanOutcome("timeout", (), "pyperplan", 1.0, "pyperplan timed out after 1 s")
+    solved = Planner(build_domain(schemas), scenario.cube_names, "pyperplan", workers=1).plan(other, goal)
+    pool.ready = {(init, goal): timeout, (other, goal): solved}
+    planner.collect()
+    for _ in range(3):  # rounds of other worlds: nobody asks for init
+        planner.collect()
+    assert planner.request([init], goal) == [timeout] and len(pool.asked) == 2
+    assert planner.request([init], goal) == [timeout]  # the same round
+    planner.collect()
+    assert planner.request([init], goal) == [None] and len(pool.asked) == 3 and planner.calls == 3
+    # `other`'s answer was not taken before the collects: a hit now.
+    got = planner.request([other], goal)[0]
+    assert got.status == solved.status and got.cached and planner.cache.hits == 1
 
 
 def test_a_worker_that_dies_at_start_is_reported_with_the_last_line_it_printed(

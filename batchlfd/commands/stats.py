@@ -50,9 +50,11 @@ def cmd_stats(args) -> int:
     if args.goal_from and args.resume:
         raise UsageError("--resume takes a scenario goal (--goal), not --goal-from")
     scenario = scenario_with_goal(args, load_scenario(args.scenario))
+    # (deterministic, a rollout's timeline must not depend on how long its planner calls took)
     config = sim_config(
-        args.dt_ms, deterministic=args.deterministic, robot=scenario.robot.description
-    )
+        args.dt_ms, deterministic=args.deterministic, robot=scenario.robot.description,
+        plan_while_stepping=0 if args.deterministic else -1,
+    )  # fmt: skip
     replay = _replay_settings(args, config, results_path)
     goals = goal_names(args.goal, scenario)
     from batchlfd.execute.sim.robot import check_robot
@@ -458,7 +460,8 @@ def add_parsers(sub) -> None:
         action="store_true",
         help="on CUDA, mujoco-warp's deterministic mode (in mujoco-warp 4.0: order-invariant "
         "float reductions only; on an H200 one rollout in 256 still differed between two "
-        "processes, and it was 3.2-4.7x slower: docs/ray.md)",
+        "processes, and it was 3.2-4.7x slower: docs/ray.md); every round then waits for "
+        "its planner calls, so that no timeline depends on how long they took",
     )
     s.add_argument(
         "--start-jitter-m",

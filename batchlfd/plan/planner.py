@@ -65,7 +65,7 @@ class Planner:
         self.kinds: dict = {}  # the kinds of this domain's problems (see `solve`)
         self._pool = None  # PlanWorkers, started by the first round that needs two calls
         self._asked: set[tuple[State, frozenset[Atom]]] = set()  # `request`'s open calls
-        self._timeouts: dict = {}  # (init, goal) -> its call's timeout, till the next collect
+        self._timeouts: dict = {}  # (init, goal) -> (its call's timeout, taken by a request)
         self._fresh: set = set()  # answers `collect` took in that no request has taken yet
 
     def plan(self, init: State, goal: Iterable[Atom]) -> PlanOutcome:
@@ -149,6 +149,8 @@ class Planner:
                 for init in new:
                     pool.submit((init, goal), init, goal)
                     self._asked.add((init, goal))
+                    self.calls += 1  # counted when asked, in the run that asked
+                    self.cache.misses += 1
             except PlanningError:
                 self.close()
                 raise
@@ -156,13 +158,17 @@ class Planner:
         for init in inits:
             key = (self.digest, init, goal, self.planner)
             if (init, goal) in self._fresh and key in self.cache.entries:
-                # the first to take a call's answer: its call, counted as such by `collect`
+                # the first to take a call's answer: its call, counted when it was asked
                 self._fresh.discard((init, goal))
                 outs.append(self.cache.entries[key])
             elif goal <= init or key in self.cache.entries:
                 outs.append(self.plan(init, goal))  # already satisfied, or a cache hit
+            elif (init, goal) in self._timeouts:
+                out, _ = self._timeouts[(init, goal)]
+                self._timeouts[(init, goal)] = (out, True)
+                outs.append(out)
             else:
-                outs.append(self._timeouts.get((init, goal)))
+                outs.append(None)
         return outs
 
     @property
@@ -173,9 +179,11 @@ class Planner:
     def collect(self, until: Callable[[], bool] | None = None, poll_s: float = 0.002) -> None:
         """Take the answers of :meth:`request`'s calls into the cache: those that have come
         in, then, while calls are open and `until()` is false, those that come meanwhile
-        (`until` None: no waiting). A call that timed out is answered as such to the
-        requests of its state until the next collect, not cached, and asked again after."""
-        self._timeouts.clear()
+        (`until` None: no waiting). A call that timed out is not cached: it is the answer of
+        the requests of its state until the collect after the first of them took it, and
+        asked again after."""
+        self._timeouts = {k: v for k, v in self._timeouts.items() if not v[1]}
+        self._fresh.clear()  # answers taken in before and not asked for since: hits now
         if self._pool is None or not self._asked:
             return
         try:
@@ -183,10 +191,8 @@ class Planner:
             while True:
                 for (init, goal), out in done.items():
                     self._asked.discard((init, goal))
-                    self.calls += 1
-                    self.cache.misses += 1
                     if out.status == "timeout":
-                        self._timeouts[(init, goal)] = out
+                        self._timeouts[(init, goal)] = (out, False)
                     else:
                         self.cache.entries[(self.digest, init, goal, self.planner)] = out
                         self._fresh.add((init, goal))

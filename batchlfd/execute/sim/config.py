@@ -115,8 +115,8 @@ class SimConfig:
     # still while the call runs in a worker process, and the others step on: the host
     # waits for the round's calls only while the device is still stepping the period, and a
     # call that outlasts it is taken up at a later look of its world. A rollout's timeline
-    # then depends on how long its calls took. 0: every round waits for its calls. -1: as
-    # `decide_while_stepping` (so on CUDA only).
+    # then depends on how long its calls took. 0: every round waits for its calls. -1: on
+    # wherever the executor decides while stepping (on CUDA unless that is set otherwise).
     plan_while_stepping: int = -1
     # The robot: a shipped robot's name or the path of a robot table (batchlfd.execute.sim.robot).
     robot: str = "a0509"

@@ -109,7 +109,8 @@ class FrameStepping:
             if on_frame is not None:
                 on_frame()
         if self.is_cuda:
-            self._advanced = wp.get_stream(self.device).record_event()
+            stream = wp.get_stream(self.device)
+            self._advanced = stream.record_event(getattr(self, "_advanced", None))
 
     def read_status(self) -> np.ndarray:
         """(W,) int32 SkillStatus values, once every queued step and command has run."""
