@@ -135,14 +135,14 @@ class Planner:
             return self.plan_many(inits, goal)
         goal = frozenset(goal)
         inits = [frozenset(i) for i in inits]
-        new = {i: None for i in inits if not goal <= i and (self.digest, i, goal, self.planner)
-               not in self.cache.entries and (i, goal) not in self._asked
-               and (i, goal) not in self._timeouts}  # fmt: skip
+        new = dict.fromkeys(i for i in inits if not goal <= i and (self.digest, i, goal, self.planner)
+                            not in self.cache.entries and (i, goal) not in self._asked
+                            and (i, goal) not in self._timeouts)  # fmt: skip
         shared = self.cache.shared
         if shared is not None and new:
             found = shared.get_many([(self.digest, i, goal, self.planner) for i in new])
             self.cache.entries.update(found)
-            new = {i: None for i in new if (self.digest, i, goal, self.planner) not in found}
+            new = dict.fromkeys(i for i in new if (self.digest, i, goal, self.planner) not in found)
         if new:
             pool = self._workers_pool()
             try:

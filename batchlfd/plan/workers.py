@@ -154,11 +154,6 @@ class PlanWorkers:
         self._queue.append((key, init, goal))
         self._dispatch()
 
-    @property
-    def open(self) -> int:
-        """Requests submitted whose answers have not come in yet."""
-        return len(self._queue) + len(self._working)
-
     def receive(self, timeout_s: float | None = 0.0) -> dict:
         """The answers of submitted requests that have come in ({key: outcome}), waiting up
         to `timeout_s` (None: without limit) for the first when none has."""
