@@ -105,6 +105,7 @@ class PredicateEvaluator:
         block_dim: int | None = None,
     ) -> None:
         self.device = resolve_device(device)
+        self.robot_base_m = tuple(float(v) for v in robot_base_m)
         self.cube_count = len(edges_m)
         self.edges_m = np.asarray(edges_m, np.float64)  # each cube's edge [m]
         if layout == "auto":
@@ -206,6 +207,12 @@ class PredicateEvaluator:
                        self.out_pair["above"], self.out_pair["in_touch"], self.out_empty]  # fmt: skip
         return [wp.launch(kernel, dim=dim, inputs=[self._half, *self._params, *inputs],
                           outputs=outputs, device=self.device, block_dim=block or 0, record_cmd=True)]  # fmt: skip
+
+    def sibling(self) -> PredicateEvaluator:
+        """An evaluator of the same cubes, robot, thresholds and kernel with buffers of its
+        own: one per batch size keeps each size's buffers and recorded launches."""
+        return PredicateEvaluator(self.edges_m, self.robot_base_m, self.thresholds, self.device,
+                                  self.layout, self.threads, self.tile_rows, self.block_dim)  # fmt: skip
 
     def kernels(self) -> list[tuple[str, object, int | None]]:
         """(name, Warp kernel, block_dim or None for the module default) of each launch

@@ -806,3 +806,37 @@ def test_recorded_launches_follow_the_arrays_they_are_given(device, threads):
     # An empty batch launches nothing and gives empty tables.
     empty = ev.evaluate(np.zeros((0, 8, 3)), np.zeros((0, 8, 4)))
     assert empty.in_touch.shape == (0, 8, 8) and empty.interactable.shape == (0, 8)
+
+
+def test_observer_evaluates_only_the_worlds_asked_for(device):
+    """`Observer.states` asked for some worlds evaluates a batch of those alone (padded to a
+    power of two, one evaluator a size) and gives each the State that evaluating every world
+    gives, for subsets of every size up to all."""
+    from types import SimpleNamespace
+
+    from batchlfd.execute.monitor import Observer
+    from batchlfd.symbols import state_of
+
+    c = seeded_clutter(7, 200, 4)
+    c = replace(c, held=np.where(c.held >= 0, c.held, HELD_NONE))  # a simulation knows its hand
+    x = c.args()
+    obs = SimpleNamespace(cube_pos_m=x["cube_pos_m"], cube_quat_xyzw=x["cube_quat_xyzw"],
+                          hand_pos_m=x["hand_pos_m"], hand_closed=x["hand_closed"].astype(bool),
+                          held=x["held"])  # fmt: skip
+    names = ("a", "b", "c", "d")
+    want = [state_of(evaluate_reference(**x), b, names) for b in range(200)]
+    ev = make_evaluator(x["edges_m"], x["robot_base_m"], x["thresholds"], device, "auto")
+    assert Observer(ev, names).states(obs) == want
+    rng = np.random.default_rng(0)
+    # A fresh observer each time (its memo of States would hide a wrong row); 199 and 200
+    # worlds are the whole batch, evaluated in place.
+    sizes = {0: [], 1: [64], 5: [64], 63: [64], 64: [64], 65: [128], 127: [128], 128: [128],
+             199: [], 200: []}  # fmt: skip
+    for k, size in sizes.items():
+        observer = Observer(ev, names)
+        which = np.sort(rng.choice(200, k, replace=False))
+        got = observer.states(obs, which)
+        assert [got[w] for w in which] == [want[w] for w in which], k
+        assert all(got[w] is None for w in set(range(200)) - set(which.tolist()))
+        assert sorted(observer._sized) == size
+        assert all(e._batch == b for b, e in observer._sized.items())

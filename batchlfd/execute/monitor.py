@@ -31,47 +31,74 @@ def state_difference(seen: State, true: State) -> list[str]:
 
 
 class Observer:
-    """Observed symbolic states of every world, from one predicate launch; identical
-    predicate rows share one State object (so grouping by state is cheap)."""
+    """Observed symbolic states of worlds, from one predicate launch a call; identical
+    predicate rows share one State object (so grouping by state is cheap).
+
+    Asked for a few worlds (`which`), it evaluates only those: their poses are gathered
+    into a batch padded to a power of two (at least `MIN_BATCH`), each size with an
+    evaluator of its own so that its buffers and recorded launches are kept. A world's
+    predicates depend on its own poses alone, so the states are those of evaluating every
+    world."""
+
+    MIN_BATCH = 64
 
     def __init__(self, evaluator, cube_names: Sequence[str]) -> None:
         self.evaluator = evaluator
         self.cube_names = tuple(cube_names)
         self._memo: dict[bytes, State] = {}
+        self._sized: dict[int, object] = {}
+
+    def _evaluator_for(self, batch: int):
+        ev = self._sized.get(batch)
+        if ev is None:
+            ev = self._sized[batch] = self.evaluator.sibling()
+        return ev
 
     def states(self, obs, which: Sequence[int] | None = None) -> list[State | None]:
-        """One State per world (all worlds are evaluated in one launch); with `which`, only
-        those worlds' States are built and the others are None."""
-        held = np.where(np.asarray(obs.held) >= 0, obs.held, -1).astype(np.int32)
-        t = self.evaluator.evaluate(
-            obs.cube_pos_m,
-            obs.cube_quat_xyzw,
-            obs.hand_pos_m,
-            np.asarray(obs.hand_closed, np.int32),
-            held,
+        """One State per world; with `which` (indices), only those worlds are evaluated and
+        the others are None."""
+        held_all = np.asarray(obs.held)
+        w = len(held_all)
+        rows = np.arange(w) if which is None else np.asarray(which, dtype=np.int64)
+        out: list[State | None] = [None] * w
+        if len(rows) == 0:
+            return out
+        size = max(self.MIN_BATCH, 1 << int(len(rows) - 1).bit_length())
+        if which is None or size >= w:  # every world, in place
+            pick, ev, sel = slice(None), self.evaluator, rows
+        else:  # the due worlds, padded with copies of the first
+            pick = np.full(size, rows[0], np.int64)
+            pick[: len(rows)] = rows
+            ev, sel = self._evaluator_for(size), np.arange(len(rows))
+        held = np.asarray(held_all[pick])
+        t = ev.evaluate(
+            np.asarray(obs.cube_pos_m)[pick],
+            np.asarray(obs.cube_quat_xyzw)[pick],
+            np.asarray(obs.hand_pos_m)[pick],
+            np.asarray(obs.hand_closed)[pick].astype(np.int32),
+            np.where(held >= 0, held, -1).astype(np.int32),
         )
-        w = t.batch
-        rows = np.concatenate(
+        b = t.batch
+        table = np.concatenate(
             [
                 t.interactable,
                 t.grasped,
                 t.reachable,
                 t.on_table,
-                t.above.reshape(w, -1),
-                t.in_touch.reshape(w, -1),
+                t.above.reshape(b, -1),
+                t.in_touch.reshape(b, -1),
                 t.gripper_empty[:, None],
             ],
             axis=1,
         )
-        packed = np.packbits(rows, axis=1)
-        out: list[State | None] = [None] * w
-        for b in range(w) if which is None else which:
-            key = packed[b].tobytes()
+        packed = np.packbits(table[sel], axis=1)  # row i: world rows[i]
+        for i, world in enumerate(rows):
+            key = packed[i].tobytes()
             st = self._memo.get(key)
             if st is None:
-                st = state_of(t, b, self.cube_names)
+                st = state_of(t, int(sel[i]), self.cube_names)
                 self._memo[key] = st
-            out[b] = st
+            out[int(world)] = st
         return out
 
 
