@@ -234,7 +234,7 @@ def run_goal(
 
     The tail: once every rollout has begun and at most `tail_worlds` worlds are still busy
     (default `tail_limit`), those rollouts run again from their start in a batch sized to
-    them, and so on down (`ModeResult.tail_batches`); a rollout's events do not depend on its
+    them, once (`ModeResult.tail_batches`); a rollout's events do not depend on its
     batch, and a batch of few worlds steps several times faster on a GPU than a large one
     with few busy. Off where events or poses are heard as they happen."""
     from batchlfd.execute.execution import BatchExecutor
@@ -307,8 +307,15 @@ def run_goal(
 
 # The tail of a batch (`run_goal`): on CUDA, once at most 1/TAIL_FRACTION of its worlds are
 # busy and no rollout is left to begin, the busy ones run again in a batch of their own; a
-# batch below TAIL_MIN_WORLDS is not split again (its step is launch-bound: H100, a PICK's
-# step at 1,024 worlds took about a third of one at 16,384).
+# batch below 2 * TAIL_MIN_WORLDS is not split (its step is launch-bound: H100, a PICK's step
+# at 1,024 worlds took about a third of one at 16,384). A tail batch is not split again: its
+# rollouts all began at its first step, so a split would run each of them again for as many
+# steps as the batch has run, and between batches of 1/8 of the worlds the step does not get
+# cheap enough to pay for that. Measured on an H200 (goal3, 16,384 worlds refilled to 65,536
+# rollouts): the 2,041-world tail batch stepped in 1.28 ms, its own tail of 251 worlds in
+# 0.87 ms; those 251 ran again for 35,200 steps (30.6 s) where 13,900 more steps of the
+# 2,041-world batch (17.8 s) would have ended them. With one tail batch, the same run's tail
+# (2,044 worlds, 35,200 steps) simulated for 44.6 s against 58.0 s (BENCHMARKS.md, "Rollouts").
 TAIL_FRACTION = 8
 TAIL_MIN_WORLDS = 512
 
@@ -364,7 +371,7 @@ def _run_rollouts(sim, executor, goal_atoms, pos, quat, ids, report, tail: int, 
     if left:
         small = ArmWorlds(sim.cube_edges_m, len(left), device=sim.device, config=sim.config)
         sub = _run_rollouts(small, executor, goal_atoms, pos[left], quat[left], ids[left], report,
-                            tail_limit(small, len(left)), total - len(left))  # fmt: skip
+                            0, total - len(left))  # fmt: skip (a tail batch is not split again)
         for k, r in enumerate(left):
             run.logs[r] = sub.logs[k]
         for k, v in sub.timing.items():
