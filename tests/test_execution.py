@@ -339,6 +339,52 @@ def test_the_replan_budget_counts_replans_since_the_goal_last_came_closer(setup)
     assert logs[0].outcome == "success" and logs[0].replans == len(worlds.undone) == 3
 
 
+class TakesTheTowerDown(KinematicWorlds):
+    """Once blue is on green on yellow, someone takes the tower down (a setback); then, as
+    it is built again, the stacks in `undo` (counted from the first) are undone one by one:
+    faults one after another while the tower grows again, below what it had reached."""
+
+    def __init__(self, scenario, undo=(3, 5), every=False):
+        super().__init__(scenario, 1)
+        self.names = list(scenario.cube_names)
+        self.undo, self.every, self.stacks = set(undo), every, 0
+
+    def aside(self, w, *cubes):
+        for k, c in enumerate(cubes):
+            self.pos[w, self.names.index(c)] = [0.6, -0.3 + 0.12 * k, 0.025]
+
+    def apply(self, w, kind, a, b, xy):
+        super().apply(w, kind, a, b, xy)
+        if SkillKind(int(kind)) != SkillKind.STACK:
+            return
+        self.stacks += 1
+        if self.names[int(a)] == "blue" and (self.every or self.stacks == 2):
+            self.aside(w, "green", "blue")
+        elif self.stacks in self.undo:
+            self.aside(w, self.names[int(a)])
+
+
+def test_the_replan_budget_measures_progress_from_the_last_setback(setup):
+    """After the tower is taken down, building it up again is progress although it stays
+    below what it had reached: two faults during the rebuild, each recovered from with the
+    tower one cube higher, do not spend a budget of two replans with the setback's own."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = TakesTheTowerDown(scenario)
+    logs = BatchExecutor(worlds, planner, schemas, evaluator, max_replans=2).run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "success" and logs[0].replans == 3 and worlds.stacks == 7
+
+
+def test_a_loop_that_undoes_its_progress_ends_at_the_action_limit(setup):
+    """A tower taken down each time it reaches three cubes grows again after every setback,
+    so the replan budget never runs out: the action limit ends the loop."""
+    scenario, schemas, planner, evaluator = setup
+    worlds = TakesTheTowerDown(scenario, undo=(), every=True)
+    ex = BatchExecutor(worlds, planner, schemas, evaluator, max_replans=2)
+    logs = ex.run(scenario_goal(scenario, "goal3"))
+    assert logs[0].outcome == "action-limit" and logs[0].actions == ex.max_actions
+    assert logs[0].replans >= 3  # more than the budget, each after a setback
+
+
 def test_a_spent_replan_budget_says_how_close_the_goal_came(setup):
     scenario, schemas, planner, evaluator = setup
     faults = {(0, k): knock_top_cube_off for k in range(2, 40)}  # green never stays on yellow

@@ -55,9 +55,11 @@ __all__ = ["OUTCOMES", "BatchExecutor", "Observer", "Transition", "View", "World
            "merge_views"]  # fmt: skip
 
 
-# What the replan budget counts, as results files name it (files without the name counted
-# every replan of a rollout).
-REPLAN_BUDGET = "since-goal-progress"
+# What the replan budget counts, as results files name it: the replans since an action's
+# checked effects left more goal atoms holding than the rollout had seen since its last
+# setback (a replan from fewer goal atoms than that). "since-goal-progress" measured from the
+# most the rollout had ever seen; files without the name counted every replan.
+REPLAN_BUDGET = "since-goal-progress-from-setbacks"
 
 
 @dataclass(frozen=True)
@@ -123,10 +125,12 @@ class BatchExecutor:
         self.observer = Observer(evaluator, planner.cube_names)
         self.perturber = perturber
         self.error_handling = error_handling
-        # The replan budget counts the replans since the goal last came closer (an action
-        # whose postconditions held left more goal atoms holding than any observation of
-        # the rollout had shown): a loop spends it, a rollout that recovers from one fault
-        # after another while building its goal does not.
+        # The replan budget counts the replans since the goal last came closer: an action
+        # whose postconditions held left more goal atoms holding than the rollout had seen
+        # since its last setback (a replan from a state with fewer goal atoms than that,
+        # as when a push takes a tower down). A loop of failures spends it; a rollout that
+        # recovers from one fault after another while its goal grows does not, also when
+        # it grows again from below what it had once reached.
         self.max_replans = max_replans
         # The action limit stops a loop the replan budget cannot see (checks that pass while
         # the goal never comes) and bounds every rollout: (budget + 1) plans of at most two
@@ -592,6 +596,7 @@ class BatchExecutor:
             # The looks of a world waiting on a dead end are one replan, logged once.
             elif s.unsolvable_since[w] < 0:
                 self._log(w).replans += 1
+                self._setback(int(w), view.states[w])
                 s.stalled[w] += 1
                 if s.stalled[w] > self.max_replans:
                     self._finish(int(w), "replan-budget", replans=self._log(w).replans - 1,
@@ -651,11 +656,18 @@ class BatchExecutor:
 
     def _goal_seen(self, w: int, state) -> None:
         """The replan budget's measure of progress: more goal atoms observed holding than
-        ever before in the rollout start its count of replans again."""
+        the rollout had seen since its last setback start its count of replans again."""
         s = self._s
         held = len(self._goal & state)
         if held > s.closest[w]:
             s.closest[w], s.stalled[w] = held, 0
+
+    def _setback(self, w: int, state) -> None:
+        """A replan from fewer goal atoms than the rollout had seen: the mark progress is
+        measured from comes down to them, so that building the goal up again counts as
+        progress (the replan itself still counts)."""
+        s = self._s
+        s.closest[w] = min(s.closest[w], len(self._goal & state))
 
     def _confirm_dead_end(self, w: int, out, view: View) -> None:
         """A single noisy observation can show a state no action leads out of (a cube seen

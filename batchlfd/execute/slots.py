@@ -72,7 +72,8 @@ class Slots:
         self.need_plan = np.ones(w_count, bool)
         self.unsolvable_seen = np.zeros(w_count, int)
         # The replan budget: replans since the goal last came closer, and the most goal
-        # atoms an observation has shown since the rollout began (-1: not looked yet).
+        # atoms an observation has shown since the rollout's last setback (-1: not looked
+        # yet).
         self.stalled = np.zeros(w_count, int)
         self.closest = np.full(w_count, -1)
         self.unsolvable_since = np.full(w_count, -1)  # step count when the dead end was first seen
