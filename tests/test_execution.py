@@ -383,6 +383,7 @@ def test_a_loop_that_undoes_its_progress_ends_at_the_action_limit(setup):
     logs = ex.run(scenario_goal(scenario, "goal3"))
     assert logs[0].outcome == "action-limit" and logs[0].actions == ex.max_actions
     assert logs[0].replans >= 3  # more than the budget, each after a setback
+    assert logs[0].events[-1]["reason"] == f"the limit of {ex.max_actions} actions, goal not reached"
 
 
 def test_a_spent_replan_budget_says_how_close_the_goal_came(setup):

@@ -704,7 +704,8 @@ class BatchExecutor:
         s = self._s
         for w in ready:
             if self._log(w).actions >= self.max_actions:
-                self._finish(int(w), "action-limit")
+                self._finish(int(w), "action-limit",
+                             reason=f"the limit of {self.max_actions} actions, goal not reached")  # fmt: skip
                 continue
             step = s.plans[w][s.step[w]]
             schema = self.schemas[step.action]
