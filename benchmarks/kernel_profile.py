@@ -2,14 +2,16 @@
 (`default` preset) in WORLDS worlds, the step loop in its CUDA graph except every EVERY-th
 frame, which runs outside the graph under Warp's CUDA activity timing
 (`wp.ScopedTimer(cuda_filter=...)`); after WALL_S seconds of rollouts (the clock starts at
-the first graph launch, after compilation), the kernels by total time, with their share,
-launches and mean time. On the CPU (no graph, no CUDA activity) it only runs the frames.
+the first graph launch, after compilation), the time by the kernels' origin (mujoco-warp,
+Newton, ours, Warp; memsets and copies), then every kernel by total time, with its share,
+launches, mean time and origin. On the CPU (no graph, no CUDA activity) it only runs the frames.
 
 Usage (repo root):  python benchmarks/kernel_profile.py WORLDS [DEVICE WALL_S EVERY DT_MS]
 Environment: SETS="name=value,..." SimConfig overrides. A timed frame synchronises after
 each activity, so its sum is above the graph's frame; the shares are what to read.
 """
 import json
+import re
 import sys
 import time
 from collections import defaultdict
@@ -78,6 +80,44 @@ print(json.dumps({"worlds": worlds, "device": device, "gpu": wp.get_device(devic
                   "timed_frame_wall_ms": round(frames["timed_wall_ms"] / max(1, frames["timed"]), 2),
                   "activity_ms_per_timed_frame": round(total / max(1, frames["timed"]), 2),
                   "wall_s": round(time.perf_counter() - t0, 1), "outcome": outcome}))
-for name, (ms, n) in sorted(kernels.items(), key=lambda kv: -kv[1][0])[:40]:
-    print(f"{100 * ms / total:6.2f}%  {ms / max(1, frames['timed']):9.3f} ms/frame  "
-          f"{n / max(1, frames['timed']):6.1f} launches/frame  {1e3 * ms / n:9.1f} us each  {name}")
+
+
+def origins() -> dict:
+    """Each loaded Warp kernel's timing name (its key, made a C name, without the hash) ->
+    the package that defines it: mujoco-warp, Newton, ours (kernels/, batchlfd/) or Warp."""
+    from warp._src.context import user_modules
+
+    names = {"mujoco_warp": "mujoco-warp", "newton": "Newton", "kernels": "ours",
+             "batchlfd": "ours", "warp": "Warp"}  # fmt: skip
+    out = {}
+    for module in user_modules.values():
+        for key, kernel in getattr(module, "kernels", {}).items():
+            # a kernel made inside a function has a module of its own: its function's says
+            top = (getattr(getattr(kernel, "func", None), "__module__", None) or "?").split(".")[0]
+            out[re.sub(r"[^A-Za-z0-9_]", "_", key)] = names.get(top, top)
+    return out
+
+
+def origin_of(name: str, known: dict) -> str:
+    if not name.startswith("forward kernel "):
+        return name  # memset, memcpy DtoD, ...
+    return known.get(re.sub(r"_[0-9a-f]{8}$", "", name.removeprefix("forward kernel ")), "other")
+
+
+known = origins()
+per_frame = max(1, frames["timed"])
+groups = defaultdict(lambda: [0.0, 0, 0])  # origin -> [ms, launches, kernels]
+for name, (ms, n) in kernels.items():
+    g = groups[origin_of(name, known)]
+    g[0] += ms
+    g[1] += n
+    g[2] += 1
+print("by origin:")
+for origin, (ms, n, count) in sorted(groups.items(), key=lambda kv: -kv[1][0]):
+    print(f"{100 * ms / total:6.2f}%  {ms / per_frame:9.3f} ms/frame  {n / per_frame:6.1f} "
+          f"launches/frame  {count:4d} kernels  {origin}")
+print("by kernel:")
+for name, (ms, n) in sorted(kernels.items(), key=lambda kv: -kv[1][0]):
+    print(f"{100 * ms / total:6.2f}%  {ms / per_frame:9.3f} ms/frame  "
+          f"{n / per_frame:6.1f} launches/frame  {1e3 * ms / n:9.1f} us each  "
+          f"{origin_of(name, known):11s}  {name}")

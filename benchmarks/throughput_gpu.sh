@@ -4,7 +4,7 @@
 # rows beside Newton's defaults; and the predicate kernel at 4M configurations and 4 cubes
 # beside the naive probe, and the per-configuration kernel's launch settings
 # (benchmarks/predicate_launch_sweep.py). Rows go to $OUT (default ./throughput-out).
-#   PROBES=.../baselines bash benchmarks/throughput_gpu.sh steps
+#   PROBES=.../baselines [ROWS="ours sparse"] bash benchmarks/throughput_gpu.sh steps
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh predicates
 #   PROBES=.../baselines bash benchmarks/throughput_gpu.sh profile    # goal3 kernels, probe beside
 #   DOMAIN=dir R=4 NAME=x SETS=ik_iterations=4 bash benchmarks/throughput_gpu.sh rollouts
@@ -23,10 +23,13 @@ case "${1:?steps or predicates}" in
   steps)
     timeout 300 "$py" "$probes/arm_mujoco_warp.py" "$w" > "$out/probe.txt" 2>&1
     tail -3 "$out/probe.txt"
-    # ours (1 cm gap, 256 rows), Newton's gap and the earlier 512 rows, each alone, and 4 IK
-    # iterations a frame instead of 8
-    for row in ours:  newton:contact_gap_m=0.1,constraint_count_max=512 \
-               gap:contact_gap_m=0.1 rows:constraint_count_max=512 ik4:ik_iterations=4; do
+    # ours (1 cm gap, 512 rows), Newton's defaults (0.1 m gap, 512 rows), 256 rows, 4 IK
+    # iterations a frame instead of 8, and the sparse constraint Jacobian; ROWS="ours sparse"
+    # picks some
+    all="ours: newton:contact_gap_m=0.1 rows:constraint_count_max=256 ik4:ik_iterations=4
+         sparse:sparse_jacobian=1"
+    for row in $all; do
+      [ -z "${ROWS:-}" ] || [[ " $ROWS " == *" ${row%%:*} "* ]] || continue
       name=${row%%:*}; sets=(); IFS=, read -ra kv <<< "${row#*:}"
       for x in "${kv[@]}"; do [ -n "$x" ] && sets+=(--set "$x"); done
       timeout 300 "$py" -m batchlfd.bench.rollouts --device "$dev" --dt-ms 4 --worlds "$w" --sweep \

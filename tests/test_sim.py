@@ -214,6 +214,22 @@ def test_a_square_tower_stands_on_mujoco_warp():
 
 
 @pytest.mark.slow
+def test_the_sparse_jacobian_is_chosen_on_mujoco_warp_and_a_tower_stands_on_it():
+    """`SimConfig.sparse_jacobian`: MuJoCo picks the dense Jacobian for the arm and four
+    cubes (32 dofs); set to 1 the solver steps with the sparse one, and the physics holds."""
+    from batchlfd.execute.sim.worlds import SimConfig
+
+    plain = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
+                      config=SimConfig.with_step(0.004))  # fmt: skip
+    assert plain.solver.mjw_model.nv == 32 and not plain.solver.mjw_model.is_sparse
+    worlds = ArmWorlds(np.full(4, EDGE_M), 1, device="cpu", solver="mujoco_warp",
+                       config=SimConfig.with_step(0.004, sparse_jacobian=1))  # fmt: skip
+    assert worlds.solver.mjw_model.is_sparse
+    lowest = aligned_tower_lowest_top_z_m(worlds, frames=50)
+    assert lowest > 1.5 * EDGE_M - 2e-3, f"the top cube sank to {lowest * 1e3:.1f} mm"
+
+
+@pytest.mark.slow
 def test_a_square_tower_stands_in_mujoco_warps_deterministic_mode():
     """`SimConfig.deterministic` turns on mujoco-warp's deterministic mode (contacts sorted,
     canonical constraint rows, order-invariant reductions); the contacts are all still there:

@@ -32,7 +32,9 @@ from batchlfd.execute.sim.config import SimConfig
 
 def solver_options(config: SimConfig, elliptic_cones: bool) -> dict:
     """SolverMuJoCo arguments shared by both solver paths."""
+    jacobian = {1: "sparse", 0: "dense"}.get(config.sparse_jacobian, "auto")
     return {
+        "jacobian": jacobian,
         "solver": "newton",
         "integrator": "implicitfast",
         "cone": "elliptic" if elliptic_cones else "pyramidal",
