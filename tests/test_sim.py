@@ -162,6 +162,29 @@ def test_reset_worlds_resets_only_those_worlds(worlds: ArmWorlds):
             worlds.reset_worlds(bad, np.zeros((len(bad), 4, 3)), np.zeros((len(bad), 4, 4)))
 
 
+def test_mujoco_c_steps_a_frame_on_its_own_data_as_step_by_step_through_the_solver():
+    """`SimConfig.substeps_on_mujoco_data`: a frame's later substeps run on MuJoCo's data
+    alone; a PICK in two worlds ends where SolverMuJoCo.step at every substep takes it
+    (that path rounds the state to float32 between substeps)."""
+    from batchlfd.execute.sim.worlds import SimConfig
+
+    runs = []
+    for on_data in (True, False):
+        worlds = ArmWorlds(np.full(4, EDGE_M), 2, device="cpu", solver="mujoco_cpu",
+                           config=SimConfig.with_step(0.004, substeps_on_mujoco_data=on_data))  # fmt: skip
+        worlds.reset(*scene(2))
+        worlds.command(np.full(2, int(SkillKind.PICK)), np.array([RED, BLUE]),
+                       np.zeros(2, np.int32), np.zeros((2, 2)))  # fmt: skip
+        status = worlds.run(4000, until="all")
+        runs.append((status, worlds.observe(), worlds.step_count))
+    (status_a, obs_a, steps_a), (status_b, obs_b, steps_b) = runs
+    assert (status_a == SkillStatus.DONE).all() and (status_a == status_b).all()
+    assert steps_a == steps_b
+    assert (obs_a.held == np.array([RED, BLUE])).all() and (obs_a.held == obs_b.held).all()
+    np.testing.assert_allclose(obs_a.cube_pos_m, obs_b.cube_pos_m, atol=2e-4)
+    np.testing.assert_allclose(obs_a.hand_pos_m, obs_b.hand_pos_m, atol=2e-4)
+
+
 @pytest.mark.slow
 def test_reset_worlds_on_mujoco_warp():
     """The GPU path (one batched mujoco-warp model, the solver's masked reset), here on Warp's

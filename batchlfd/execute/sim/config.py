@@ -92,6 +92,10 @@ class SimConfig:
     # analytic box-box one that MuJoCo C uses. Off: with CCD, a cube resting squarely on an
     # equal cube sinks into it and the two can swap places (mujoco-warp 4.0, both devices).
     box_box_ccd: bool = False
+    # MuJoCo C only: a frame's later substeps step MuJoCo's own data, the state taken back
+    # once a frame (`WorldSolvers.step`: the frame 2.8 times as fast on the CPU); False: every
+    # substep through SolverMuJoCo.step, which rounds the state to float32 between them.
+    substeps_on_mujoco_data: bool = True
     # mujoco-warp only: its deterministic mode (DeterminismType.ALL). In mujoco-warp 4.0 that
     # makes its floating-point atomic reductions order-invariant; the contact and constraint
     # row sorting it also names are not implemented there yet, so whether a GPU then gives

@@ -22,6 +22,7 @@ physics steps (2.8-2.9 s simulated); with today's phases a Pick takes about 3.1 
 
 from collections.abc import Sequence
 
+import mujoco
 import mujoco_warp as mjw
 import newton
 import numpy as np
@@ -105,8 +106,10 @@ class WorldSolvers(Sequence):
         coords_per_world: int,
         dofs_per_world: int,
         bodies_per_world: int,
+        substeps_on_mujoco_data: bool = True,
     ):
         self.model = template.finalize(device=device)
+        self.substeps_on_mujoco_data = substeps_on_mujoco_data
         self.coords_per_world = coords_per_world
         self.dofs_per_world = dofs_per_world
         self.bodies_per_world = bodies_per_world
@@ -146,7 +149,17 @@ class WorldSolvers(Sequence):
         self, state: newton.State, control: newton.Control, substeps: int, dt_s: float
     ) -> None:
         """Step every unfrozen world with its joint targets from the batched `control`, then
-        copy every world back into the batched `state`."""
+        copy every world back into the batched `state`.
+
+        A world's `substeps` steps (`SimConfig.substeps_on_mujoco_data`): one SolverMuJoCo
+        step, which takes the world's state and joint targets into MuJoCo's data, then the
+        others on MuJoCo's data alone (its float64 state, the targets held), and the state
+        taken back once. SolverMuJoCo's step takes the state in and out through float32
+        arrays and about a dozen Warp launches each time: on the CPU that was 65% of a
+        practice run's time and MuJoCo's own step 27% (`refine` on `harsh`'s stops,
+        sampled; `benchmarks/sample_stacks.py`). Where a kinematic weld is active (none
+        here: Newton adds them inactive), SolverMuJoCo re-centres it before every step, so
+        such a world takes every step through it."""
         cpw = self.coords_per_world
         for i, solver in enumerate(self.solvers):
             if self.frozen[i]:
@@ -154,7 +167,14 @@ class WorldSolvers(Sequence):
             s0, s1 = self.states[i]
             ctrl = self.controls[i]
             wp.copy(ctrl.joint_target_q, control.joint_target_q, 0, i * cpw, cpw)
-            step_substeps(solver, s0, s1, ctrl, substeps, dt_s)
+            if not self.substeps_on_mujoco_data or substeps == 1 or solver.mj_data.eq_active.any():
+                step_substeps(solver, s0, s1, ctrl, substeps, dt_s)
+                continue
+            solver.step(s0, s1, ctrl, None, dt_s)
+            for _ in range(substeps - 1):
+                mujoco.mj_step(solver.mj_model, solver.mj_data)
+            # Newton 1.8 has no public call that only reads MuJoCo's data into a state.
+            solver._update_newton_state(solver.model, s0, solver.mj_data, state_prev=s1)
         for i in range(len(self.solvers)):
             s0 = self.states[i][0]
             for name, start, count in self._slices(i):

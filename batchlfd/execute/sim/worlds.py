@@ -151,6 +151,7 @@ class ArmWorlds(FrameStepping):
             self.coords_per_world,
             self.dofs_per_world,
             self.bodies_per_world,
+            self.config.substeps_on_mujoco_data,
         )
 
     def _per_path(self, value: int, mujoco_warp: int, mujoco_c: int) -> int:
