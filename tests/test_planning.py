@@ -513,3 +513,46 @@ def test_a_cube_out_of_reach_is_unsolvable_without_a_search(schemas, scenario, m
     far = robot_init_state(scenario) - {("is_reachable", (cubes[0],))}
     out = solve(build_domain(schemas), cubes, far, scenario_goal(scenario, "goal3"), "pyperplan")
     assert out.status == "unsolvable" and f"{cubes[0]} out of the robot's reach" in out.reason
+
+
+TIE_PROGRAM = """
+import sys
+from batchlfd.pipeline import learn_from_files
+from batchlfd.plan.problem import scenario_goal
+from batchlfd.plan.solve import solve
+from batchlfd.learn.domain import build_domain
+from batchlfd.scenario import load_scenario
+sc = load_scenario("thesis")
+schemas = learn_from_files(sys.argv[1:])[0].schemas
+def atom(text):
+    name, args = text.rstrip(")").split("(")
+    return (name, tuple(args.split(",")))
+init = frozenset(atom(t) for t in (
+    "is_above(yellow,red) is_gripper_empty(gripper) is_in_touch(red,yellow) "
+    "is_in_touch(yellow,red) is_interactable(blue) is_interactable(green) "
+    "is_interactable(yellow) is_on_table(blue,table) is_on_table(green,table) "
+    "is_on_table(red,table) is_reachable(blue) is_reachable(green) is_reachable(red) "
+    "is_reachable(yellow)").split())
+out = solve(build_domain(list(schemas)), sc.cube_names, init, scenario_goal(sc, "goal2"),
+            planner="pyperplan")
+print(" ".join(s.text() for s in out.plan))
+"""
+
+
+@pytest.mark.slow
+def test_pyperplan_gives_the_same_plan_whatever_the_processs_string_hashing():
+    """goal2 with yellow on red: red-then-blue and blue-then-red are both shortest; pyperplan
+    picked by the process's hash seed (two plans among four seeds) until its operators were
+    searched in name order."""
+    import subprocess
+    import sys
+
+    plans = set()
+    for seed in ("1", "2", "3", "4"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        run = subprocess.run([sys.executable, "-c", TIE_PROGRAM, *map(str, DEMOS)], env=env,
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert run.returncode == 0, run.stderr[-2000:]
+        plans.add(run.stdout.strip().splitlines()[-1])
+    assert len(plans) == 1, plans
+    assert next(iter(plans)).startswith("unstack(yellow, red) release(yellow)")

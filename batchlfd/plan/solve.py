@@ -301,9 +301,32 @@ def solve(
     return outcome
 
 
+def _pyperplan_in_name_order() -> None:
+    """Make pyperplan search its ground operators in name order. pyperplan 2.1 expands a
+    state's successors in the order its grounding leaves the operators, which follows
+    Python's string hashing, so a state with several shortest plans got one or another by
+    the process's hash seed (`PYTHONHASHSEED`: it differs from run to run and between the
+    planner's worker processes), and so did the rollouts planned from it."""
+    import up_pyperplan.engine as engine
+
+    if getattr(engine._ground, "in_name_order", False):
+        return
+    ground = engine._ground
+
+    def in_name_order(problem, *args, **kwargs):
+        task = ground(problem, *args, **kwargs)
+        task.operators.sort(key=lambda op: op.name)
+        return task
+
+    in_name_order.in_name_order = True
+    engine._ground = in_name_order
+
+
 def _run_engine(problem: Problem, kind, planner: str, timeout_s: float, kinds: dict, kind_key):
     """The engine's result for `problem`, its plan mapped back where negative conditions had
     to be compiled away; None when a NO_TIMEOUT_ENGINES engine was stopped at `timeout_s`."""
+    if planner == "pyperplan":
+        _pyperplan_in_name_order()
     deadline = _deadline(timeout_s) if planner in NO_TIMEOUT_ENGINES else nullcontext()
     try:
         with deadline, warnings.catch_warnings(), OneshotPlanner(name=PLANNERS[planner]) as engine:
