@@ -16,7 +16,8 @@ batch including phase kernel and IK:
     mujoco_cpu     1.9    5.2    20.5   (~530-780 world-steps/s)
     mujoco_warp   17.1   22.4    29.8   (~60-540 world-steps/s)
 so "auto" on CPU is mujoco_cpu; past ~16 worlds the two converge and the GPU is the
-place for large batches. With the phase durations of that time one skill took ~1400-1450
+place for large batches. (That was before MuJoCo C stepped a frame's later substeps on its
+own data, which made its frame 2.83 times as fast: `benchmarks/mujoco_c_frame.py`.) With the phase durations of that time one skill took ~1400-1450
 physics steps (2.8-2.9 s simulated); with today's phases a Pick takes about 3.1 s, a Stack 2.1 s.
 """
 
