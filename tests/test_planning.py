@@ -521,13 +521,11 @@ from batchlfd.pipeline import learn_from_files
 from batchlfd.plan.problem import scenario_goal
 from batchlfd.plan.solve import solve
 from batchlfd.learn.domain import build_domain
+from batchlfd.plan.situations import parse_atom
 from batchlfd.scenario import load_scenario
 sc = load_scenario("thesis")
 schemas = learn_from_files(sys.argv[1:])[0].schemas
-def atom(text):
-    name, args = text.rstrip(")").split("(")
-    return (name, tuple(args.split(",")))
-init = frozenset(atom(t) for t in (
+init = frozenset(parse_atom(t) for t in (
     "is_above(yellow,red) is_gripper_empty(gripper) is_in_touch(red,yellow) "
     "is_in_touch(yellow,red) is_interactable(blue) is_interactable(green) "
     "is_interactable(yellow) is_on_table(blue,table) is_on_table(green,table) "

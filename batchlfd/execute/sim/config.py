@@ -81,8 +81,9 @@ class SimConfig:
     # faster (H200, 16,384 worlds, `bench rollouts --sweep`).
     elliptic_cones: int = -1
     # MuJoCo's constraint Jacobian: 1 sparse, 0 dense, -1 MuJoCo's choice (dense up to 32
-    # dofs; the a0509 with four cubes has 32, so dense on both solver paths), for measuring
-    # the step with the other (`throughput_gpu.sh steps` and `profile`).
+    # dofs on mujoco-warp, up to 59 on MuJoCo C; the a0509 with four cubes has 32, so dense
+    # on both solver paths), for measuring the step with the other (`throughput_gpu.sh
+    # steps` and `profile`).
     sparse_jacobian: int = -1
     # MuJoCo's no-slip pass after the main solver: iterations, 0 off, or -1 for the solver
     # path's default: 5 on MuJoCo C (cheap there; it stops a tower at rest creeping), off on
